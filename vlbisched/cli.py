@@ -1,0 +1,160 @@
+"""Command line: ``vlbisched <command> SCENARIO ...``.
+
+Errors in the input (scenario, dates, names) print one line, ``vlbisched: error: ...``, and
+exit with status 2; no traceback and no partial output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from vlbisched.ephemeris import EphemerisRangeError
+from vlbisched.scenario import Scenario, ScenarioError, load_scenario
+
+__all__ = ["main"]
+
+
+class UsageError(ValueError):
+    """Bad command-line input, reported in one line."""
+
+
+def parse_utc(text: str, flag: str) -> datetime:
+    try:
+        value = datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
+    except ValueError:
+        raise UsageError(
+            f"{flag} {text!r}: expected a UTC date or time such as 2025-01-01 or 2025-01-01T06:00"
+        ) from None
+    return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
+
+def positive(flag: str) -> Any:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be a number, got {text!r}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{flag} must be positive, got {text}")
+        return value
+
+    return parse
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/bhex.toml")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="PATH=VALUE",
+        help="override a scenario field, e.g. --set terminal.gimbal_deg=80 (repeatable)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vlbisched",
+        description="Constraint windows and observing schedules for space VLBI telescopes.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    w = sub.add_parser("windows", help="windows of every constraint, combined, and (u,v) loss")
+    _common(w)
+    w.add_argument("--source", required=True, help="source name, e.g. M87")
+    w.add_argument("--start", required=True, help="UTC start, e.g. 2025-01-01")
+    w.add_argument("--days", type=positive("--days"), default=1.0, help="length in days")
+    w.add_argument(
+        "--step",
+        type=positive("--step"),
+        default=None,
+        help="sampling step in s (default: the scenario's timeline.step_s)",
+    )
+    w.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write windows.csv and windows.parquet (and plots) to this directory",
+    )
+    w.add_argument("--json", action="store_true", help="print a machine-readable summary")
+    w.add_argument(
+        "--plot",
+        action="store_true",
+        help="save timeline.png and uv.png (to --out, else ./windows-<...>/)",
+    )
+    w.set_defaults(func=cmd_windows)
+    return parser
+
+
+def _load(args: argparse.Namespace) -> Scenario:
+    return load_scenario(args.scenario, args.overrides)
+
+
+def cmd_windows(args: argparse.Namespace) -> int:
+    from vlbisched.summary import windows_summary, windows_text
+
+    scenario = _load(args)
+    source = scenario.source(args.source)
+    start = parse_utc(args.start, "--start")
+    from vlbisched.timeline import compute_timeline
+    from vlbisched.uv import loss_percent, uv_points
+
+    tl = compute_timeline(scenario, source, start, args.days, step_s=args.step)
+    points = uv_points(tl)
+    loss = loss_percent(points)
+    table = tl.table()
+    summary = windows_summary(tl, table, loss)
+
+    out_dir = args.out
+    if args.plot and out_dir is None:
+        out_dir = Path(f"windows-{scenario.name}-{source.name}-{start:%Y%m%d}")
+    written: list[Path] = []
+    if out_dir is not None:
+        from vlbisched.io import write_csv, write_parquet
+
+        frame = table.assign(
+            start_utc=table.start_utc.dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ").str[:-4] + "Z",
+            end_utc=table.end_utc.dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ").str[:-4] + "Z",
+        )
+        if args.out is not None:
+            written.append(write_csv(out_dir / "windows.csv", frame))
+            written.append(write_parquet(out_dir / "windows.parquet", table))
+    if args.plot:
+        from vlbisched.plots import plot_timeline, plot_uv, save_figure
+
+        written.append(save_figure(plot_timeline(tl), out_dir / "timeline.png"))
+        title = f"{scenario.name}: {source.name}, {start:%Y-%m-%d}, {args.days:g} d"
+        written.append(save_figure(plot_uv(points, title=title), out_dir / "uv.png"))
+
+    if args.json:
+        summary["files"] = [str(p) for p in written]
+        print(json.dumps(summary, indent=2))
+    else:
+        print(windows_text(tl, table, loss))
+        for p in written:
+            print(f"wrote {p}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ScenarioError, UsageError, EphemerisRangeError) as exc:
+        print(f"vlbisched: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("vlbisched: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,430 @@
+"""Scenarios: the mission, spacecraft, ground networks and sources, validated.
+
+A scenario is a TOML file (see ``scenarios/bhex.toml``). Every field carries its unit in its
+name; unknown keys are rejected. ``load_scenario(path, overrides)`` applies
+``path.to.field=value`` overrides before validation, so they are checked like the file, and
+any problem becomes a one-line :class:`ScenarioError` naming the file, field, value and what is
+expected.
+
+List entries are addressed by index or by name (``radio_telescopes.ALMA.min_elevation_deg``).
+With a single spacecraft its fields may be set directly (``terminal.gimbal_deg``).
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Annotated, Any, Literal, Self
+
+import numpy as np
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "Source",
+    "Spacecraft",
+    "load_scenario",
+    "parse_override",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used, with the place and the fix in one line."""
+
+
+class Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _unit(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    n = float(np.linalg.norm(v))
+    if not n > 1e-9:
+        raise ValueError("a direction must be a non-zero 3-vector [x, y, z]")
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+Direction = Annotated[tuple[float, float, float], AfterValidator(_unit)]
+Angle180 = Annotated[float, Field(ge=0.0, le=180.0)]
+
+
+class BodyCone(Model):
+    """An exclusion cone for one body: ``angle_deg`` from the centre or the limb."""
+
+    angle_deg: Angle180
+    measured_from: Literal["centre", "limb"] = "centre"
+
+
+# --- orbit sources ---------------------------------------------------------------------------
+class KeplerOrbit(Model):
+    kind: Literal["kepler"]
+    epoch_utc: datetime
+    semi_major_axis_km: Annotated[float, Field(gt=6378.137)]
+    eccentricity: Annotated[float, Field(ge=0.0, lt=1.0)]
+    inclination_deg: Angle180
+    raan_deg: float
+    arg_perigee_deg: float
+    true_anomaly_deg: float
+    propagator: Literal["j2_secular", "cowell"] = "j2_secular"
+
+    @field_validator("epoch_utc")
+    @classmethod
+    def _utc(cls, v: datetime) -> datetime:
+        return v.replace(tzinfo=UTC) if v.tzinfo is None else v.astimezone(UTC)
+
+    @model_validator(mode="after")
+    def _perigee_above_earth(self) -> Self:
+        perigee = self.semi_major_axis_km * (1 - self.eccentricity)
+        if perigee <= 6378.137:
+            raise ValueError(
+                f"perigee radius {perigee:.1f} km is inside the Earth; raise semi_major_axis_km "
+                "or lower eccentricity"
+            )
+        return self
+
+
+class TleOrbit(Model):
+    kind: Literal["tle"]
+    line1: str
+    line2: str
+
+    @model_validator(mode="after")
+    def _lines(self) -> Self:
+        if not (self.line1.startswith("1 ") and self.line2.startswith("2 ")):
+            raise ValueError("a TLE needs line1 starting with '1 ' and line2 starting with '2 '")
+        if len(self.line1.rstrip()) < 69 or len(self.line2.rstrip()) < 69:
+            raise ValueError("TLE lines must be 69 characters long")
+        return self
+
+
+class OemOrbit(Model):
+    kind: Literal["oem"]
+    path: Path
+
+
+Orbit = Annotated[KeplerOrbit | TleOrbit | OemOrbit, Field(discriminator="kind")]
+
+
+# --- spacecraft components ----------------------------------------------------------------------
+class RollPlanSpec(Model):
+    """How the roll is flown when no planner chooses it.
+
+    ``earth_side``: between ``start_roll_deg`` and ``start_roll_deg + 180``, whichever keeps
+    the terminal axis on the Earth side, flipping when both are at 90 deg from the Earth
+    (about every half orbit); ``half_orbit``: 180 deg flips every half orbit, when the
+    argument of latitude reaches ``phase_deg`` (mod 180), starting at ``start_roll_deg``;
+    ``fixed``: ``start_roll_deg`` throughout; ``table``: ``rows`` of
+    ``[seconds since the horizon start, roll_deg]``.
+    """
+
+    kind: Literal["earth_side", "half_orbit", "fixed", "table"] = "earth_side"
+    phase_deg: float = 90.0
+    start_roll_deg: float = 0.0
+    rows: list[tuple[float, float]] = []
+
+
+class Attitude(Model):
+    reference_axis: Direction = (1.0, 0.0, 0.0)
+    roll_states_deg: Annotated[list[float], Field(min_length=1)] = [0.0, 180.0]
+    roll_plan: RollPlanSpec = RollPlanSpec()
+
+    @model_validator(mode="after")
+    def _perpendicular(self) -> Self:
+        if abs(self.reference_axis[2]) > 1e-6:
+            raise ValueError(
+                "reference_axis must be perpendicular to the boresight +Z (its z must be 0)"
+            )
+        return self
+
+
+class Antenna(Model):
+    diameter_m: Annotated[float, Field(gt=0)]
+    sun: BodyCone | None = BodyCone(angle_deg=90.0)
+    earth: BodyCone | None = BodyCone(angle_deg=5.0, measured_from="limb")
+    moon: BodyCone | None = BodyCone(angle_deg=5.0)
+
+
+class StarTrackerUnit(Model):
+    name: str
+    axis: Direction
+
+
+class StarTrackers(Model):
+    required: Annotated[int, Field(ge=0)] = 2
+    min_separation_deg: Angle180 = 45.0
+    sun: BodyCone | None = BodyCone(angle_deg=30.0)
+    earth: BodyCone | None = BodyCone(angle_deg=30.0, measured_from="limb")
+    moon: BodyCone | None = None
+    units: list[StarTrackerUnit] = []
+
+    @model_validator(mode="after")
+    def _enough(self) -> Self:
+        if self.required > len(self.units):
+            raise ValueError(
+                f"required = {self.required} but only {len(self.units)} units are defined; "
+                "lower required or add [[...star_trackers.units]]"
+            )
+        return self
+
+
+class Radiator(Model):
+    normal: Direction
+    baffle_deg: Angle180 = 40.0
+    bodies: list[Literal["sun", "earth", "moon"]] = ["sun", "earth"]
+    measured_from: Literal["centre", "limb"] = "limb"
+
+
+class Terminal(Model):
+    axis: Direction = (1.0, 0.0, 0.0)
+    gimbal_deg: Angle180 = 70.0
+
+
+class SolarPanel(Model):
+    normal: Direction = (0.0, 0.0, -1.0)
+    area_m2: Annotated[float, Field(gt=0)] = 4.0
+    efficiency: Annotated[float, Field(gt=0, le=1)] = 0.3
+    max_incidence_deg: Annotated[float, Field(ge=0, le=90)] = 60.0
+
+
+class Spacecraft(Model):
+    name: str
+    orbit: Orbit
+    attitude: Attitude = Attitude()
+    antenna: Antenna
+    star_trackers: StarTrackers = StarTrackers(required=0)
+    radiator: Radiator | None = None
+    terminal: Terminal | None = Terminal()
+    solar_panel: SolarPanel = SolarPanel()
+
+
+# --- ground and sky ---------------------------------------------------------------------------
+class Station(Model):
+    name: str
+    latitude_deg: Annotated[float, Field(ge=-90, le=90)]
+    longitude_deg: Annotated[float, Field(ge=-180, le=360)]
+    height_m: Annotated[float, Field(ge=-500, le=9000)]
+    min_elevation_deg: Annotated[float, Field(ge=-5, le=90)] = 15.0
+
+
+class RadioTelescope(Station):
+    dish_m: Annotated[float, Field(gt=0)]
+    weight: Annotated[float, Field(ge=0)] = 1.0
+
+
+class OpticalStation(Station):
+    min_elevation_deg: Annotated[float, Field(ge=-5, le=90)] = 20.0
+
+
+class Source(Model):
+    name: str
+    ra_deg: Annotated[float, Field(ge=0, lt=360)]
+    dec_deg: Annotated[float, Field(ge=-90, le=90)]
+    aliases: list[str] = []
+
+    def matches(self, key: str) -> bool:
+        k = key.strip().lower().rstrip("*")
+        return k in {n.lower().rstrip("*") for n in [self.name, *self.aliases]}
+
+
+class Earth(Model):
+    radius_km: Annotated[float, Field(gt=6000, lt=7000)] = 6378.137
+    atmosphere_margin_km: Annotated[float, Field(ge=0, le=1000)] = 100.0
+
+
+class Mission(Model):
+    frequency_ghz: Annotated[float, Field(gt=0)]
+    long_baseline_glambda: Annotated[float, Field(gt=0)] = 20.0
+    earth: Earth = Earth()
+
+    @property
+    def wavelength_m(self) -> float:
+        return 299792458.0 / (self.frequency_ghz * 1e9)
+
+
+class TimelineSettings(Model):
+    step_s: Annotated[float, Field(gt=0, le=3600)] = 60.0
+    edge_tolerance_s: Annotated[float, Field(gt=0, le=1.0)] = 0.5
+    informative: list[str] = ["panel_incidence", "sunlit"]
+
+
+class Scenario(Model):
+    name: str
+    description: str = ""
+    mission: Mission
+    spacecraft: Annotated[list[Spacecraft], Field(min_length=1)]
+    radio_telescopes: list[RadioTelescope] = []
+    optical_stations: list[OpticalStation] = []
+    sources: Annotated[list[Source], Field(min_length=1)]
+    timeline: TimelineSettings = TimelineSettings()
+
+    @field_validator("spacecraft", mode="before")
+    @classmethod
+    def _one_or_many(cls, v: Any) -> Any:
+        return [v] if isinstance(v, dict) else v
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> Self:
+        groups: list[tuple[str, list[Any]]] = [
+            ("spacecraft", self.spacecraft),
+            ("radio_telescopes", self.radio_telescopes),
+            ("optical_stations", self.optical_stations),
+            ("sources", self.sources),
+        ]
+        for label, items in groups:
+            names = [i.name for i in items]
+            dupes = sorted({n for n in names if names.count(n) > 1})
+            if dupes:
+                raise ValueError(f"{label} names must be unique; repeated: {', '.join(dupes)}")
+        return self
+
+    def source(self, key: str) -> Source:
+        for s in self.sources:
+            if s.matches(key):
+                return s
+        known = ", ".join(s.name for s in self.sources)
+        raise ScenarioError(f"unknown source {key!r}; this scenario has: {known}")
+
+    def station(self, name: str) -> Station:
+        stations: list[Station] = [*self.radio_telescopes, *self.optical_stations]
+        for st in stations:
+            if st.name.lower() == name.lower():
+                return st
+        known = ", ".join(s.name for s in [*self.radio_telescopes, *self.optical_stations])
+        raise ScenarioError(f"unknown station {name!r}; this scenario has: {known}")
+
+
+# --- loading ---------------------------------------------------------------------------------
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``a.b.c=value`` -> (["a", "b", "c"], value); values are read as TOML, else as text."""
+    if "=" not in text:
+        raise ScenarioError(f"--set {text!r}: expected path.to.field=value")
+    path, raw = text.split("=", 1)
+    keys = [k for k in path.strip().split(".") if k]
+    if not keys:
+        raise ScenarioError(f"--set {text!r}: the field path is empty")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return keys, value
+
+
+def _apply_override(data: dict[str, Any], keys: list[str], value: Any, text: str) -> None:
+    if keys[0] not in Scenario.model_fields and keys[0] in Spacecraft.model_fields:
+        craft = data.get("spacecraft")
+        if isinstance(craft, dict) or (isinstance(craft, list) and len(craft) == 1):
+            keys = ["spacecraft", "0", *keys]
+        else:
+            raise ScenarioError(
+                f"--set {text}: the scenario has several spacecraft; "
+                f"name one, e.g. spacecraft.<name>.{'.'.join(keys)}"
+            )
+    node: Any = data
+    for i, key in enumerate(keys):
+        last = i == len(keys) - 1
+        if key == "spacecraft" and isinstance(node, dict) and isinstance(node.get(key), dict):
+            node[key] = [node[key]]
+        if isinstance(node, list):
+            idx = _list_index(node, key)
+            if idx is None:
+                names = ", ".join(str(x.get("name", j)) for j, x in enumerate(node))
+                raise ScenarioError(
+                    f"--set {text}: no entry {key!r} in {'.'.join(keys[:i])}; "
+                    f"use an index or one of: {names}"
+                )
+            if last:
+                node[idx] = value
+            else:
+                node = node[idx]
+        elif isinstance(node, dict):
+            if last:
+                node[key] = value
+            else:
+                node = node.setdefault(key, {})
+        else:
+            raise ScenarioError(
+                f"--set {text}: {'.'.join(keys[:i])} is a value, not a table; shorten the path"
+            )
+
+
+def _list_index(items: list[Any], key: str) -> int | None:
+    if key.lstrip("-").isdigit():
+        idx = int(key)
+        return idx if -len(items) <= idx < len(items) else None
+    for j, item in enumerate(items):
+        if isinstance(item, dict) and str(item.get("name", "")).lower() == key.lower():
+            return j
+    return None
+
+
+def _describe(err: Any, data: Any) -> str:
+    loc = [str(p) for p in err["loc"]]
+    # Drop discriminator tags pydantic inserts ("kepler", ...) that are not in the data.
+    path: list[str] = []
+    node = data
+    for p in loc:
+        if isinstance(node, list) and p.isdigit() and int(p) < len(node):
+            path.append(p)
+            node = node[int(p)]
+        elif isinstance(node, dict) and p in node:
+            path.append(p)
+            node = node[p]
+        elif isinstance(node, dict) and p not in node and err["type"] == "missing":
+            path.append(p)
+            node = None
+    field = ".".join(path) or "(top level)"
+    if err["type"] == "missing":
+        return f"{field}: required field is missing"
+    value = err.get("input")
+    shown = repr(value) if not isinstance(value, dict | list) else "{...}"
+    if err["type"] == "extra_forbidden":
+        return f"{field} = {shown}: unknown field; check its spelling and unit suffix"
+    msg = err["msg"].removeprefix("Value error, ")
+    return f"{field} = {shown}: {msg}"
+
+
+def scenario_from_dict(data: dict[str, Any], origin: str = "<scenario>") -> Scenario:
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        raise ScenarioError(f"{origin}: {_describe(errors[0], data)}{more}") from None
+
+
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, override and validate a scenario file."""
+    p = Path(path)
+    if not p.is_file():
+        hint = ", ".join(sorted(x.name for x in Path("scenarios").glob("*.toml")))
+        extra = f"; shipped scenarios: {hint}" if hint else ""
+        raise ScenarioError(f"{p}: no such scenario file{extra}")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    data = copy.deepcopy(data)
+    for text in overrides:
+        keys, value = parse_override(text)
+        _apply_override(data, keys, value, text)
+    _resolve_paths(data, p.parent)
+    return scenario_from_dict(data, str(p))
+
+
+def _resolve_paths(data: dict[str, Any], base: Path) -> None:
+    craft = data.get("spacecraft")
+    for c in [craft] if isinstance(craft, dict) else (craft or []):
+        orbit = c.get("orbit") if isinstance(c, dict) else None
+        if isinstance(orbit, dict) and orbit.get("kind") == "oem" and "path" in orbit:
+            q = Path(str(orbit["path"]))
+            orbit["path"] = str(q if q.is_absolute() else (base / q))

@@ -1,0 +1,93 @@
+"""Readable and machine-readable summaries of a timeline."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pandas as pd
+
+from vlbisched.timeline import PLAN, Timeline, roll_label
+
+__all__ = ["windows_summary", "windows_text"]
+
+MAX_LISTED = 24
+
+
+def _fmt(ts: pd.Timestamp) -> str:
+    return ts.strftime("%Y-%m-%d %H:%M:%S")
+
+
+def windows_summary(tl: Timeline, table: pd.DataFrame, loss: dict[str, float]) -> dict[str, Any]:
+    horizon = tl.horizon
+    rows = []
+    for (name, roll), group in table.groupby(["constraint", "roll_state"], sort=False):
+        rows.append(
+            {
+                "constraint": name,
+                "role": group.role.iloc[0],
+                "roll_state": roll,
+                "windows": len(group),
+                "hours": round(float(group.duration_s.sum()) / 3600, 4),
+            }
+        )
+    return {
+        "scenario": tl.scenario.name,
+        "spacecraft": tl.spacecraft.name,
+        "source": tl.source.name,
+        "start_utc": horizon.iso(0.0),
+        "end_utc": horizon.iso(horizon.duration_s),
+        "step_s": float(tl.grid[1] - tl.grid[0]) if tl.grid.size > 1 else None,
+        "edge_tolerance_s": tl.scenario.timeline.edge_tolerance_s,
+        "roll_states_deg": tl.roll_states,
+        "roll_plan_switches_utc": [horizon.iso(t) for t in tl.roll_plan.switch_times_s],
+        "windows": rows,
+        "combined_hours": {
+            roll_label(k): round(tl.combined(k).duration / 3600, 4) for k in tl.roll_keys
+        },
+        "loss_uv_percent": {k: round(v, 3) for k, v in loss.items()},
+    }
+
+
+def windows_text(tl: Timeline, table: pd.DataFrame, loss: dict[str, float]) -> str:
+    h = tl.horizon
+    lines = [
+        f"{tl.scenario.name} / {tl.spacecraft.name}: {tl.source.name} from {h.iso(0.0)} "
+        f"to {h.iso(h.duration_s)}",
+        f"roll states {', '.join(f'{r:g}' for r in tl.roll_states)} deg; plan flips "
+        f"{tl.roll_plan.switch_times_s.size} times; edges to "
+        f"{tl.scenario.timeline.edge_tolerance_s:g} s",
+        "",
+        f"{'constraint':<20} {'role':<11} {'roll':>5} {'windows':>7} {'hours':>8} "
+        f"{'% time':>7} {'uv loss %':>9}",
+    ]
+    span_h = h.duration_s / 3600
+    for c in tl.constraints:
+        keys = tl.roll_keys if c.roll_dependent else [None]
+        for k in keys:
+            w = tl.windows[(c.name, k)]
+            lost = loss.get(c.name) if k in (None, PLAN) else None
+            lost_txt = f"{lost:9.1f}" if lost is not None else ""
+            lines.append(
+                f"{c.name:<20} {c.role:<11} {roll_label(k):>5} {len(w):>7} "
+                f"{w.duration / 3600:>8.2f} {100 * w.duration / h.duration_s:>7.1f} {lost_txt}"
+            )
+    for k in tl.roll_keys:
+        w = tl.combined(k)
+        lost_txt = f"{loss['combined']:9.1f}" if k == PLAN else ""
+        lines.append(
+            f"{'combined':<20} {'':<11} {roll_label(k):>5} {len(w):>7} "
+            f"{w.duration / 3600:>8.2f} {100 * w.duration / h.duration_s:>7.1f} {lost_txt}"
+        )
+    comb = table[(table.constraint == "combined") & (table.roll_state == PLAN)]
+    lines += ["", f"combined windows (roll plan), {span_h:g} h horizon:"]
+    lines.append(
+        f"  {'start (UTC)':<19}  {'end (UTC)':<19}  {'minutes':>8}  opened by -> closed by"
+    )
+    for _, r in comb.head(MAX_LISTED).iterrows():
+        lines.append(
+            f"  {_fmt(r.start_utc)}  {_fmt(r.end_utc)}  {r.duration_s / 60:>8.1f}  "
+            f"{r.opened_by} -> {r.closed_by}"
+        )
+    if len(comb) > MAX_LISTED:
+        lines.append(f"  ... {len(comb) - MAX_LISTED} more (use --out for the full table)")
+    return "\n".join(lines)
