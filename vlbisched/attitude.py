@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from vlbisched.vectors import cross
+
 __all__ = ["Pointing", "RollPlan", "north_reference", "source_vector"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -26,15 +28,14 @@ def source_vector(ra_deg: float, dec_deg: float) -> FloatArray:
 
 
 def north_reference(s: FloatArray) -> FloatArray:
-    """Unit vector perpendicular to ``s`` closest to the celestial north pole."""
-    z = np.array([0.0, 0.0, 1.0])
-    n = z - (z @ s) * s
-    norm = np.linalg.norm(n)
-    if norm < 1e-9:  # a source at a celestial pole: use the +X direction instead
-        x = np.array([1.0, 0.0, 0.0])
-        n = x - (x @ s) * s
-        norm = np.linalg.norm(n)
-    return n / norm
+    """Unit vector perpendicular to ``s`` closest to the celestial north pole.
+
+    Written in angles, ``(-sin d cos a, -sin d sin a, cos d)``, so that it stays exactly
+    orthogonal near the poles; at a pole it is the direction of right ascension ``a = 0``.
+    """
+    ra = np.arctan2(s[1], s[0])
+    dec = np.arctan2(s[2], np.hypot(s[0], s[1]))
+    return np.array([-np.sin(dec) * np.cos(ra), -np.sin(dec) * np.sin(ra), np.cos(dec)])
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ class Pointing:
         b3 = np.cross(b1, b2)
         r1 = self.source[:, None]
         r2 = self.r2
-        r3 = np.cross(r1, r2, axis=0)
+        r3 = cross(r1, r2)
         return r1 * (b @ b1) + r2 * (b @ b2) + r3 * (b @ b3)
 
     def matrix(self) -> FloatArray:

@@ -21,6 +21,7 @@ from vlbisched.attitude import Pointing, RollPlan, source_vector
 from vlbisched.ephemeris import EarthRotation, Horizon, SolarSystem
 from vlbisched.orbit import KeplerJ2, Tabulated, make_orbit
 from vlbisched.search import find_windows
+from vlbisched.vectors import angle_deg, cross, dot, unit
 
 if TYPE_CHECKING:
     from vlbisched.scenario import Scenario, Source, Spacecraft
@@ -52,22 +53,6 @@ def geodetic_to_itrs(
     )
     up = np.array([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
     return pos, up
-
-
-def unit(v: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Unit vectors and norms of (3, N) vectors."""
-    norm = np.sqrt(np.einsum("ij,ij->j", v, v))
-    return v / norm, norm
-
-
-def angle_deg(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Angle between unit vectors, degrees; stable near 0 and 180 (atan2 form)."""
-    a2 = a if a.ndim == 2 else a[:, None]
-    b2 = b if b.ndim == 2 else b[:, None]
-    cross = np.cross(a2, b2, axis=0)
-    sin = np.sqrt(np.einsum("ij,ij->j", cross, cross))
-    cos = np.einsum("ij,ij->j", *np.broadcast_arrays(a2, b2))
-    return np.degrees(np.arctan2(sin, cos))
 
 
 @dataclass(frozen=True)
@@ -142,7 +127,7 @@ class Geometry:
         def f(t: FloatArray) -> FloatArray:
             snap = Snapshot(self, t)
             d = snap.body_vector(axis, roll_deg)
-            return np.einsum("ij,ij->j", d, snap.earth.direction)[None, :]
+            return dot(d, snap.earth.direction)[None, :]
 
         good = find_windows(f, 0.0, self.horizon.duration_s, step_s, tolerance_s=1e-3)[0]
         edges = np.sort(np.concatenate([good.starts, good.ends]))
@@ -156,14 +141,14 @@ class Geometry:
 
         def f(t: FloatArray) -> FloatArray:
             r, v = self.orbit.state(t + self.horizon.start_j2000_s)
-            h = np.cross(r, v, axis=0)
-            node = np.cross(np.array([0.0, 0.0, 1.0])[:, None], h, axis=0)
-            bad = np.einsum("ij,ij->j", node, node) < 1e-12
+            h = cross(r, v)
+            node = cross(np.array([0.0, 0.0, 1.0]), h)
+            bad = dot(node, node) < 1e-12
             node[:, bad] = np.array([1.0, 0.0, 0.0])[:, None]
             node, _ = unit(node)
             hu, _ = unit(h)
-            cos_u = np.einsum("ij,ij->j", r, node)
-            sin_u = np.einsum("ij,ij->j", r, np.cross(hu, node, axis=0))
+            cos_u = dot(r, node)
+            sin_u = dot(r, cross(hu, node))
             return (sin_u * np.cos(phase) - cos_u * np.sin(phase))[None, :]
 
         windows = find_windows(f, 0.0, self.horizon.duration_s, step_s, tolerance_s=1e-3)[0]
@@ -196,7 +181,7 @@ class Snapshot:
 
     @cached_property
     def earth_distance_km(self) -> FloatArray:
-        return np.sqrt(np.einsum("ij,ij->j", self.r_sc, self.r_sc))
+        return np.sqrt(dot(self.r_sc, self.r_sc))
 
     @cached_property
     def sun(self) -> Body:
@@ -232,7 +217,7 @@ class Snapshot:
         """Elevation (deg) of the spacecraft at a station and the unit line of sight (3, N)."""
         pos, up = self.station(station)
         los, _ = unit(self.r_sc - pos)
-        el = np.degrees(np.arcsin(np.clip(np.einsum("ij,ij->j", los, up), -1, 1)))
+        el = np.degrees(np.arcsin(np.clip(dot(los, up), -1, 1)))
         return el, los
 
     def occultation_margin_deg(self) -> FloatArray:

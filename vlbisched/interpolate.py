@@ -37,9 +37,9 @@ class HermiteTable:
         if self.y.shape[-1] != self.t.size:
             raise ValueError("the last axis of the values must match the node times")
         if dydt is None:
+            gradient: Any = np.gradient  # numpy's stubs reject a computed edge_order
             edge = 2 if self.t.size > 2 else 1
-            values: Any = self.y
-            self.dydt = np.asarray(np.gradient(values, self.t, axis=-1, edge_order=edge))
+            self.dydt = np.asarray(gradient(self.y, self.t, axis=-1, edge_order=edge))
         else:
             self.dydt = np.asarray(dydt, dtype=np.float64)
         steps = np.diff(self.t)

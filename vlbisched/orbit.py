@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from vlbisched.ephemeris import Horizon, SolarSystem, j2000_seconds, timescale
 from vlbisched.interpolate import HermiteTable
+from vlbisched.vectors import cross
 
 if TYPE_CHECKING:
     from vlbisched.scenario import KeplerOrbit, OemOrbit, TleOrbit
@@ -215,11 +216,12 @@ class KeplerJ2:
             self.argp_rad + argp_dot * dt,
             self.mean_anomaly_rad + m_dot * dt,
         )
-        # Node and perigee drift add w x r to the two-body velocity, so that v = dr/dt.
-        h = np.cross(r, v, axis=0)
+        # v = dr/dt: the two-body velocity at the J2 mean-anomaly rate, plus the rotations
+        # of the node about the pole and of the perigee about the orbit normal.
+        h = cross(r, v)
         h /= np.linalg.norm(h, axis=0)
-        node_spin = np.cross(np.array([0.0, 0.0, raan_dot])[:, None], r, axis=0)
-        v = v + node_spin + argp_dot * np.cross(h, r, axis=0)
+        node_spin = cross(np.array([0.0, 0.0, raan_dot]), r)
+        v = v * (m_dot / self.mean_motion_rad_s) + node_spin + argp_dot * cross(h, r)
         return r, v
 
 
@@ -404,12 +406,16 @@ def _utc_of_j2000(t: float) -> datetime:
     return (dt if dt.tzinfo else dt.replace(tzinfo=UTC)) - timedelta(seconds=3600)
 
 
-def tle_orbit(spec: TleOrbit, start: float, end: float, node_step_s: float = 120.0) -> Tabulated:
-    """SGP4 via skyfield (TEME to GCRS included), tabulated over ``[start, end]``."""
+def tle_orbit(spec: TleOrbit, start: float, end: float) -> Tabulated:
+    """SGP4 via skyfield (TEME to GCRS included), tabulated over ``[start, end]``.
+
+    Nodes are 1/200 of a period apart, which keeps the Hermite error near 1 cm at any altitude.
+    """
     from skyfield.api import EarthSatellite
 
     ts = timescale()
     sat = EarthSatellite(spec.line1, spec.line2, ts=ts)
+    node_step_s = 2 * math.pi / sat.model.no_kozai * 60.0 / 200.0  # no_kozai: rad/min
     t = np.arange(start - node_step_s, end + 2 * node_step_s, node_step_s)
     pos = sat.at(ts.tt_jd(2451545.0, t / 86400.0))
     r, v = pos.position.km, pos.velocity.km_per_s

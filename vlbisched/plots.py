@@ -52,9 +52,8 @@ def plot_uv(points: UVPoints, ax: Axes | None = None, title: str = "") -> Axes:
     """(u,v) points kept by the combined window, and those lost, with the long-baseline circle."""
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 6.4))
-    vis = points.visible
-    kept = vis & points.holds["combined"]
-    lost = vis & ~points.holds["combined"]
+    kept = points.kept()
+    lost = points.visible & ~kept
     for sign in (1, -1):  # a visibility and its conjugate
         ax.scatter(
             sign * points.u_glambda[lost],

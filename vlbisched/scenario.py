@@ -386,11 +386,11 @@ def _describe(err: Any, data: Any) -> str:
     if err["type"] == "missing":
         return f"{field}: required field is missing"
     value = err.get("input")
-    shown = repr(value) if not isinstance(value, dict | list) else "{...}"
+    shown = "" if isinstance(value, dict | list) else f" = {value!r}"
     if err["type"] == "extra_forbidden":
-        return f"{field} = {shown}: unknown field; check its spelling and unit suffix"
+        return f"{field}{shown}: unknown field; check its spelling and unit suffix"
     msg = err["msg"].removeprefix("Value error, ")
-    return f"{field} = {shown}: {msg}"
+    return f"{field}{shown}: {msg}"
 
 
 def scenario_from_dict(data: dict[str, Any], origin: str = "<scenario>") -> Scenario:

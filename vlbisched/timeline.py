@@ -20,7 +20,7 @@ import pandas as pd
 from vlbisched.attitude import RollPlan
 from vlbisched.constraints import Constraint, build_constraints
 from vlbisched.ephemeris import Horizon, SolarSystem
-from vlbisched.geometry import Geometry
+from vlbisched.geometry import Geometry, Snapshot
 from vlbisched.intervals import IntervalSet
 from vlbisched.search import find_windows, sample_times
 
@@ -55,6 +55,7 @@ class Timeline:
     roll_states: list[float]
     roll_plan: RollPlan
     grid: FloatArray
+    grid_snapshot: Snapshot = field(repr=False)
     #: (constraint name, roll key or None when roll-independent) -> windows
     windows: dict[tuple[str, RollKey | None], IntervalSet]
     #: margins on the grid, per constraint name and roll key
@@ -193,6 +194,7 @@ def compute_timeline(
     roll_values = list(dict.fromkeys([*roll_states, *(float(r) % 360 for r in plan.roll_deg)]))
     t0, t1 = 0.0, horizon.duration_s
     grid = sample_times(t0, t1, step)
+    grid_snap = geom.at(grid)
 
     windows: dict[tuple[str, RollKey | None], IntervalSet] = {}
     margins: dict[tuple[str, RollKey | None], FloatArray] = {}
@@ -202,7 +204,7 @@ def compute_timeline(
             return
 
         def evaluate(t: FloatArray) -> FloatArray:
-            snap = geom.at(t)
+            snap = grid_snap if t is grid else geom.at(t)
             return np.array([c.margin(snap, roll) for c in group])
 
         grid_m = evaluate(grid)
@@ -222,12 +224,10 @@ def compute_timeline(
     seg_starts = np.clip(plan.starts_s, t0, t1)
     seg_ends = np.append(seg_starts[1:], t1)
     plan_roll = plan.roll_at(grid) % 360.0
+    seg_roll = plan.roll_deg % 360.0
+    held = {r: IntervalSet(seg_starts[seg_roll == r], seg_ends[seg_roll == r]) for r in roll_values}
     for c in rolling:
-        parts = [
-            windows[(c.name, float(r) % 360.0)] & IntervalSet.span(a, b)
-            for a, b, r in zip(seg_starts, seg_ends, plan.roll_deg, strict=True)
-            if b > a
-        ]
+        parts = [windows[(c.name, r)] & held[r] for r in roll_values]
         windows[(c.name, PLAN)] = IntervalSet.union_all(parts)
         m = np.empty(grid.size)
         for r in roll_values:
@@ -250,6 +250,7 @@ def compute_timeline(
         roll_states=roll_states,
         roll_plan=plan,
         grid=grid,
+        grid_snapshot=grid_snap,
         windows=windows,
         grid_margins=margins,
     )

@@ -11,15 +11,11 @@ source: the telescope above its mask and the source not occulted from the spacec
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from vlbisched.timeline import PLAN, RollKey, Timeline
-
-if TYPE_CHECKING:
-    from vlbisched.geometry import Snapshot
 
 __all__ = ["UVPoints", "loss_percent", "sky_basis", "uv_glambda", "uv_points"]
 
@@ -44,16 +40,16 @@ def uv_glambda(
 
 @dataclass(frozen=True)
 class UVPoints:
-    """Space-ground (u,v) samples on the timeline grid, one row per (telescope, time)."""
+    """Space-ground (u,v) samples on the timeline grid: arrays of (telescopes, times)."""
 
-    telescope: npt.NDArray[np.str_]
+    telescopes: list[str]
     t: FloatArray
     u_glambda: FloatArray
     v_glambda: FloatArray
-    weight: FloatArray
-    #: both ends see the source
+    weights: FloatArray
+    #: both ends see the source, (telescopes, times)
     visible: npt.NDArray[np.bool_]
-    #: per spacecraft constraint name (and "combined"): the constraint holds at the sample
+    #: per spacecraft constraint name (and "combined"): the constraint holds, (times,)
     holds: dict[str, npt.NDArray[np.bool_]]
     long_baseline_glambda: float
 
@@ -65,50 +61,40 @@ class UVPoints:
     def long(self) -> npt.NDArray[np.bool_]:
         return self.radius_glambda >= self.long_baseline_glambda
 
-
-def _baselines(snap: Snapshot, telescope: str) -> FloatArray:
-    pos, _ = snap.station(telescope)
-    return snap.r_sc - pos
+    def kept(self, name: str = "combined") -> npt.NDArray[np.bool_]:
+        """Visible points at which constraint ``name`` holds, (telescopes, times)."""
+        return self.visible & self.holds[name][None, :]
 
 
 def uv_points(tl: Timeline, roll: RollKey = PLAN) -> UVPoints:
     sc = tl.scenario
-    snap = tl.geometry.at(tl.grid)
+    snap = tl.grid_snapshot
     occ_ok = tl.grid_margin("occultation") >= 0
     names = [c.name for c in tl.constraints if c.role in ("spacecraft", "informative")]
     names = [n for n in names if n != "occultation"]
-    per = {n: tl.grid_margin(n, roll) >= 0 for n in names}
-    combined = np.logical_and.reduce(
-        [per[c.name] for c in tl.spacecraft_constraints() if c.name != "occultation"]
-        or [np.ones(tl.grid.size, bool)]
+    holds = {n: tl.grid_margin(n, roll) >= 0 for n in names}
+    in_combined = [c.name for c in tl.spacecraft_constraints() if c.name != "occultation"]
+    holds["combined"] = np.logical_and.reduce(
+        [holds[n] for n in in_combined] or [np.ones(tl.grid.size, bool)]
     )
-    tels, ts, us, vs, ws, vis = [], [], [], [], [], []
-    holds: dict[str, list[npt.NDArray[np.bool_]]] = {n: [] for n in [*names, "combined"]}
-    for tel in sc.radio_telescopes:
-        u, v = uv_glambda(
-            _baselines(snap, tel.name),
-            tl.source.ra_deg,
-            tl.source.dec_deg,
-            sc.mission.wavelength_m,
+    tels = sc.radio_telescopes
+    u = np.empty((len(tels), tl.grid.size))
+    v = np.empty_like(u)
+    visible = np.empty(u.shape, bool)
+    for k, tel in enumerate(tels):
+        pos, _ = snap.station(tel.name)
+        u[k], v[k] = uv_glambda(
+            snap.r_sc - pos, tl.source.ra_deg, tl.source.dec_deg, sc.mission.wavelength_m
         )
-        tels.append(np.full(tl.grid.size, tel.name))
-        ts.append(tl.grid)
-        us.append(u)
-        vs.append(v)
-        ws.append(np.full(tl.grid.size, tel.weight))
-        vis.append((tl.grid_margin(f"ground:{tel.name}") >= 0) & occ_ok)
-        for n in names:
-            holds[n].append(per[n])
-        holds["combined"].append(combined)
-    cat = np.concatenate
+        visible[k] = (tl.grid_margin(f"ground:{tel.name}") >= 0) & occ_ok
     return UVPoints(
-        telescope=cat(tels) if tels else np.empty(0, str),
-        t=cat(ts) if ts else np.empty(0),
-        u_glambda=cat(us) if us else np.empty(0),
-        v_glambda=cat(vs) if vs else np.empty(0),
-        weight=cat(ws) if ws else np.empty(0),
-        visible=cat(vis) if vis else np.empty(0, bool),
-        holds={k: cat(v) if v else np.empty(0, bool) for k, v in holds.items()},
+        telescopes=[t.name for t in tels],
+        t=tl.grid,
+        u_glambda=u,
+        v_glambda=v,
+        weights=np.array([t.weight for t in tels]),
+        visible=visible,
+        holds=holds,
         long_baseline_glambda=sc.mission.long_baseline_glambda,
     )
 
@@ -118,6 +104,6 @@ def loss_percent(points: UVPoints) -> dict[str, float]:
     n = int(points.visible.sum())
     out = {}
     for name, ok in points.holds.items():
-        lost = int((points.visible & ~ok).sum())
+        lost = int((points.visible & ~ok[None, :]).sum())
         out[name] = 100.0 * lost / n if n else 0.0
     return out

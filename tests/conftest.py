@@ -1,0 +1,32 @@
+"""Shared fixtures and named tolerances."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from pathlib import Path
+
+import pytest
+
+from vlbisched.scenario import Scenario, load_scenario
+from vlbisched.timeline import Timeline, compute_timeline
+
+ROOT = Path(__file__).resolve().parents[1]
+BHEX = ROOT / "scenarios" / "bhex.toml"
+DAY0 = datetime(2025, 1, 1, tzinfo=UTC)
+
+# Named units for tolerances.
+one_second = 1.0
+meter = 1e-3  # km
+km = 1.0
+arcsecond = 1.0 / 3600.0  # degrees
+arcminute = 1.0 / 60.0  # degrees
+
+
+@pytest.fixture(scope="session")
+def bhex() -> Scenario:
+    return load_scenario(BHEX)
+
+
+@pytest.fixture(scope="session")
+def m87_day(bhex: Scenario) -> Timeline:
+    return compute_timeline(bhex, bhex.source("M87"), DAY0, 1.0)

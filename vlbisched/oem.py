@@ -1,0 +1,190 @@
+"""CCSDS Orbit Ephemeris Message (OEM 2.0, KVN text): reading and writing.
+
+Accepted on reading: ``CENTER_NAME = EARTH``; ``REF_FRAME`` GCRF, ICRF or EME2000 (the
+23 mas frame bias between EME2000 and GCRS, under 3 m at BHEX, is neglected);
+``TIME_SYSTEM`` UTC, TT, TAI or TDB (TDB is taken as TT: they differ by under 2 ms).
+Covariance blocks are skipped; acceleration columns are ignored.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from vlbisched.ephemeris import Horizon, j2000_seconds
+from vlbisched.io import write_text
+from vlbisched.orbit import OrbitModel, Tabulated
+
+__all__ = ["OemError", "OemSegment", "read_oem", "write_oem"]
+
+FloatArray = npt.NDArray[np.float64]
+J2000_TT = datetime(2000, 1, 1, 12, 0, 0, tzinfo=UTC)
+FRAMES = {"GCRF", "ICRF", "EME2000"}
+TIME_SYSTEMS = {"UTC", "TT", "TAI", "TDB"}
+
+
+class OemError(ValueError):
+    """A malformed or unsupported OEM file."""
+
+
+@dataclass(frozen=True)
+class OemSegment:
+    meta: dict[str, str]
+    t_j2000_s: FloatArray
+    r_km: FloatArray
+    v_km_s: FloatArray
+
+    def orbit(self) -> Tabulated:
+        return Tabulated(self.t_j2000_s, self.r_km, self.v_km_s, "OEM orbit")
+
+
+@dataclass(frozen=True)
+class OemFile:
+    header: dict[str, str]
+    segments: list[OemSegment]
+
+    def orbit(self) -> Tabulated:
+        """All segments joined in time order (one orbit)."""
+        t = np.concatenate([s.t_j2000_s for s in self.segments])
+        r = np.concatenate([s.r_km for s in self.segments], axis=1)
+        v = np.concatenate([s.v_km_s for s in self.segments], axis=1)
+        t, idx = np.unique(t, return_index=True)
+        return Tabulated(t, r[:, idx], v[:, idx], "OEM orbit")
+
+
+def _epoch_seconds(text: str, system: str, where: str) -> float:
+    try:
+        stamp = datetime.fromisoformat(text.replace("Z", ""))
+    except ValueError:
+        raise OemError(f"{where}: bad epoch {text!r}; expected YYYY-MM-DDThh:mm:ss[.fff]") from None
+    stamp = stamp.replace(tzinfo=UTC)
+    if system == "UTC":
+        return j2000_seconds(stamp)
+    offset = 32.184 if system == "TAI" else 0.0
+    return (stamp - J2000_TT).total_seconds() + offset
+
+
+def read_oem(path: str | Path) -> OemFile:
+    p = Path(path)
+    if not p.is_file():
+        raise OemError(f"{p}: no such OEM file")
+    header: dict[str, str] = {}
+    segments: list[OemSegment] = []
+    meta: dict[str, str] | None = None
+    rows: list[list[float]] = []
+    times: list[float] = []
+    state = "header"
+
+    def close_segment(lineno: int) -> None:
+        if meta is None:
+            return
+        if len(times) < 2:
+            raise OemError(f"{p}:{lineno}: a segment needs at least two ephemeris lines")
+        data = np.array(rows)
+        segments.append(
+            OemSegment(dict(meta), np.array(times), data[:, 0:3].T.copy(), data[:, 3:6].T.copy())
+        )
+
+    for lineno, raw in enumerate(p.read_text(encoding="utf-8").splitlines(), start=1):
+        line = raw.strip()
+        where = f"{p}:{lineno}"
+        if not line or line.startswith("COMMENT"):
+            continue
+        if line == "META_START":
+            close_segment(lineno)
+            meta, rows, times, state = {}, [], [], "meta"
+            continue
+        if line == "META_STOP":
+            assert meta is not None
+            _check_meta(meta, where)
+            state = "data"
+            continue
+        if line == "COVARIANCE_START":
+            state = "covariance"
+            continue
+        if line == "COVARIANCE_STOP":
+            state = "data"
+            continue
+        if state == "covariance":
+            continue
+        if state in ("header", "meta"):
+            if "=" not in line:
+                raise OemError(f"{where}: expected KEY = value, got {line!r}")
+            key, value = (x.strip() for x in line.split("=", 1))
+            (header if state == "header" else meta)[key] = value  # type: ignore[index]
+            continue
+        parts = line.split()
+        if len(parts) not in (7, 10):
+            raise OemError(f"{where}: an ephemeris line needs epoch x y z vx vy vz")
+        assert meta is not None
+        times.append(_epoch_seconds(parts[0], meta["TIME_SYSTEM"], where))
+        try:
+            rows.append([float(x) for x in parts[1:7]])
+        except ValueError:
+            raise OemError(f"{where}: non-numeric state vector {parts[1:7]}") from None
+    close_segment(0)
+    if not header.get("CCSDS_OEM_VERS"):
+        raise OemError(f"{p}: missing CCSDS_OEM_VERS; is this an OEM file?")
+    if not segments:
+        raise OemError(f"{p}: no META_START ... ephemeris segment")
+    return OemFile(header, segments)
+
+
+def _check_meta(meta: dict[str, str], where: str) -> None:
+    for key in ("CENTER_NAME", "REF_FRAME", "TIME_SYSTEM"):
+        if key not in meta:
+            raise OemError(f"{where}: metadata lacks {key}")
+    if meta["CENTER_NAME"].upper() != "EARTH":
+        raise OemError(f"{where}: CENTER_NAME {meta['CENTER_NAME']!r}; only EARTH is supported")
+    if meta["REF_FRAME"].upper() not in FRAMES:
+        raise OemError(
+            f"{where}: REF_FRAME {meta['REF_FRAME']!r}; use one of {', '.join(sorted(FRAMES))}"
+        )
+    if meta["TIME_SYSTEM"].upper() not in TIME_SYSTEMS:
+        raise OemError(
+            f"{where}: TIME_SYSTEM {meta['TIME_SYSTEM']!r}; use one of "
+            f"{', '.join(sorted(TIME_SYSTEMS))}"
+        )
+    meta["TIME_SYSTEM"] = meta["TIME_SYSTEM"].upper()
+
+
+def write_oem(
+    path: str | Path,
+    orbit: OrbitModel,
+    horizon: Horizon,
+    step_s: float = 60.0,
+    object_name: str = "SPACECRAFT",
+    object_id: str = "UNKNOWN",
+) -> Path:
+    """Write the orbit over ``horizon`` every ``step_s`` as OEM 2.0 KVN (GCRF, UTC)."""
+    t = np.arange(0.0, horizon.duration_s + 1e-9, step_s)
+    if t[-1] < horizon.duration_s:
+        t = np.append(t, horizon.duration_s)
+    r, v = orbit.state(t + horizon.start_j2000_s)
+    stamps = np.datetime_as_string(horizon.utc(t), unit="ms")
+    now = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S")
+    lines = [
+        "CCSDS_OEM_VERS = 2.0",
+        f"CREATION_DATE = {now}",
+        "ORIGINATOR = vlbisched",
+        "",
+        "META_START",
+        f"OBJECT_NAME = {object_name}",
+        f"OBJECT_ID = {object_id}",
+        "CENTER_NAME = EARTH",
+        "REF_FRAME = GCRF",
+        "TIME_SYSTEM = UTC",
+        f"START_TIME = {stamps[0]}",
+        f"STOP_TIME = {stamps[-1]}",
+        "META_STOP",
+        "",
+    ]
+    for k, stamp in enumerate(stamps):
+        x, y, z = r[:, k]
+        vx, vy, vz = v[:, k]
+        lines.append(f"{stamp} {x:.7f} {y:.7f} {z:.7f} {vx:.10f} {vy:.10f} {vz:.10f}")
+    return write_text(path, "\n".join(lines) + "\n")
