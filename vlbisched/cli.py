@@ -90,6 +90,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="save timeline.png and uv.png (to --out, else ./windows-<...>/)",
     )
     w.set_defaults(func=cmd_windows)
+
+    p = sub.add_parser("plan", help="plan scans, slews, desaturations and links (CP-SAT)")
+    _common(p)
+    p.add_argument("--source", required=True, help="source name, e.g. M87")
+    p.add_argument("--date", required=True, help="UTC start, e.g. 2025-01-01")
+    p.add_argument("--days", type=positive("--days"), default=1.0, help="length in days")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default schedules/<scenario>/<source>-<date>/)")
+    p.add_argument("--planner", choices=["cp-sat", "greedy"], default="cp-sat")
+    p.add_argument("--time-limit", type=positive("--time-limit"), default=None,
+                   help="solver time limit in s (default the scenario's planner.time_limit_s)")
+    p.add_argument("--blackout", action="append", default=[], metavar="START/END",
+                   help="an extra blackout, e.g. 2025-01-01T06:00/2025-01-01T07:30")
+    p.add_argument("--json", action="store_true", help="print schedule.json to stdout too")
+    p.set_defaults(func=cmd_plan)
+
+    v = sub.add_parser("validate", help="re-check a schedule from geometry, second by second")
+    v.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
+    v.set_defaults(func=cmd_validate)
     return parser
 
 
@@ -140,6 +159,73 @@ def cmd_windows(args: argparse.Namespace) -> int:
         print(windows_text(tl, table, loss))
         for p in written:
             print(f"wrote {p}")
+    return 0
+
+
+def parse_blackout(text: str) -> tuple[datetime, datetime]:
+    if "/" not in text:
+        raise UsageError(f"--blackout {text!r}: expected START/END, e.g. "
+                         "2025-01-01T06:00/2025-01-01T07:30")
+    a, b = text.split("/", 1)
+    start, end = parse_utc(a, "--blackout"), parse_utc(b, "--blackout")
+    if end <= start:
+        raise UsageError(f"--blackout {text!r}: the end must be after the start")
+    return start, end
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from vlbisched.greedy import greedy_plan
+    from vlbisched.planner import solve
+    from vlbisched.problem import build_problem
+    from vlbisched.schedule import from_plan
+    from vlbisched.summary import schedule_text
+    from vlbisched.timeline import compute_timeline
+    from vlbisched.validate import validate
+
+    scenario = _load(args)
+    source = scenario.source(args.source)
+    start = parse_utc(args.date, "--date")
+    blackouts = [parse_blackout(b) for b in args.blackout]
+    tl = compute_timeline(scenario, source, start, args.days)
+    problem = build_problem(tl, extra_blackouts=blackouts)
+    greedy = greedy_plan(problem)
+    if args.planner == "greedy":
+        schedule = from_plan(problem, greedy, planner="greedy")
+    else:
+        schedule = from_plan(problem, solve(problem, args.time_limit, hint=greedy))
+    violations = validate(schedule)
+    if violations:
+        for v in violations:
+            print(f"vlbisched: invalid plan: {tl.horizon.iso(v.t_s)} {v.rule}: {v.message}",
+                  file=sys.stderr)
+        print("vlbisched: error: the plan failed validation; nothing written", file=sys.stderr)
+        return 1
+    out = args.out or Path("schedules") / scenario.name / f"{source.name}-{start:%Y-%m-%d}"
+    written = schedule.write(out)
+    if args.json:
+        print(json.dumps(schedule.to_dict(), indent=2))
+    else:
+        print(schedule_text(schedule))
+        print("validated at 1 s: no violations")
+        for p in written:
+            print(f"wrote {p}")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from vlbisched.schedule import load_schedule
+    from vlbisched.validate import validate
+
+    schedule = load_schedule(args.schedule)
+    violations = validate(schedule)
+    h = schedule.horizon()
+    for v in violations:
+        print(f"{h.iso(v.t_s)}  {v.rule:<16} {v.message}")
+    n = len(schedule.activities)
+    if violations:
+        print(f"{len(violations)} violation(s) in {n} activities")
+        return 1
+    print(f"valid: {n} activities checked against geometry at 1 s")
     return 0
 
 

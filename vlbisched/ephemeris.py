@@ -149,6 +149,10 @@ class Horizon:
         ms = np.round((utc_jd - start_utc_jd) * SECONDS_PER_DAY * 1e3).astype("timedelta64[ms]")
         return (base + ms).reshape(t.shape)
 
+    def iso_ms(self, t: float) -> str:
+        """ISO 8601 UTC label with a Z, to the millisecond."""
+        return str(np.datetime_as_string(self.utc(t), unit="ms")) + "Z"
+
     def iso(self, t: float) -> str:
         """ISO 8601 UTC label with a Z, to the second."""
         return str(np.datetime_as_string(self.utc(t), unit="s")) + "Z"

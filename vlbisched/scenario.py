@@ -196,6 +196,48 @@ class SolarPanel(Model):
     max_incidence_deg: Annotated[float, Field(ge=0, le=90)] = 60.0
 
 
+class Blackout(Model):
+    """A fixed span with no observing, slewing or desaturation (e.g. station keeping)."""
+
+    start_utc: datetime
+    end_utc: datetime
+    label: str = "blackout"
+
+    @field_validator("start_utc", "end_utc")
+    @classmethod
+    def _utc(cls, v: datetime) -> datetime:
+        return v.replace(tzinfo=UTC) if v.tzinfo is None else v.astimezone(UTC)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if self.end_utc <= self.start_utc:
+            raise ValueError("end_utc must be after start_utc")
+        return self
+
+
+class Operations(Model):
+    """Operations rules of one spacecraft (defaults are assumptions for a BHEX-class bus)."""
+
+    min_scan_min: Annotated[float, Field(gt=0)] = 30.0
+    max_scan_min: Annotated[float, Field(gt=0)] = 600.0
+    daily_budget_h: Annotated[float, Field(ge=0, le=24)] = 10.0
+    slew_rate_deg_s: Annotated[float, Field(gt=0)] = 0.5
+    slew_settle_s: Annotated[float, Field(ge=0)] = 300.0
+    desat_duration_min: Annotated[float, Field(gt=0)] = 15.0
+    desat_max_interval_h: Annotated[float, Field(gt=0)] = 12.0
+    handover_gap_s: Annotated[float, Field(ge=0)] = 120.0
+    thermal_recovery_min: Annotated[float, Field(ge=0)] = 30.0
+    blackouts: list[Blackout] = []
+
+    @model_validator(mode="after")
+    def _scan_lengths(self) -> Self:
+        if self.max_scan_min < self.min_scan_min:
+            raise ValueError(
+                f"max_scan_min {self.max_scan_min:g} is below min_scan_min {self.min_scan_min:g}"
+            )
+        return self
+
+
 class Spacecraft(Model):
     name: str
     orbit: Orbit
@@ -205,6 +247,7 @@ class Spacecraft(Model):
     radiator: Radiator | None = None
     terminal: Terminal | None = Terminal()
     solar_panel: SolarPanel = SolarPanel()
+    operations: Operations = Operations()
 
 
 # --- ground and sky ---------------------------------------------------------------------------
@@ -257,6 +300,24 @@ class TimelineSettings(Model):
     informative: list[str] = ["panel_incidence", "sunlit"]
 
 
+class PlannerSettings(Model):
+    """How the planner scores and solves.
+
+    ``objective``: ``cells`` maximises the weighted count of distinct long-baseline (u,v)
+    cells (radial bins of ``cell_radial_glambda`` beyond the long-baseline threshold, times
+    position-angle bins of ``cell_angle_deg``), then weighted long-baseline time; ``time``
+    maximises weighted long-baseline time alone.
+    """
+
+    objective: Literal["cells", "time"] = "cells"
+    resolution_s: Annotated[float, Field(ge=10, le=600)] = 60.0
+    cell_radial_glambda: Annotated[float, Field(gt=0)] = 1.0
+    cell_angle_deg: Annotated[float, Field(gt=0, le=90)] = 10.0
+    time_limit_s: Annotated[float, Field(gt=0)] = 30.0
+    workers: Annotated[int, Field(ge=1, le=64)] = 2
+    seed: int = 1
+
+
 class Scenario(Model):
     name: str
     description: str = ""
@@ -266,6 +327,7 @@ class Scenario(Model):
     optical_stations: list[OpticalStation] = []
     sources: Annotated[list[Source], Field(min_length=1)]
     timeline: TimelineSettings = TimelineSettings()
+    planner: PlannerSettings = PlannerSettings()
 
     @field_validator("spacecraft", mode="before")
     @classmethod

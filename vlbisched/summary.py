@@ -91,3 +91,48 @@ def windows_text(tl: Timeline, table: pd.DataFrame, loss: dict[str, float]) -> s
     if len(comb) > MAX_LISTED:
         lines.append(f"  ... {len(comb) - MAX_LISTED} more (use --out for the full table)")
     return "\n".join(lines)
+
+
+def schedule_text(schedule: Any) -> str:
+    """A readable account of a schedule: solver figures, metrics and the activities."""
+    sv, mt = schedule.solver, schedule.metrics
+    h = schedule.horizon()
+    lines = [
+        f"{schedule.scenario.name} / {schedule.spacecraft}: {schedule.source}, "
+        f"{schedule.start_utc} for {schedule.days:g} d ({schedule.planner}, "
+        f"{schedule.resolution_s:g} s bins)",
+    ]
+    if schedule.planner == "cp-sat":
+        lines.append(
+            f"solver: {sv['status']}, objective {sv['objective']:g}, bound {sv['bound']:g}, "
+            f"gap {100 * sv['gap']:.2f} %, {sv['solve_time_s']:.1f} s (seed {sv['seed']}, "
+            f"{sv['workers']} workers)"
+        )
+    lines.append(
+        f"scans {mt['scans']} ({mt['scan_hours']:.2f} h, data {mt['data_hours']:.2f} h), "
+        f"handovers {mt['handovers']}, slews {mt['slews']}, desaturations {mt['desaturations']}"
+    )
+    lines.append(
+        f"long-baseline (u,v) cells {mt['long_baseline_cells']} (weighted "
+        f"{mt['weighted_cells']:g}); long-baseline minutes {mt['long_baseline_minutes']:g} "
+        f"(weighted {mt['weighted_long_baseline_minutes']:g})"
+    )
+    for line in schedule.explanation:
+        lines.append(f"  {line}")
+    lines += ["", f"  {'kind':<13} {'start (UTC)':<19}  {'end (UTC)':<19}  {'min':>6}  detail"]
+    for a in schedule.activities:
+        detail = []
+        if a.roll_deg is not None:
+            detail.append(f"roll {a.roll_deg:g}")
+        if a.from_roll_deg is not None:
+            detail.append(f"from {a.from_roll_deg:g}")
+        if a.kind == "handover":
+            detail.append(f"{a.from_station} -> {a.station}")
+        elif a.station:
+            detail.append(a.station)
+        lines.append(
+            f"  {a.kind:<13} {h.iso(a.start_s)[:-1].replace('T', ' '):<19}  "
+            f"{h.iso(a.end_s)[:-1].replace('T', ' '):<19}  {a.duration_s / 60:>6.1f}  "
+            f"{', '.join(detail)}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,234 @@
+"""A greedy baseline planner under the same rules as the CP-SAT model.
+
+Longest scan windows first: each candidate run of bins where some optical station can carry
+the link is trimmed to leave room for slews to neighbouring scans of another roll, to the
+maximum scan length and to the day's remaining budget, and kept if it still meets the minimum.
+Within each scan the link stays on its station while it can, then hands over, after the
+re-acquisition gap, to the station that can carry it longest. Desaturations go in last, as
+late as their deadlines allow, shortening a scan when no gap is free.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from vlbisched.planner import PlanResult
+from vlbisched.problem import PlanProblem
+from vlbisched.scenario import ScenarioError
+from vlbisched.schedule import _runs, score
+
+__all__ = ["greedy_plan"]
+
+
+def greedy_plan(p: PlanProblem) -> PlanResult:
+    t0 = time.perf_counter()
+    nb, nr = p.n_bins, len(p.roll_states)
+    scan_roll = np.full(nb, -1, dtype=np.int64)  # roll of the scan holding the bin, or -1
+    busy = p.blocked.copy()  # bins no new scan may take (blackouts, slews kept free)
+    fixed_roll = p.roll_index(p.state.roll_deg) if p.state.roll_deg is not None else None
+
+    candidates = []
+    for r in range(nr):
+        linkable = p.link_ok[r].any(axis=0)
+        for a, b in _runs(linkable):
+            candidates.append((b - a, a, b, r))
+    candidates.sort(key=lambda c: (-c[0], c[1], c[3]))
+    used_per_day = {int(d): 0 for d in np.unique(p.day)}
+
+    for _, a, b, r in candidates:
+        a, b = _trim_for_slews(p, scan_roll, busy, a, b, r, fixed_roll)
+        if b - a < p.min_scan_bins:
+            continue
+        b = min(b, a + p.max_scan_bins)
+        # Respect the daily budget bin by bin.
+        keep = a
+        for k in range(a, b):
+            day = int(p.day[k])
+            if used_per_day[day] >= p.budget_bins:
+                break
+            used_per_day[day] += 1
+            keep = k + 1
+        if keep - a < p.min_scan_bins:
+            for k in range(a, keep):
+                used_per_day[int(p.day[k])] -= 1
+            continue
+        scan_roll[a:keep] = r
+
+    slew = _slews(p, scan_roll, fixed_roll)
+    desat = _desats(p, scan_roll, slew)
+    # Cutting scans for desaturations can move a roll change: redo the slews, dropping any
+    # scan whose slew no longer fits.
+    while True:
+        slew = _slews(p, scan_roll, fixed_roll)
+        clash = slew & (desat | p.blocked | (scan_roll >= 0))
+        if not clash.any():
+            break
+        k = int(np.flatnonzero(clash)[0])
+        nxt = k + int(np.flatnonzero(scan_roll[k:] >= 0)[0]) if (scan_roll[k:] >= 0).any() else k
+        end = nxt
+        while end < nb and scan_roll[end] >= 0:
+            end += 1
+        scan_roll[nxt:end] = -1
+    station = _links(p, scan_roll)
+
+    roll = _roll_track(p, scan_roll, slew, fixed_roll)
+    data = station >= 0
+    figures = score(p, data)
+    value = (
+        figures["weighted_cells"]
+        if p.timeline.scenario.planner.objective == "cells"
+        else (figures["weighted_long_baseline_minutes"])
+    )
+    return PlanResult(
+        status="FEASIBLE",
+        objective=float(value),
+        bound=float("nan"),
+        solve_time_s=time.perf_counter() - t0,
+        phases=[{"objective": "greedy", "status": "FEASIBLE", "value": value}],
+        roll=roll,
+        scan=scan_roll >= 0,
+        station=station,
+        desat=desat,
+        slew=slew,
+    )
+
+
+def _trim_for_slews(
+    p: PlanProblem,
+    scan_roll: np.ndarray,
+    busy: np.ndarray,
+    a: int,
+    b: int,
+    r: int,
+    fixed_roll: int | None,
+) -> tuple[int, int]:
+    """The longest free part of [a, b), leaving a slew's room to scans of another roll."""
+    d = p.slew_bins
+    free = ~((scan_roll >= 0) | busy)[a:b]
+    runs = _runs(free)
+    if not runs:
+        return a, a
+    lo, hi = max(runs, key=lambda x: (x[1] - x[0], -x[0]))
+    a, b = a + lo, a + hi
+    prev = np.flatnonzero(scan_roll[:a] >= 0)
+    prev_roll = int(scan_roll[prev[-1]]) if prev.size else fixed_roll
+    prev_end = int(prev[-1]) + 1 if prev.size else 0
+    if prev_roll is not None and prev_roll != r:
+        a = max(a, prev_end + d)
+        while a < b and busy[a - d : a].any():
+            a += 1
+    nxt = np.flatnonzero(scan_roll[b:] >= 0)
+    if nxt.size:
+        next_start = b + int(nxt[0])
+        if int(scan_roll[next_start]) != r:
+            b = min(b, next_start - d)
+            while b > a and busy[b : b + d].any():
+                b -= 1
+    return a, max(a, b)
+
+
+def _slews(p: PlanProblem, scan_roll: np.ndarray, fixed_roll: int | None) -> np.ndarray:
+    """A slew ending at the start of every scan whose roll differs from the one before."""
+    slew = np.zeros(p.n_bins, bool)
+    prev = fixed_roll
+    for a, _ in _runs(scan_roll >= 0):
+        r = int(scan_roll[a])
+        if prev is not None and r != prev:
+            slew[a - p.slew_bins : a] = True
+        prev = r
+    return slew
+
+
+def _desats(p: PlanProblem, scan_roll: np.ndarray, slew: np.ndarray) -> np.ndarray:
+    """Desaturations as late as each deadline allows; scans are cut where no gap is free."""
+    nb, d, gap = p.n_bins, p.desat_bins, p.desat_max_bins
+    desat = np.zeros(nb, bool)
+    last = -round(p.state.since_desat_s / p.resolution_s)
+    while last + gap <= nb - 1:
+        deadline = min(last + gap - 1, nb - d)
+        spots = range(deadline, max(last, -1), -1)
+        hard = p.blocked | desat
+
+        def free(s: int, also_busy: bool, hard: np.ndarray = hard) -> bool:
+            w = slice(s, s + d)
+            if hard[w].any():
+                return False
+            return not (also_busy and ((scan_roll[w] >= 0).any() or slew[w].any()))
+
+        spot = next((s for s in spots if free(s, True)), None)
+        if spot is None:
+            spot = next((s for s in spots if free(s, False)), None)
+            if spot is None:
+                raise ScenarioError(
+                    "blackouts leave no room for a desaturation within "
+                    "operations.desat_max_interval_h; shorten them or raise the interval"
+                )
+            scan_roll[spot : spot + d] = -1
+            _drop_short(p, scan_roll)
+        desat[spot : spot + d] = True
+        last = spot
+    return desat
+
+
+def _drop_short(p: PlanProblem, scan_roll: np.ndarray) -> None:
+    for a, b in _runs(scan_roll >= 0):
+        if b - a < p.min_scan_bins:
+            scan_roll[a:b] = -1
+
+
+def _links(p: PlanProblem, scan_roll: np.ndarray) -> np.ndarray:
+    """Per bin the station carrying the data, or -1; at most one re-acquisition per switch."""
+    nb, ns, g = p.n_bins, len(p.stations), p.handover_bins
+    station = np.full(nb, -1, dtype=np.int64)
+    last_station = p.station_index(p.state.link_station) if p.state.link_station else None
+    last_data = -1 if last_station is not None else -(10**9)
+    for a, b in _runs(scan_roll >= 0):
+        ok = p.link_ok[int(scan_roll[a])]  # (stations, bins)
+        current: int | None = None
+        k = a
+        while k < b:
+            if current is not None and ok[current, k]:
+                station[k] = current
+                last_data, last_station = k, current
+                k += 1
+                continue
+            current = None
+            best: tuple[int, int, int] | None = None  # (run length, station, first bin)
+            for s in range(ns):
+                q = k
+                if last_station is not None and s != last_station:
+                    q = max(k, last_data + g + 1)
+                run = 0
+                while q + run < b and ok[s, q + run]:
+                    run += 1
+                if run and (best is None or run > best[0]):
+                    best = (run, s, q)
+            if best is None:
+                k += 1
+                continue
+            current, k = best[1], best[2]
+    return station
+
+
+def _roll_track(
+    p: PlanProblem, scan_roll: np.ndarray, slew: np.ndarray, fixed_roll: int | None
+) -> np.ndarray:
+    """Roll state per bin: held from one scan to the next slew; -1 while slewing."""
+    roll = np.full(p.n_bins, -1, dtype=np.int64)
+    current = fixed_roll
+    first_scan = np.flatnonzero(scan_roll >= 0)
+    if current is None:
+        current = int(scan_roll[first_scan[0]]) if first_scan.size else 0
+    for k in range(p.n_bins):
+        if slew[k]:
+            roll[k] = -1
+            nxt = np.flatnonzero(scan_roll[k:] >= 0)
+            if nxt.size:
+                current = int(scan_roll[k + nxt[0]])
+            continue
+        if scan_roll[k] >= 0:
+            current = int(scan_roll[k])
+        roll[k] = current
+    return roll

@@ -1,0 +1,482 @@
+"""The CP-SAT planner: a time-indexed model of scans, slews, desaturations and links.
+
+Time tick: one bin of ``PlanProblem.resolution_s`` (60 s by default). Per bin ``b``:
+
+- ``att[r, b]``: the spacecraft holds roll state ``r``; ``slew[b]``: it is slewing. Exactly
+  one of them holds. The roll can only change through a slew of exactly ``slew_bins``.
+- ``scan[r, b]``: pointing at the source in roll ``r`` (only where ``scan_ok``).
+- ``link[r, s, b]``: taking data through optical station ``s`` (only where ``link_ok``).
+- ``desat[b]``: a reaction-wheel desaturation, runs of exactly ``desat_bins``, at most
+  ``desat_max_bins`` from one start to the next.
+
+Families of rules are added in this order, one method each: attitude and slews, scans (length
+and budget), links and handovers, desaturations, blackouts. The objective is lexicographic:
+first the weighted number of distinct long-baseline (u,v) cells, then the weighted
+long-baseline data time (``planner.objective = "time"`` keeps only the second). Each phase
+is one CP-SAT solve; results always carry status, objective, bound, gap and time.
+
+When a plan has no scan, the model is solved again with every family behind an assumption
+literal and a demand for one scan; CP-SAT's sufficient assumptions name the families in
+conflict, which :func:`explain` turns into words.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from ortools.sat.python import cp_model
+
+from vlbisched.problem import PlanProblem
+
+__all__ = ["PlanResult", "explain", "solve"]
+
+IntArray = npt.NDArray[np.int64]
+
+FAMILY_WORDS = {
+    "windows": "scans must lie inside the combined windows (less thermal recovery and blackouts)",
+    "scan_length": "scans last between operations.min_scan_min and max_scan_min",
+    "budget": "total scan time per day is at most operations.daily_budget_h",
+    "slews": "a roll change needs a slew of 180 deg / slew_rate_deg_s + slew_settle_s",
+    "desats": "a desaturation of desat_duration_min at least every desat_max_interval_h",
+    "links": "every data bin needs an optical station whose window holds it",
+    "blackouts": "nothing may overlap a blackout",
+    "initial_state": "the state carried in (roll, time since the last desaturation)",
+    "want_scan": "at least one scan",
+}
+
+
+@dataclass
+class PlanResult:
+    """Outcome of a solve, always complete (never None)."""
+
+    status: str  # OPTIMAL, FEASIBLE, INFEASIBLE, UNKNOWN or MODEL_INVALID
+    objective: float
+    bound: float
+    solve_time_s: float
+    phases: list[dict[str, Any]]
+    roll: IntArray  # roll-state index per bin, -1 while slewing
+    scan: npt.NDArray[np.bool_]
+    station: IntArray  # data station index per bin, -1 when no data
+    desat: npt.NDArray[np.bool_]
+    slew: npt.NDArray[np.bool_]
+    explanation: list[str] = field(default_factory=list)
+
+    @property
+    def gap(self) -> float:
+        if self.bound == 0:
+            return 0.0
+        return abs(self.bound - self.objective) / max(abs(self.bound), 1e-9)
+
+    @property
+    def feasible(self) -> bool:
+        return self.status in ("OPTIMAL", "FEASIBLE")
+
+
+class _Model:
+    def __init__(self, p: PlanProblem, explain: bool = False) -> None:
+        self.p = p
+        self.m = cp_model.CpModel()
+        self.explain = explain
+        self.families: dict[str, cp_model.IntVar] = {}
+        self.cells: dict[tuple[int, int], cp_model.IntVar] = {}
+        self._variables()
+
+    def pointing_lit(self, b: int) -> cp_model.IntVar:
+        return self.on[b]
+
+    def lits(self, family: str) -> list[cp_model.IntVar]:
+        """Enforcement literals of a family: none normally, one assumption when explaining."""
+        if not self.explain:
+            return []
+        if family not in self.families:
+            self.families[family] = self.m.new_bool_var(f"family_{family}")
+        return [self.families[family]]
+
+    def _variables(self) -> None:
+        p, m = self.p, self.m
+        nr, ns, nb = len(p.roll_states), len(p.stations), p.n_bins
+        self.att = [[m.new_bool_var(f"att_r{r}_b{b}") for b in range(nb)] for r in range(nr)]
+        self.slew = [m.new_bool_var(f"slew_b{b}") for b in range(nb)]
+        self.scan = [[m.new_bool_var(f"scan_r{r}_b{b}") for b in range(nb)] for r in range(nr)]
+        self.link: dict[tuple[int, int, int], cp_model.IntVar] = {}
+        for r in range(nr):
+            for s in range(ns):
+                for b in np.flatnonzero(p.link_ok[r, s]).tolist():
+                    self.link[(r, s, b)] = m.new_bool_var(f"link_r{r}_s{s}_b{b}")
+        self.desat = [m.new_bool_var(f"desat_b{b}") for b in range(nb)]
+        self.pointing = [sum(self.scan[r][b] for r in range(nr)) for b in range(nb)]
+        self.on = [m.new_bool_var(f"pointing_b{b}") for b in range(nb)]
+        for b in range(nb):
+            m.add(self.pointing[b] == self.on[b])
+        by_bin: dict[int, list[cp_model.IntVar]] = {b: [] for b in range(nb)}
+        for (_, _, b), v in self.link.items():
+            by_bin[b].append(v)
+        self.data_lits = by_bin
+
+    # --- families ---------------------------------------------------------------------------
+    def add_windows(self) -> None:
+        p, m = self.p, self.m
+        lits = self.lits("windows")
+        for r in range(len(p.roll_states)):
+            for b in np.flatnonzero(~p.scan_ok[r]).tolist():
+                m.add(self.scan[r][b] == 0).only_enforce_if(lits)
+
+    def add_attitude_and_slews(self) -> None:
+        p, m = self.p, self.m
+        nr, nb, d = len(p.roll_states), p.n_bins, p.slew_bins
+        lits = self.lits("slews")
+        for b in range(nb):
+            m.add_exactly_one([*(self.att[r][b] for r in range(nr)), self.slew[b]])
+            for r in range(nr):
+                m.add_implication(self.scan[r][b], self.att[r][b])
+        starts = [m.new_bool_var(f"slew_start_b{b}") for b in range(nb)]
+        for b in range(nb):
+            # Every slew bin belongs to exactly one slew started in the last d bins.
+            window = [starts[b - i] for i in range(d) if b - i >= 0]
+            m.add(self.slew[b] == sum(window)).only_enforce_if(lits)
+            if b + d > nb:
+                m.add(starts[b] == 0).only_enforce_if(lits)
+            if b >= 1:
+                for r in range(nr):
+                    for r2 in range(nr):
+                        if r2 != r:  # no roll change without a slew
+                            m.add_bool_or(
+                                [self.att[r][b - 1].Not(), self.att[r2][b].Not()]
+                            ).only_enforce_if(lits)
+                    # A slew must end in another roll state than it began in.
+                    if b + d < nb:
+                        m.add_bool_or(
+                            [self.att[r][b - 1].Not(), starts[b].Not(), self.att[r][b + d].Not()]
+                        ).only_enforce_if(lits)
+        # Slews as late as possible: a slew ends just before a scan, a desaturation or a
+        # blackout. Any plan can be shifted to this form, and it removes idle symmetry.
+        for b in range(nb):
+            if b + 1 < nb and not p.blocked[b + 1]:
+                m.add_bool_or(
+                    [
+                        self.slew[b].Not(),
+                        self.slew[b + 1],
+                        self.pointing_lit(b + 1),
+                        self.desat[b + 1],
+                    ]
+                )
+            elif b + 1 >= nb:
+                m.add(self.slew[b] == 0)
+        if p.state.roll_deg is not None:
+            r0 = p.roll_index(p.state.roll_deg)
+            init = self.lits("initial_state")
+            for r2 in range(nr):
+                if r2 != r0:
+                    m.add(self.att[r2][0] == 0).only_enforce_if(init)
+        self.slew_starts = starts
+
+    def add_scans(self) -> None:
+        p, m = self.p, self.m
+        nb = p.n_bins
+        lits = self.lits("scan_length")
+        run = [m.new_int_var(0, p.max_scan_bins, f"scan_run_b{b}") for b in range(nb)]
+        on = self.on
+        for b in range(nb):
+            prev = run[b - 1] if b else 0
+            m.add(run[b] == prev + 1).only_enforce_if([on[b], *lits])
+            m.add(run[b] == 0).only_enforce_if(on[b].Not())
+            # A scan ending here has lasted at least the minimum (the horizon end counts).
+            ends_here = [on[b], on[b + 1].Not()] if b + 1 < nb else [on[b]]
+            m.add(run[b] >= p.min_scan_bins).only_enforce_if([*ends_here, *lits])
+        budget = self.lits("budget")
+        for day in np.unique(p.day).tolist():
+            bins = np.flatnonzero(p.day == day).tolist()
+            m.add(sum(self.pointing[b] for b in bins) <= p.budget_bins).only_enforce_if(budget)
+        self.run = run
+
+    def add_links(self) -> None:
+        p, m = self.p, self.m
+        nb, ns, g = p.n_bins, len(p.stations), p.handover_bins
+        lits = self.lits("links")
+        per_station: list[list[list[cp_model.IntVar]]] = [
+            [[] for _ in range(nb)] for _ in range(ns)
+        ]
+        for (r, s, b), v in self.link.items():
+            m.add_implication(v, self.scan[r][b])
+            per_station[s][b].append(v)
+        for b in range(nb):
+            m.add_at_most_one(self.data_lits[b])
+        # A change of station needs g bins without data for re-acquisition.
+        for s in range(ns):
+            for b in range(nb):
+                if not per_station[s][b]:
+                    continue
+                for d in range(1, g + 1):
+                    if b + d >= nb:
+                        break
+                    others = [v for s2 in range(ns) if s2 != s for v in per_station[s2][b + d]]
+                    for v in per_station[s][b]:
+                        for w in others:
+                            m.add_bool_or([v.Not(), w.Not()]).only_enforce_if(lits)
+        if p.state.link_station is not None and g > 0:
+            s0 = p.station_index(p.state.link_station)
+            for d in range(min(g, nb)):
+                for s2 in range(ns):
+                    if s2 != s0:
+                        for v in per_station[s2][d]:
+                            m.add(v == 0).only_enforce_if(self.lits("initial_state"))
+
+    def add_desats(self) -> None:
+        p, m = self.p, self.m
+        nb, d, gap = p.n_bins, p.desat_bins, p.desat_max_bins
+        lits = self.lits("desats")
+        starts = [m.new_bool_var(f"desat_start_b{b}") for b in range(nb)]
+        for b in range(nb):
+            window = [starts[b - i] for i in range(d) if b - i >= 0]
+            m.add(self.desat[b] == sum(window))
+            if b + d > nb:
+                m.add(starts[b] == 0)
+            m.add(self.pointing[b] + self.desat[b] + self.slew[b] <= 1)
+        # From one start to the next at most `gap` bins: every run of `gap` bins holds a start.
+        # (A sliding-window sum: a far tighter relaxation than a counter per bin.)
+        init_since = round(p.state.since_desat_s / p.resolution_s)
+        first = gap - init_since  # the first start is due within this many bins
+        init = self.lits("initial_state")
+        if first <= 0:
+            m.add(starts[0] == 1).only_enforce_if(init)
+        elif first <= nb:
+            m.add(sum(starts[:first]) >= 1).only_enforce_if([*init, *lits])
+        for b in range(0, nb - gap + 1):
+            m.add(sum(starts[b : b + gap]) >= 1).only_enforce_if(lits)
+        self.desat_starts = starts
+
+    def add_blackouts(self) -> None:
+        p, m = self.p, self.m
+        lits = self.lits("blackouts")
+        for b in np.flatnonzero(p.blocked).tolist():
+            m.add(self.pointing[b] == 0).only_enforce_if(lits)
+            m.add(self.slew[b] == 0).only_enforce_if(lits)
+            m.add(self.desat[b] == 0).only_enforce_if(lits)
+
+    def build(self) -> None:
+        self.add_windows()
+        self.add_attitude_and_slews()
+        self.add_scans()
+        self.add_links()
+        self.add_desats()
+        self.add_blackouts()
+
+    # --- objective ---------------------------------------------------------------------------
+    def cell_terms(self) -> list[tuple[int, cp_model.IntVar]]:
+        """(weight, literal) per (cell, telescope) that data can fill; one telescope per cell."""
+        p, m = self.p, self.m
+        terms = []
+        per_cell: dict[int, list[cp_model.IntVar]] = {}
+        for k in range(len(p.telescopes)):
+            cells = p.cell[k]
+            for c in np.unique(cells[cells >= 0]).tolist():
+                bins = np.flatnonzero(cells == c).tolist()
+                data = [v for b in bins for v in self.data_lits[b]]
+                if not data:
+                    continue
+                y = m.new_bool_var(f"cell_c{c}_t{k}")
+                m.add_bool_or(data).only_enforce_if(y)
+                per_cell.setdefault(c, []).append(y)
+                terms.append((int(p.weights[k]), y))
+                self.cells[(c, k)] = y
+        for ys in per_cell.values():
+            m.add_at_most_one(ys)
+        return terms
+
+    def time_expr(self) -> Any:
+        p = self.p
+        w = (p.long * p.weights[:, None]).sum(axis=0)  # weighted long baselines per bin
+        return sum(int(w[b]) * v for b, lits in self.data_lits.items() for v in lits if w[b])
+
+    def tidy_expr(self) -> Any:
+        """Pointing without data, slews and desaturations: fewer is tidier."""
+        idle = sum(self.pointing) - sum(v for lits in self.data_lits.values() for v in lits)
+        return idle + sum(self.slew_starts) + sum(self.desat_starts)
+
+
+# The time objective is scaled so that it always outweighs the tidiness penalty.
+TIDY_SCALE = 4096
+
+
+def _solver(p: PlanProblem, time_limit_s: float) -> cp_model.CpSolver:
+    settings = p.timeline.scenario.planner
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = settings.workers
+    solver.parameters.random_seed = settings.seed
+    solver.parameters.max_time_in_seconds = time_limit_s
+    # Interleaved search is deterministic for a given seed, whatever the worker count.
+    solver.parameters.interleave_search = True
+    return solver
+
+
+def solve(
+    p: PlanProblem, time_limit_s: float | None = None, hint: PlanResult | None = None
+) -> PlanResult:
+    """Plan the horizon; the result carries status, objective, bound and gap.
+
+    ``hint``: a feasible plan (e.g. the greedy one) to start from, so the result is never
+    worse than it even when the time limit stops the search.
+    """
+    settings = p.timeline.scenario.planner
+    limit = time_limit_s if time_limit_s is not None else settings.time_limit_s
+    t0 = time.perf_counter()
+    model = _Model(p)
+    model.build()
+    m = model.m
+    objectives: list[tuple[str, Any]] = []
+    if settings.objective == "cells":
+        terms = model.cell_terms()
+        objectives.append(("long-baseline cells (weighted)", sum(w * y for w, y in terms)))
+    objectives.append(
+        (
+            f"weighted long-baseline bins x {TIDY_SCALE} - (idle pointing + slews + desats)",
+            TIDY_SCALE * model.time_expr() - model.tidy_expr(),
+        )
+    )
+    if hint is not None:
+        _hint(model, hint)
+
+    phases: list[dict[str, Any]] = []
+    best: dict[str, Any] | None = None
+    for k, (label, expr) in enumerate(objectives):
+        m.maximize(expr)
+        # The first phase gets two thirds of the time when there is a second.
+        remaining = limit - (time.perf_counter() - t0)
+        share = remaining * (2 / 3) if k + 1 < len(objectives) else remaining
+        solver = _solver(p, max(1.0, share))
+        status = solver.status_name(solver.solve(m))
+        ok = status in ("OPTIMAL", "FEASIBLE")
+        phases.append(
+            {
+                "objective": label,
+                "status": status,
+                "value": solver.objective_value if ok else None,
+                "bound": solver.best_objective_bound if ok else None,
+                "solve_time_s": round(solver.wall_time, 3),
+            }
+        )
+        if not ok:
+            break
+        best = _extract(model, solver)
+        if k + 1 < len(objectives):
+            # Keep this phase's value (its proven optimum, or the best found) and hint the plan.
+            m.add(expr >= round(solver.objective_value))
+            m.clear_hints()
+            for var in _decision_vars(model):
+                m.add_hint(var, solver.value(var))
+    elapsed = time.perf_counter() - t0
+    solved = len(phases) == len(objectives) and phases[-1]["value"] is not None
+    if solved and all(ph["status"] == "OPTIMAL" for ph in phases):
+        overall = "OPTIMAL"
+    elif best is not None:
+        overall = "FEASIBLE"
+    else:
+        overall = phases[-1]["status"]
+    nb = p.n_bins
+    if best is None:
+        best = {
+            "roll": np.full(nb, -1, dtype=np.int64),
+            "scan": np.zeros(nb, bool),
+            "station": np.full(nb, -1, dtype=np.int64),
+            "desat": np.zeros(nb, bool),
+            "slew": np.zeros(nb, bool),
+        }
+    main = phases[0]
+    result = PlanResult(
+        status=overall,
+        objective=float(main["value"] or 0.0),
+        bound=float(main["bound"] or 0.0),
+        solve_time_s=elapsed,
+        phases=phases,
+        **best,
+    )
+    if not result.feasible or not result.scan.any():
+        result.explanation = explain(p)
+    return result
+
+
+def _extract(model: _Model, solver: cp_model.CpSolver) -> dict[str, Any]:
+    p = model.p
+    nb, nr = p.n_bins, len(p.roll_states)
+    att = np.array([[solver.value(model.att[r][b]) for b in range(nb)] for r in range(nr)])
+    station = np.full(nb, -1, dtype=np.int64)
+    for (_, s, b), v in model.link.items():
+        if solver.value(v):
+            station[b] = s
+    return {
+        "roll": np.where(att.any(axis=0), att.argmax(axis=0), -1),
+        "scan": np.array([solver.value(v) for v in model.on], bool),
+        "station": station,
+        "desat": np.array([solver.value(v) for v in model.desat], bool),
+        "slew": np.array([solver.value(v) for v in model.slew], bool),
+    }
+
+
+def _hint(model: _Model, plan: PlanResult) -> None:
+    p, m = model.p, model.m
+    for r in range(len(p.roll_states)):
+        for b in range(p.n_bins):
+            m.add_hint(model.att[r][b], bool(plan.roll[b] == r))
+            m.add_hint(model.scan[r][b], bool(plan.scan[b] and plan.roll[b] == r))
+    for b in range(p.n_bins):
+        m.add_hint(model.slew[b], bool(plan.slew[b]))
+        m.add_hint(model.desat[b], bool(plan.desat[b]))
+    for (r, s, b), v in model.link.items():
+        m.add_hint(v, bool(plan.station[b] == s and plan.roll[b] == r))
+    data = plan.station >= 0
+    best: dict[int, int] = {}
+    for k in range(len(p.telescopes)):
+        for c in np.unique(p.cell[k][p.long[k] & data]).tolist():
+            if c not in best or p.weights[k] > p.weights[best[c]]:
+                best[c] = k
+    for (c, k), y in model.cells.items():
+        m.add_hint(y, best.get(c) == k)
+    for flags, starts, length in (
+        (plan.slew, model.slew_starts, p.slew_bins),
+        (plan.desat, model.desat_starts, p.desat_bins),
+    ):
+        first = set()
+        b = 0
+        while b < p.n_bins:
+            if flags[b]:
+                first.add(b)
+                b += length
+            else:
+                b += 1
+        for b, v in enumerate(starts):
+            m.add_hint(v, b in first)
+
+
+def _decision_vars(model: _Model) -> list[cp_model.IntVar]:
+    out = [v for row in model.att for v in row] + list(model.slew) + list(model.desat)
+    out += [v for row in model.scan for v in row] + list(model.link.values())
+    return out
+
+
+def explain(p: PlanProblem, time_limit_s: float = 20.0) -> list[str]:
+    """Why no scan can be planned: the rule families that conflict, in words."""
+    model = _Model(p, explain=True)
+    model.build()
+    m = model.m
+    want = model.lits("want_scan")
+    m.add(sum(model.pointing) >= 1).only_enforce_if(want)
+    literals = list(model.families.values())
+    m.add_assumptions(literals)
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1
+    solver.parameters.max_time_in_seconds = time_limit_s
+    code = solver.solve(m)
+    if solver.status_name(code) != "INFEASIBLE":
+        return ["a scan is possible; none pays off in the objective (no long baselines?)"]
+    names = {v.index: k for k, v in model.families.items()}
+    core = [names[i] for i in solver.sufficient_assumptions_for_infeasibility() if i in names]
+    lines = [f"{k}: {FAMILY_WORDS[k]}" for k in core if k != "want_scan"]
+    longest = p.longest_scan_window_min()
+    facts = ", ".join(f"{m:.0f} min at roll {r:g}" for r, m in longest.items())
+    minimum = p.min_scan_bins * p.resolution_s / 60
+    lines.append(f"longest scan window: {facts}; minimum scan {minimum:g} min")
+    return ["no scan can be planned; these rules conflict:", *lines]

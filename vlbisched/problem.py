@@ -1,0 +1,252 @@
+"""Planning data: the timeline turned into integer bins that planners can act on.
+
+Time is cut into bins of ``planner.resolution_s`` (default 60 s) from the horizon start. A bin
+is allowed for an activity only if it lies wholly inside the window that activity needs, so
+any plan made of allowed bins is valid at every second. ``PlanProblem`` holds only NumPy
+arrays and integers (validated on construction); the CP-SAT model and the greedy baseline
+both read it, and neither touches geometry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from datetime import datetime
+
+import numpy as np
+import numpy.typing as npt
+
+from vlbisched.intervals import IntervalSet
+from vlbisched.scenario import ScenarioError
+from vlbisched.timeline import Timeline
+
+__all__ = ["PlanProblem", "PlanState", "build_problem", "uv_cells"]
+
+BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+WEIGHT_SCALE = 100  # telescope weights become integers in hundredths
+
+
+@dataclass(frozen=True)
+class PlanState:
+    """What the spacecraft carries into the horizon (from the previous plan)."""
+
+    roll_deg: float | None = None  # None: free
+    since_desat_s: float = 0.0  # time since the last desaturation started
+    link_station: str | None = None  # station carrying the link at the start, if any
+
+
+@dataclass
+class PlanProblem:
+    """One spacecraft, one source, a horizon of ``n_bins`` bins of ``resolution_s``."""
+
+    timeline: Timeline
+    resolution_s: float
+    n_bins: int
+    roll_states: list[float]
+    stations: list[str]
+    telescopes: list[str]
+    weights: IntArray  # per telescope, in hundredths
+    scan_ok: BoolArray  # (rolls, bins): a scan may hold this bin at this roll
+    link_ok: BoolArray  # (rolls, stations, bins): the station can carry the link
+    blocked: BoolArray  # (bins,): a blackout touches the bin
+    day: IntArray  # (bins,): calendar day of the horizon the bin starts in
+    visible: BoolArray  # (telescopes, bins): both ends see the source at mid-bin
+    long: BoolArray  # (telescopes, bins): baseline beyond the long-baseline threshold
+    cell: IntArray  # (telescopes, bins): (u,v) cell index, -1 when not a long baseline
+    n_cells: int
+    min_scan_bins: int
+    max_scan_bins: int
+    budget_bins: int
+    slew_bins: int
+    desat_bins: int
+    desat_max_bins: int
+    handover_bins: int
+    state: PlanState = field(default_factory=PlanState)
+    blackouts: IntervalSet = field(default_factory=IntervalSet)
+    thermal_guard: IntervalSet = field(default_factory=IntervalSet)
+
+    def __post_init__(self) -> None:
+        nr, ns, nb, nt = (
+            len(self.roll_states),
+            len(self.stations),
+            self.n_bins,
+            len(self.telescopes),
+        )
+        shapes = {
+            "scan_ok": (self.scan_ok, (nr, nb)),
+            "link_ok": (self.link_ok, (nr, ns, nb)),
+            "blocked": (self.blocked, (nb,)),
+            "day": (self.day, (nb,)),
+            "visible": (self.visible, (nt, nb)),
+            "long": (self.long, (nt, nb)),
+            "cell": (self.cell, (nt, nb)),
+        }
+        for name, (arr, shape) in shapes.items():
+            if arr.shape != shape:
+                raise ValueError(f"plan data {name} has shape {arr.shape}, expected {shape}")
+        for name in ("min_scan_bins", "max_scan_bins", "slew_bins", "desat_bins", "desat_max_bins"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"plan data {name} must be at least one bin")
+        if self.desat_max_bins <= self.desat_bins:
+            raise ScenarioError(
+                "operations.desat_max_interval_h must exceed desat_duration_min; "
+                "raise the interval or shorten the desaturation"
+            )
+
+    @property
+    def bin_start_s(self) -> FloatArray:
+        return self.resolution_s * np.arange(self.n_bins, dtype=np.float64)
+
+    def roll_index(self, roll_deg: float) -> int:
+        for i, r in enumerate(self.roll_states):
+            if abs((r - roll_deg + 180) % 360 - 180) < 1e-6:
+                return i
+        raise ScenarioError(
+            f"roll {roll_deg:g} deg is not one of the roll states "
+            f"{', '.join(f'{r:g}' for r in self.roll_states)}; add it to attitude.roll_states_deg"
+        )
+
+    def station_index(self, name: str) -> int:
+        for i, s in enumerate(self.stations):
+            if s.lower() == name.lower():
+                return i
+        raise ScenarioError(f"unknown optical station {name!r}; known: {', '.join(self.stations)}")
+
+    def longest_scan_window_min(self) -> dict[float, float]:
+        """Longest run of allowed scan bins per roll state, minutes."""
+        out = {}
+        for i, r in enumerate(self.roll_states):
+            runs = IntervalSet.from_mask(np.arange(self.n_bins + 1), np.append(self.scan_ok[i], 0))
+            out[r] = float(runs.durations.max(initial=0.0)) * self.resolution_s / 60
+        return out
+
+
+def covered_bins(windows: IntervalSet, edges: FloatArray) -> BoolArray:
+    """Which bins ``[edges[k], edges[k+1])`` lie wholly inside one interval of ``windows``."""
+    lo, hi = edges[:-1], edges[1:]
+    i = np.searchsorted(windows.starts, lo, side="right") - 1
+    ok = i >= 0
+    out = np.zeros(lo.shape, bool)
+    out[ok] = windows.ends[i[ok]] >= hi[ok]
+    return out
+
+
+def touched_bins(windows: IntervalSet, edges: FloatArray) -> BoolArray:
+    """Which bins overlap ``windows`` at all."""
+    lo, hi = edges[:-1], edges[1:]
+    i = np.searchsorted(windows.starts, hi, side="left") - 1
+    ok = i >= 0
+    out = np.zeros(lo.shape, bool)
+    out[ok] = windows.ends[i[ok]] > lo[ok]
+    return out
+
+
+def uv_cells(
+    u: FloatArray, v: FloatArray, threshold: float, radial: float, angle_deg: float
+) -> IntArray:
+    """Cell index of (u,v) points beyond ``threshold`` (Glambda); -1 inside it.
+
+    Position angle is measured east of north and folded to [0, 180): a visibility and its
+    conjugate fill the same cell.
+    """
+    rho = np.hypot(u, v)
+    pa = np.degrees(np.arctan2(u, v)) % 180.0
+    n_angle = math.ceil(180.0 / angle_deg)
+    radial_bin = np.floor((rho - threshold) / radial).astype(np.int64)
+    angle_bin = np.minimum(np.floor(pa / angle_deg).astype(np.int64), n_angle - 1)
+    return np.where(rho >= threshold, radial_bin * n_angle + angle_bin, -1)
+
+
+def blackout_set(tl: Timeline, extra: list[tuple[datetime, datetime]] = ()) -> IntervalSet:  # type: ignore[assignment]
+    h = tl.horizon
+    spans = [(b.start_utc, b.end_utc) for b in tl.spacecraft.operations.blackouts] + list(extra)
+    starts = [h.seconds_since_start(a) for a, _ in spans]
+    ends = [h.seconds_since_start(b) for _, b in spans]
+    return IntervalSet(starts, ends).clip(0.0, h.duration_s)
+
+
+def build_problem(
+    tl: Timeline,
+    state: PlanState | None = None,
+    extra_blackouts: list[tuple[datetime, datetime]] | None = None,
+) -> PlanProblem:
+    """Bins, allowed activities and (u,v) samples for planning over ``tl``'s horizon."""
+    sc, craft = tl.scenario, tl.spacecraft
+    ops, settings = craft.operations, sc.planner
+    res = settings.resolution_s
+    n_bins = math.floor(tl.horizon.duration_s / res + 1e-9)
+    if n_bins < 1:
+        raise ScenarioError(f"the horizon is shorter than planner.resolution_s = {res:g} s")
+    edges = res * np.arange(n_bins + 1, dtype=np.float64)
+    mids = edges[:-1] + 0.5 * res
+
+    blackouts = blackout_set(tl, extra_blackouts or [])
+    # Thermal recovery: no scan in the guard time after the Earth leaves the antenna's cone.
+    guard = IntervalSet()
+    if ops.thermal_recovery_min > 0 and any(c.name == "antenna_earth" for c in tl.constraints):
+        earth_in = tl.window("antenna_earth").complement(*tl.span)
+        exits = earth_in.ends[earth_in.ends < tl.span[1]]
+        guard = IntervalSet(exits, exits + ops.thermal_recovery_min * 60)
+    not_blocked = blackouts.complement(*tl.span)
+
+    stations = [o.name for o in sc.optical_stations]
+    scan_ok = np.zeros((len(tl.roll_states), n_bins), bool)
+    link_ok = np.zeros((len(tl.roll_states), len(stations), n_bins), bool)
+    for i, r in enumerate(tl.roll_states):
+        allowed = (tl.combined(r) - guard) & not_blocked
+        scan_ok[i] = covered_bins(allowed, edges)
+        for j, name in enumerate(stations):
+            link_ok[i, j] = scan_ok[i] & covered_bins(tl.window(f"downlink:{name}", r), edges)
+
+    snap = tl.geometry.at(mids)
+    occ_ok = tl.constraint("occultation").margin(snap, 0.0) >= 0
+    tels = sc.radio_telescopes
+    visible = np.zeros((len(tels), n_bins), bool)
+    long = np.zeros_like(visible)
+    cell = np.full(visible.shape, -1, dtype=np.int64)
+    from vlbisched.uv import uv_glambda
+
+    threshold = sc.mission.long_baseline_glambda
+    for k, tel in enumerate(tels):
+        up = tl.constraint(f"ground:{tel.name}").margin(snap, 0.0) >= 0
+        visible[k] = up & occ_ok
+        pos, _ = snap.station(tel.name)
+        u, v = uv_glambda(
+            snap.r_sc - pos, tl.source.ra_deg, tl.source.dec_deg, sc.mission.wavelength_m
+        )
+        long[k] = visible[k] & (np.hypot(u, v) >= threshold)
+        cells = uv_cells(u, v, threshold, settings.cell_radial_glambda, settings.cell_angle_deg)
+        cell[k] = np.where(long[k], cells, -1)
+    day = np.floor(edges[:-1] / 86400.0).astype(np.int64)
+
+    slew_s = 180.0 / ops.slew_rate_deg_s + ops.slew_settle_s
+    st = state or PlanState()
+    return PlanProblem(
+        timeline=tl,
+        resolution_s=res,
+        n_bins=n_bins,
+        roll_states=list(tl.roll_states),
+        stations=stations,
+        telescopes=[t.name for t in tels],
+        weights=np.array([round(t.weight * WEIGHT_SCALE) for t in tels], dtype=np.int64),
+        scan_ok=scan_ok,
+        link_ok=link_ok,
+        blocked=touched_bins(blackouts, edges),
+        day=day,
+        visible=visible,
+        long=long,
+        cell=cell,
+        n_cells=int(cell.max(initial=-1)) + 1,
+        min_scan_bins=max(1, math.ceil(ops.min_scan_min * 60 / res - 1e-9)),
+        max_scan_bins=max(1, math.floor(ops.max_scan_min * 60 / res + 1e-9)),
+        budget_bins=math.floor(ops.daily_budget_h * 3600 / res + 1e-9),
+        slew_bins=max(1, math.ceil(slew_s / res - 1e-9)),
+        desat_bins=max(1, math.ceil(ops.desat_duration_min * 60 / res - 1e-9)),
+        desat_max_bins=math.floor(ops.desat_max_interval_h * 3600 / res + 1e-9),
+        handover_bins=math.ceil(ops.handover_gap_s / res - 1e-9),
+        state=st,
+        blackouts=blackouts,
+        thermal_guard=guard,
+    )

@@ -1,0 +1,360 @@
+"""Schedules: activities with UTC times, their metrics, and the schedule.json/.csv files.
+
+A schedule file is self-contained: it embeds the validated scenario it was planned with, so
+the validator and the exports need nothing else.
+
+Activity kinds: ``scan`` (pointing at the source in one roll state), ``link`` (one optical
+station carries the real-time downlink), ``handover`` (re-acquisition between two stations,
+no data), ``slew`` (a roll change), ``desaturation`` and ``blackout``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vlbisched.intervals import IntervalSet
+from vlbisched.io import write_csv, write_json
+from vlbisched.planner import PlanResult
+from vlbisched.problem import WEIGHT_SCALE, PlanProblem, PlanState
+from vlbisched.scenario import Scenario, ScenarioError, scenario_from_dict
+
+__all__ = ["Activity", "Schedule", "from_plan", "load_schedule", "score"]
+
+FORMAT = "vlbisched-schedule/1"
+KINDS = ("scan", "link", "handover", "slew", "desaturation", "blackout")
+
+
+@dataclass(frozen=True)
+class Activity:
+    kind: str
+    start_s: float  # seconds since the horizon start
+    end_s: float
+    roll_deg: float | None = None
+    station: str | None = None
+    source: str | None = None
+    from_station: str | None = None
+    from_roll_deg: float | None = None
+    label: str | None = None
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+@dataclass
+class Schedule:
+    scenario: Scenario
+    spacecraft: str
+    source: str
+    start_utc: str
+    days: float
+    resolution_s: float
+    activities: list[Activity]
+    solver: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    state_in: PlanState = field(default_factory=PlanState)
+    state_out: PlanState = field(default_factory=PlanState)
+    explanation: list[str] = field(default_factory=list)
+    planner: str = "cp-sat"
+
+    def of_kind(self, kind: str) -> list[Activity]:
+        return [a for a in self.activities if a.kind == kind]
+
+    def horizon(self) -> Any:
+        from datetime import datetime
+
+        from vlbisched.ephemeris import Horizon
+
+        return Horizon(
+            datetime.fromisoformat(self.start_utc.replace("Z", "+00:00")), self.days * 86400.0
+        )
+
+    # --- files ---------------------------------------------------------------------------
+    def activity_table(self) -> pd.DataFrame:
+        h = self.horizon()
+        rows = []
+        for a in self.activities:
+            rows.append(
+                {
+                    "kind": a.kind,
+                    "start_utc": h.iso_ms(a.start_s),
+                    "end_utc": h.iso_ms(a.end_s),
+                    "duration_s": round(a.duration_s, 3),
+                    "roll_deg": a.roll_deg,
+                    "station": a.station,
+                    "source": a.source,
+                    "from_station": a.from_station,
+                    "from_roll_deg": a.from_roll_deg,
+                    "label": a.label,
+                }
+            )
+        return pd.DataFrame(
+            rows,
+            columns=[
+                "kind",
+                "start_utc",
+                "end_utc",
+                "duration_s",
+                "roll_deg",
+                "station",
+                "source",
+                "from_station",
+                "from_roll_deg",
+                "label",
+            ],
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        table = self.activity_table()
+        activities = []
+        for rec in table.to_dict(orient="records"):
+            activities.append({k: v for k, v in rec.items() if v is not None and v == v})
+        return {
+            "format": FORMAT,
+            "planner": self.planner,
+            "scenario_name": self.scenario.name,
+            "spacecraft": self.spacecraft,
+            "source": self.source,
+            "start_utc": self.start_utc,
+            "end_utc": self.horizon().iso(self.days * 86400.0),
+            "days": self.days,
+            "resolution_s": self.resolution_s,
+            "solver": self.solver,
+            "metrics": self.metrics,
+            "explanation": self.explanation,
+            "state_in": asdict(self.state_in),
+            "state_out": asdict(self.state_out),
+            "activities": activities,
+            "scenario": self.scenario.model_dump(mode="json"),
+        }
+
+    def write(self, out_dir: str | Path) -> list[Path]:
+        out = Path(out_dir)
+        return [
+            write_json(out / "schedule.json", self.to_dict()),
+            write_csv(out / "schedule.csv", self.activity_table()),
+        ]
+
+
+def load_schedule(path: str | Path) -> Schedule:
+    p = Path(path)
+    if p.is_dir():
+        p = p / "schedule.json"
+    if not p.is_file():
+        raise ScenarioError(f"{p}: no such schedule file")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid JSON: {exc}") from None
+    if data.get("format") != FORMAT:
+        raise ScenarioError(f"{p}: not a vlbisched schedule (format {data.get('format')!r})")
+    scenario = scenario_from_dict(data["scenario"], f"{p} (embedded scenario)")
+    sched = Schedule(
+        scenario=scenario,
+        spacecraft=data["spacecraft"],
+        source=data["source"],
+        start_utc=data["start_utc"],
+        days=float(data["days"]),
+        resolution_s=float(data["resolution_s"]),
+        activities=[],
+        solver=data.get("solver", {}),
+        metrics=data.get("metrics", {}),
+        state_in=PlanState(**data.get("state_in", {})),
+        state_out=PlanState(**data.get("state_out", {})),
+        explanation=data.get("explanation", []),
+        planner=data.get("planner", "cp-sat"),
+    )
+    h = sched.horizon()
+    for i, rec in enumerate(data.get("activities", [])):
+        where = f"{p}: activities[{i}]"
+        kind = rec.get("kind")
+        if kind not in KINDS:
+            raise ScenarioError(f"{where}.kind = {kind!r}: expected one of {', '.join(KINDS)}")
+        try:
+            start = h.seconds_since_start(_parse(rec["start_utc"]))
+            end = h.seconds_since_start(_parse(rec["end_utc"]))
+        except (KeyError, ValueError) as exc:
+            raise ScenarioError(f"{where}: bad or missing start_utc/end_utc ({exc})") from None
+        sched.activities.append(
+            Activity(
+                kind=kind,
+                start_s=round(start, 3),
+                end_s=round(end, 3),
+                roll_deg=rec.get("roll_deg"),
+                station=rec.get("station"),
+                source=rec.get("source"),
+                from_station=rec.get("from_station"),
+                from_roll_deg=rec.get("from_roll_deg"),
+                label=rec.get("label"),
+            )
+        )
+    return sched
+
+
+def _parse(text: str) -> Any:
+    from datetime import UTC, datetime
+
+    value = datetime.fromisoformat(str(text).replace("Z", "+00:00"))
+    return value.replace(tzinfo=UTC) if value.tzinfo is None else value
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last + 1) of each run of True."""
+    runs = IntervalSet.from_mask(np.arange(mask.size + 1), np.append(mask, False))
+    return [(int(a), int(b)) for a, b in runs]
+
+
+def score(problem: PlanProblem, data_bins: np.ndarray) -> dict[str, Any]:
+    """Objective figures of a set of data bins (boolean per bin), whatever the planner."""
+    data = np.asarray(data_bins, bool)
+    seen = problem.visible & data[None, :]
+    long = problem.long & data[None, :]
+    best: dict[int, int] = {}
+    for k in range(len(problem.telescopes)):
+        for c in np.unique(problem.cell[k][long[k]]).tolist():
+            best[c] = max(best.get(c, 0), int(problem.weights[k]))
+    minutes = problem.resolution_s / 60
+    return {
+        "long_baseline_cells": len(best),
+        "weighted_cells": sum(best.values()) / WEIGHT_SCALE,
+        "baseline_minutes": float(seen.sum() * minutes),
+        "long_baseline_minutes": float(long.sum() * minutes),
+        "weighted_long_baseline_minutes": float(
+            (long * problem.weights[:, None]).sum() * minutes / WEIGHT_SCALE
+        ),
+    }
+
+
+def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat") -> Schedule:
+    """Turn per-bin decisions into activities."""
+    tl = problem.timeline
+    res = problem.resolution_s
+    acts: list[Activity] = []
+    rolls = problem.roll_states
+    for a, b in _runs(result.scan):
+        r = rolls[int(result.roll[a])]
+        acts.append(Activity("scan", a * res, b * res, roll_deg=r, source=tl.source.name))
+        prev_station: int | None = None
+        prev_end = a
+        for s, e in _station_runs(result.station[a:b]):
+            st = int(result.station[a + s])
+            if prev_station is not None and st != prev_station:
+                acts.append(
+                    Activity(
+                        "handover",
+                        prev_end * res,
+                        (a + s) * res,
+                        roll_deg=r,
+                        station=problem.stations[st],
+                        from_station=problem.stations[prev_station],
+                    )
+                )
+            acts.append(
+                Activity(
+                    "link",
+                    (a + s) * res,
+                    (a + e) * res,
+                    roll_deg=r,
+                    station=problem.stations[st],
+                    source=tl.source.name,
+                )
+            )
+            prev_station, prev_end = st, a + e
+    for a, b in _runs(result.slew):
+        for k in range(a, b, problem.slew_bins):
+            before = int(result.roll[k - 1]) if k > 0 and result.roll[k - 1] >= 0 else None
+            after_bin = min(k + problem.slew_bins, problem.n_bins - 1)
+            after = int(result.roll[after_bin]) if result.roll[after_bin] >= 0 else None
+            acts.append(
+                Activity(
+                    "slew",
+                    k * res,
+                    min(k + problem.slew_bins, b) * res,
+                    roll_deg=rolls[after] if after is not None else None,
+                    from_roll_deg=rolls[before] if before is not None else None,
+                )
+            )
+    for a, b in _runs(result.desat):
+        for k in range(a, b, problem.desat_bins):
+            acts.append(Activity("desaturation", k * res, min(k + problem.desat_bins, b) * res))
+    for b_start, b_end in problem.blackouts:
+        acts.append(Activity("blackout", b_start, b_end, label="blackout"))
+    acts.sort(key=lambda x: (x.start_s, KINDS.index(x.kind)))
+
+    metrics = score(problem, result.station >= 0)
+    metrics["scan_hours"] = float(result.scan.sum() * res / 3600)
+    metrics["data_hours"] = float((result.station >= 0).sum() * res / 3600)
+    metrics["scans"] = sum(1 for x in acts if x.kind == "scan")
+    metrics["handovers"] = sum(1 for x in acts if x.kind == "handover")
+    metrics["slews"] = sum(1 for x in acts if x.kind == "slew")
+    metrics["desaturations"] = sum(1 for x in acts if x.kind == "desaturation")
+
+    settings = tl.scenario.planner
+    solver = {
+        "status": result.status,
+        "objective": result.objective,
+        "bound": result.bound,
+        "gap": round(result.gap, 6),
+        "solve_time_s": round(result.solve_time_s, 3),
+        "seed": settings.seed,
+        "workers": settings.workers,
+        "objective_kind": settings.objective,
+        "phases": result.phases,
+    }
+    return Schedule(
+        scenario=tl.scenario,
+        spacecraft=tl.spacecraft.name,
+        source=tl.source.name,
+        start_utc=tl.horizon.iso(0.0),
+        days=tl.horizon.duration_s / 86400.0,
+        resolution_s=res,
+        activities=acts,
+        solver=solver,
+        metrics=metrics,
+        state_in=problem.state,
+        state_out=_state_out(problem, result),
+        explanation=result.explanation,
+        planner=planner,
+    )
+
+
+def _station_runs(stations: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of equal non-negative station index."""
+    out = []
+    i = 0
+    n = stations.size
+    while i < n:
+        if stations[i] < 0:
+            i += 1
+            continue
+        j = i
+        while j < n and stations[j] == stations[i]:
+            j += 1
+        out.append((i, j))
+        i = j
+    return out
+
+
+def _state_out(problem: PlanProblem, result: PlanResult) -> PlanState:
+    res = problem.resolution_s
+    last_roll = next((int(r) for r in result.roll[::-1] if r >= 0), None)
+    desat_starts = [k for a, b in _runs(result.desat) for k in range(a, b, problem.desat_bins)]
+    end = problem.n_bins * res
+    if desat_starts:
+        since = end - desat_starts[-1] * res
+    else:
+        since = problem.state.since_desat_s + end
+    link = None
+    if problem.n_bins and result.station[-1] >= 0:
+        link = problem.stations[int(result.station[-1])]
+    return PlanState(
+        roll_deg=problem.roll_states[last_roll] if last_roll is not None else None,
+        since_desat_s=float(since),
+        link_station=link,
+    )
