@@ -96,13 +96,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--source", required=True, help="source name, e.g. M87")
     p.add_argument("--date", required=True, help="UTC start, e.g. 2025-01-01")
     p.add_argument("--days", type=positive("--days"), default=1.0, help="length in days")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output directory (default schedules/<scenario>/<source>-<date>/)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default schedules/<scenario>/<source>-<date>/)",
+    )
     p.add_argument("--planner", choices=["cp-sat", "greedy"], default="cp-sat")
-    p.add_argument("--time-limit", type=positive("--time-limit"), default=None,
-                   help="solver time limit in s (default the scenario's planner.time_limit_s)")
-    p.add_argument("--blackout", action="append", default=[], metavar="START/END",
-                   help="an extra blackout, e.g. 2025-01-01T06:00/2025-01-01T07:30")
+    p.add_argument(
+        "--time-limit",
+        type=positive("--time-limit"),
+        default=None,
+        help="solver time limit in s (default the scenario's planner.time_limit_s)",
+    )
+    p.add_argument(
+        "--blackout",
+        action="append",
+        default=[],
+        metavar="START/END",
+        help="an extra blackout, e.g. 2025-01-01T06:00/2025-01-01T07:30",
+    )
     p.add_argument("--json", action="store_true", help="print schedule.json to stdout too")
     p.set_defaults(func=cmd_plan)
 
@@ -164,8 +177,9 @@ def cmd_windows(args: argparse.Namespace) -> int:
 
 def parse_blackout(text: str) -> tuple[datetime, datetime]:
     if "/" not in text:
-        raise UsageError(f"--blackout {text!r}: expected START/END, e.g. "
-                         "2025-01-01T06:00/2025-01-01T07:30")
+        raise UsageError(
+            f"--blackout {text!r}: expected START/END, e.g. 2025-01-01T06:00/2025-01-01T07:30"
+        )
     a, b = text.split("/", 1)
     start, end = parse_utc(a, "--blackout"), parse_utc(b, "--blackout")
     if end <= start:
@@ -196,8 +210,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     violations = validate(schedule)
     if violations:
         for v in violations:
-            print(f"vlbisched: invalid plan: {tl.horizon.iso(v.t_s)} {v.rule}: {v.message}",
-                  file=sys.stderr)
+            print(
+                f"vlbisched: invalid plan: {tl.horizon.iso(v.t_s)} {v.rule}: {v.message}",
+                file=sys.stderr,
+            )
         print("vlbisched: error: the plan failed validation; nothing written", file=sys.stderr)
         return 1
     out = args.out or Path("schedules") / scenario.name / f"{source.name}-{start:%Y-%m-%d}"

@@ -15,9 +15,8 @@ import time
 import numpy as np
 
 from vlbisched.planner import PlanResult
-from vlbisched.problem import PlanProblem
+from vlbisched.problem import PlanProblem, runs, score
 from vlbisched.scenario import ScenarioError
-from vlbisched.schedule import _runs, score
 
 __all__ = ["greedy_plan"]
 
@@ -32,7 +31,7 @@ def greedy_plan(p: PlanProblem) -> PlanResult:
     candidates = []
     for r in range(nr):
         linkable = p.link_ok[r].any(axis=0)
-        for a, b in _runs(linkable):
+        for a, b in runs(linkable):
             candidates.append((b - a, a, b, r))
     candidates.sort(key=lambda c: (-c[0], c[1], c[3]))
     used_per_day = {int(d): 0 for d in np.unique(p.day)}
@@ -78,7 +77,7 @@ def greedy_plan(p: PlanProblem) -> PlanResult:
     figures = score(p, data)
     value = (
         figures["weighted_cells"]
-        if p.timeline.scenario.planner.objective == "cells"
+        if p.settings.objective == "cells"
         else (figures["weighted_long_baseline_minutes"])
     )
     return PlanResult(
@@ -107,10 +106,10 @@ def _trim_for_slews(
     """The longest free part of [a, b), leaving a slew's room to scans of another roll."""
     d = p.slew_bins
     free = ~((scan_roll >= 0) | busy)[a:b]
-    runs = _runs(free)
-    if not runs:
+    stretches = runs(free)
+    if not stretches:
         return a, a
-    lo, hi = max(runs, key=lambda x: (x[1] - x[0], -x[0]))
+    lo, hi = max(stretches, key=lambda x: (x[1] - x[0], -x[0]))
     a, b = a + lo, a + hi
     prev = np.flatnonzero(scan_roll[:a] >= 0)
     prev_roll = int(scan_roll[prev[-1]]) if prev.size else fixed_roll
@@ -133,7 +132,7 @@ def _slews(p: PlanProblem, scan_roll: np.ndarray, fixed_roll: int | None) -> np.
     """A slew ending at the start of every scan whose roll differs from the one before."""
     slew = np.zeros(p.n_bins, bool)
     prev = fixed_roll
-    for a, _ in _runs(scan_roll >= 0):
+    for a, _ in runs(scan_roll >= 0):
         r = int(scan_roll[a])
         if prev is not None and r != prev:
             slew[a - p.slew_bins : a] = True
@@ -173,7 +172,7 @@ def _desats(p: PlanProblem, scan_roll: np.ndarray, slew: np.ndarray) -> np.ndarr
 
 
 def _drop_short(p: PlanProblem, scan_roll: np.ndarray) -> None:
-    for a, b in _runs(scan_roll >= 0):
+    for a, b in runs(scan_roll >= 0):
         if b - a < p.min_scan_bins:
             scan_roll[a:b] = -1
 
@@ -184,7 +183,7 @@ def _links(p: PlanProblem, scan_roll: np.ndarray) -> np.ndarray:
     station = np.full(nb, -1, dtype=np.int64)
     last_station = p.station_index(p.state.link_station) if p.state.link_station else None
     last_data = -1 if last_station is not None else -(10**9)
-    for a, b in _runs(scan_roll >= 0):
+    for a, b in runs(scan_roll >= 0):
         ok = p.link_ok[int(scan_roll[a])]  # (stations, bins)
         current: int | None = None
         k = a

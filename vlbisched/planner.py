@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 from ortools.sat.python import cp_model
 
-from vlbisched.problem import PlanProblem
+from vlbisched.problem import WEIGHT_SCALE, PlanProblem, score
 
 __all__ = ["PlanResult", "explain", "solve"]
 
@@ -237,16 +237,21 @@ class _Model:
                 m.add(starts[b] == 0)
             m.add(self.pointing[b] + self.desat[b] + self.slew[b] <= 1)
         # From one start to the next at most `gap` bins: every run of `gap` bins holds a start.
-        # (A sliding-window sum: a far tighter relaxation than a counter per bin.)
+        # Written with prefix counts (count[b] = starts before b), so each window is a
+        # two-term constraint with the same relaxation as the full sliding sum.
+        count = [m.new_int_var(0, nb, f"desat_count_b{b}") for b in range(nb + 1)]
+        m.add(count[0] == 0)
+        for b in range(nb):
+            m.add(count[b + 1] == count[b] + starts[b])
         init_since = round(p.state.since_desat_s / p.resolution_s)
         first = gap - init_since  # the first start is due within this many bins
         init = self.lits("initial_state")
         if first <= 0:
             m.add(starts[0] == 1).only_enforce_if(init)
         elif first <= nb:
-            m.add(sum(starts[:first]) >= 1).only_enforce_if([*init, *lits])
+            m.add(count[first] >= 1).only_enforce_if([*init, *lits])
         for b in range(0, nb - gap + 1):
-            m.add(sum(starts[b : b + gap]) >= 1).only_enforce_if(lits)
+            m.add(count[b + gap] - count[b] >= 1).only_enforce_if(lits)
         self.desat_starts = starts
 
     def add_blackouts(self) -> None:
@@ -293,8 +298,12 @@ class _Model:
         return sum(int(w[b]) * v for b, lits in self.data_lits.items() for v in lits if w[b])
 
     def tidy_expr(self) -> Any:
-        """Pointing without data, slews and desaturations: fewer is tidier."""
-        idle = sum(self.pointing) - sum(v for lits in self.data_lits.values() for v in lits)
+        """Pointing that adds no long-baseline data, slews and desaturations: fewer is tidier."""
+        p = self.p
+        useful = (p.long * p.weights[:, None]).sum(axis=0) > 0
+        idle = sum(self.pointing) - sum(
+            v for b, lits in self.data_lits.items() if useful[b] for v in lits
+        )
         return idle + sum(self.slew_starts) + sum(self.desat_starts)
 
 
@@ -303,13 +312,15 @@ TIDY_SCALE = 4096
 
 
 def _solver(p: PlanProblem, time_limit_s: float) -> cp_model.CpSolver:
-    settings = p.timeline.scenario.planner
+    settings = p.settings
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = settings.workers
     solver.parameters.random_seed = settings.seed
-    solver.parameters.max_time_in_seconds = time_limit_s
-    # Interleaved search is deterministic for a given seed, whatever the worker count.
-    solver.parameters.interleave_search = True
+    # A deterministic limit keeps results reproducible; the wall-clock one is a safety net.
+    solver.parameters.max_deterministic_time = time_limit_s
+    solver.parameters.max_time_in_seconds = 2 * time_limit_s
+    # One worker is deterministic as it is; several need interleaved search to be.
+    solver.parameters.interleave_search = settings.workers > 1
     return solver
 
 
@@ -321,7 +332,7 @@ def solve(
     ``hint``: a feasible plan (e.g. the greedy one) to start from, so the result is never
     worse than it even when the time limit stops the search.
     """
-    settings = p.timeline.scenario.planner
+    settings = p.settings
     limit = time_limit_s if time_limit_s is not None else settings.time_limit_s
     t0 = time.perf_counter()
     model = _Model(p)
@@ -333,7 +344,7 @@ def solve(
         objectives.append(("long-baseline cells (weighted)", sum(w * y for w, y in terms)))
     objectives.append(
         (
-            f"weighted long-baseline bins x {TIDY_SCALE} - (idle pointing + slews + desats)",
+            f"weighted long-baseline bins x {TIDY_SCALE} - (idle scan bins + slews + desats)",
             TIDY_SCALE * model.time_expr() - model.tidy_expr(),
         )
     )
@@ -343,11 +354,29 @@ def solve(
     phases: list[dict[str, Any]] = []
     best: dict[str, Any] | None = None
     for k, (label, expr) in enumerate(objectives):
+        if k == 0 and settings.objective == "cells" and hint is not None:
+            # Every reachable cell at its best weight bounds the objective; a hint that
+            # reaches it is optimal, and the search would only re-prove it.
+            bound = cell_upper_bound(p)
+            value = score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE
+            if round(value) == bound:
+                phases.append(
+                    {
+                        "objective": label,
+                        "status": "OPTIMAL",
+                        "value": bound,
+                        "bound": bound,
+                        "solve_time_s": 0.0,
+                        "proof": "the hint reaches the reachable-cell bound",
+                    }
+                )
+                m.add(expr >= bound)
+                best = _as_arrays(hint)
+                continue
         m.maximize(expr)
-        # The first phase gets two thirds of the time when there is a second.
-        remaining = limit - (time.perf_counter() - t0)
-        share = remaining * (2 / 3) if k + 1 < len(objectives) else remaining
-        solver = _solver(p, max(1.0, share))
+        # Fixed shares of the limit (not what is left), so that a run is reproducible.
+        share = limit if len(objectives) == 1 else limit * (1 / 3 if k else 2 / 3)
+        solver = _solver(p, share)
         status = solver.status_name(solver.solve(m))
         ok = status in ("OPTIMAL", "FEASIBLE")
         phases.append(
@@ -397,6 +426,26 @@ def solve(
     if not result.feasible or not result.scan.any():
         result.explanation = explain(p)
     return result
+
+
+def cell_upper_bound(p: PlanProblem) -> int:
+    """Sum over cells of the best weight of a telescope that some link-able bin gives it."""
+    linkable = p.link_ok.any(axis=(0, 1))
+    best: dict[int, int] = {}
+    for k in range(len(p.telescopes)):
+        for c in np.unique(p.cell[k][p.long[k] & linkable]).tolist():
+            best[c] = max(best.get(c, 0), int(p.weights[k]))
+    return sum(best.values())
+
+
+def _as_arrays(plan: PlanResult) -> dict[str, Any]:
+    return {
+        "roll": plan.roll,
+        "scan": plan.scan,
+        "station": plan.station,
+        "desat": plan.desat,
+        "slew": plan.slew,
+    }
 
 
 def _extract(model: _Model, solver: cp_model.CpSolver) -> dict[str, Any]:
@@ -468,7 +517,9 @@ def explain(p: PlanProblem, time_limit_s: float = 20.0) -> list[str]:
     m.add_assumptions(literals)
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = 1
-    solver.parameters.max_time_in_seconds = time_limit_s
+    # A deterministic limit keeps results reproducible; the wall-clock one is a safety net.
+    solver.parameters.max_deterministic_time = time_limit_s
+    solver.parameters.max_time_in_seconds = 2 * time_limit_s
     code = solver.solve(m)
     if solver.status_name(code) != "INFEASIBLE":
         return ["a scan is possible; none pays off in the objective (no long baselines?)"]

@@ -12,15 +12,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from datetime import datetime
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from vlbisched.intervals import IntervalSet
-from vlbisched.scenario import ScenarioError
+from vlbisched.scenario import PlannerSettings, ScenarioError
 from vlbisched.timeline import Timeline
 
-__all__ = ["PlanProblem", "PlanState", "build_problem", "uv_cells"]
+__all__ = ["PlanProblem", "PlanState", "build_problem", "runs", "score", "uv_cells"]
 
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
@@ -39,9 +40,13 @@ class PlanState:
 
 @dataclass
 class PlanProblem:
-    """One spacecraft, one source, a horizon of ``n_bins`` bins of ``resolution_s``."""
+    """One spacecraft, one source, a horizon of ``n_bins`` bins of ``resolution_s``.
 
-    timeline: Timeline
+    ``timeline`` is where the data came from (None for hand-made problems in tests).
+    """
+
+    timeline: Timeline | None
+    settings: PlannerSettings
     resolution_s: float
     n_bins: int
     roll_states: list[float]
@@ -225,6 +230,7 @@ def build_problem(
     st = state or PlanState()
     return PlanProblem(
         timeline=tl,
+        settings=settings,
         resolution_s=res,
         n_bins=n_bins,
         roll_states=list(tl.roll_states),
@@ -250,3 +256,30 @@ def build_problem(
         blackouts=blackouts,
         thermal_guard=guard,
     )
+
+
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last + 1) of each run of True."""
+    runs = IntervalSet.from_mask(np.arange(mask.size + 1), np.append(mask, False))
+    return [(int(a), int(b)) for a, b in runs]
+
+
+def score(problem: PlanProblem, data_bins: np.ndarray) -> dict[str, Any]:
+    """Objective figures of a set of data bins (boolean per bin), whatever the planner."""
+    data = np.asarray(data_bins, bool)
+    seen = problem.visible & data[None, :]
+    long = problem.long & data[None, :]
+    best: dict[int, int] = {}
+    for k in range(len(problem.telescopes)):
+        for c in np.unique(problem.cell[k][long[k]]).tolist():
+            best[c] = max(best.get(c, 0), int(problem.weights[k]))
+    minutes = problem.resolution_s / 60
+    return {
+        "long_baseline_cells": len(best),
+        "weighted_cells": sum(best.values()) / WEIGHT_SCALE,
+        "baseline_minutes": float(seen.sum() * minutes),
+        "long_baseline_minutes": float(long.sum() * minutes),
+        "weighted_long_baseline_minutes": float(
+            (long * problem.weights[:, None]).sum() * minutes / WEIGHT_SCALE
+        ),
+    }

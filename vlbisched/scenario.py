@@ -314,7 +314,7 @@ class PlannerSettings(Model):
     cell_radial_glambda: Annotated[float, Field(gt=0)] = 1.0
     cell_angle_deg: Annotated[float, Field(gt=0, le=90)] = 10.0
     time_limit_s: Annotated[float, Field(gt=0)] = 30.0
-    workers: Annotated[int, Field(ge=1, le=64)] = 2
+    workers: Annotated[int, Field(ge=1, le=64)] = 1
     seed: int = 1
 
 

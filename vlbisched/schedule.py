@@ -18,13 +18,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlbisched.intervals import IntervalSet
 from vlbisched.io import write_csv, write_json
 from vlbisched.planner import PlanResult
-from vlbisched.problem import WEIGHT_SCALE, PlanProblem, PlanState
+from vlbisched.problem import PlanProblem, PlanState, runs, score
 from vlbisched.scenario import Scenario, ScenarioError, scenario_from_dict
 
-__all__ = ["Activity", "Schedule", "from_plan", "load_schedule", "score"]
+__all__ = ["Activity", "Schedule", "from_plan", "load_schedule"]
 
 FORMAT = "vlbisched-schedule/1"
 KINDS = ("scan", "link", "handover", "slew", "desaturation", "blackout")
@@ -204,45 +203,20 @@ def _parse(text: str) -> Any:
     return value.replace(tzinfo=UTC) if value.tzinfo is None else value
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last + 1) of each run of True."""
-    runs = IntervalSet.from_mask(np.arange(mask.size + 1), np.append(mask, False))
-    return [(int(a), int(b)) for a, b in runs]
-
-
-def score(problem: PlanProblem, data_bins: np.ndarray) -> dict[str, Any]:
-    """Objective figures of a set of data bins (boolean per bin), whatever the planner."""
-    data = np.asarray(data_bins, bool)
-    seen = problem.visible & data[None, :]
-    long = problem.long & data[None, :]
-    best: dict[int, int] = {}
-    for k in range(len(problem.telescopes)):
-        for c in np.unique(problem.cell[k][long[k]]).tolist():
-            best[c] = max(best.get(c, 0), int(problem.weights[k]))
-    minutes = problem.resolution_s / 60
-    return {
-        "long_baseline_cells": len(best),
-        "weighted_cells": sum(best.values()) / WEIGHT_SCALE,
-        "baseline_minutes": float(seen.sum() * minutes),
-        "long_baseline_minutes": float(long.sum() * minutes),
-        "weighted_long_baseline_minutes": float(
-            (long * problem.weights[:, None]).sum() * minutes / WEIGHT_SCALE
-        ),
-    }
-
-
 def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat") -> Schedule:
     """Turn per-bin decisions into activities."""
     tl = problem.timeline
+    if tl is None:
+        raise ValueError("a schedule needs a problem built from a timeline")
     res = problem.resolution_s
     acts: list[Activity] = []
     rolls = problem.roll_states
-    for a, b in _runs(result.scan):
+    for a, b in runs(result.scan):
         r = rolls[int(result.roll[a])]
         acts.append(Activity("scan", a * res, b * res, roll_deg=r, source=tl.source.name))
         prev_station: int | None = None
         prev_end = a
-        for s, e in _station_runs(result.station[a:b]):
+        for s, e in _stationruns(result.station[a:b]):
             st = int(result.station[a + s])
             if prev_station is not None and st != prev_station:
                 acts.append(
@@ -266,7 +240,7 @@ def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat")
                 )
             )
             prev_station, prev_end = st, a + e
-    for a, b in _runs(result.slew):
+    for a, b in runs(result.slew):
         for k in range(a, b, problem.slew_bins):
             before = int(result.roll[k - 1]) if k > 0 and result.roll[k - 1] >= 0 else None
             after_bin = min(k + problem.slew_bins, problem.n_bins - 1)
@@ -280,7 +254,7 @@ def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat")
                     from_roll_deg=rolls[before] if before is not None else None,
                 )
             )
-    for a, b in _runs(result.desat):
+    for a, b in runs(result.desat):
         for k in range(a, b, problem.desat_bins):
             acts.append(Activity("desaturation", k * res, min(k + problem.desat_bins, b) * res))
     for b_start, b_end in problem.blackouts:
@@ -324,7 +298,7 @@ def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat")
     )
 
 
-def _station_runs(stations: np.ndarray) -> list[tuple[int, int]]:
+def _stationruns(stations: np.ndarray) -> list[tuple[int, int]]:
     """Runs of equal non-negative station index."""
     out = []
     i = 0
@@ -344,7 +318,7 @@ def _station_runs(stations: np.ndarray) -> list[tuple[int, int]]:
 def _state_out(problem: PlanProblem, result: PlanResult) -> PlanState:
     res = problem.resolution_s
     last_roll = next((int(r) for r in result.roll[::-1] if r >= 0), None)
-    desat_starts = [k for a, b in _runs(result.desat) for k in range(a, b, problem.desat_bins)]
+    desat_starts = [k for a, b in runs(result.desat) for k in range(a, b, problem.desat_bins)]
     end = problem.n_bins * res
     if desat_starts:
         since = end - desat_starts[-1] * res

@@ -1,0 +1,60 @@
+"""CP-SAT against the greedy baseline on every day of a season; prints the per-day ratio.
+
+python tools/compare_greedy.py [--from 2025-01-01] [--days 30] [--source M87]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+from vlbisched.ephemeris import Horizon, SolarSystem
+from vlbisched.greedy import greedy_plan
+from vlbisched.planner import solve
+from vlbisched.problem import build_problem, score
+from vlbisched.scenario import load_scenario
+from vlbisched.timeline import compute_timeline
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--from", dest="start", default="2025-01-01")
+    parser.add_argument("--days", type=int, default=30)
+    parser.add_argument("--source", default="M87")
+    args = parser.parse_args()
+    scenario = load_scenario(ROOT / "scenarios" / "bhex.toml")
+    start = datetime.fromisoformat(args.start).replace(tzinfo=UTC)
+    system = SolarSystem(Horizon(start, (args.days + 1) * 86400.0))
+    ratios = []
+    worse = 0
+    print(f"{'date':<11} {'greedy':>8} {'cp-sat':>8} {'ratio':>6} {'status':<9} {'s':>5}")
+    for day in range(args.days):
+        d = start + timedelta(days=day)
+        tl = compute_timeline(scenario, scenario.source(args.source), d, 1.0, solar_system=system)
+        p = build_problem(tl)
+        t0 = time.perf_counter()
+        g = greedy_plan(p)
+        r = solve(p, hint=g)
+        elapsed = time.perf_counter() - t0
+        gv = score(p, g.station >= 0)["weighted_cells"]
+        cv = score(p, r.station >= 0)["weighted_cells"]
+        worse += cv < gv
+        ratio = cv / gv if gv else float("nan")
+        if gv:
+            ratios.append(ratio)
+        print(f"{d:%Y-%m-%d}  {gv:8.1f} {cv:8.1f} {ratio:6.3f} {r.status:<9} {elapsed:5.1f}")
+    print(f"days where CP-SAT scored below greedy: {worse} of {args.days}")
+    if ratios:
+        print(
+            f"weighted-cell ratio CP-SAT / greedy over days with greedy > 0: median "
+            f"{statistics.median(ratios):.3f}, min {min(ratios):.3f}, max {max(ratios):.3f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
