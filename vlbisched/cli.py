@@ -117,7 +117,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="an extra blackout, e.g. 2025-01-01T06:00/2025-01-01T07:30",
     )
     p.add_argument("--json", action="store_true", help="print schedule.json to stdout too")
+    p.add_argument("--plot", action="store_true", help="also write battery.png")
     p.set_defaults(func=cmd_plan)
+
+    pw = sub.add_parser("power", help="daily solar power, eclipses and sustainable observing")
+    _common(pw)
+    pw.add_argument("--source", required=True, help="source name, e.g. M87")
+    pw.add_argument("--start", required=True, help="UTC start, e.g. 2025-01-01")
+    pw.add_argument("--days", type=positive("--days"), default=30.0, help="number of days")
+    pw.add_argument("--out", type=Path, default=None, help="also write power.csv here")
+    pw.set_defaults(func=cmd_power)
 
     v = sub.add_parser("validate", help="re-check a schedule from geometry, second by second")
     v.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
@@ -206,7 +215,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.planner == "greedy":
         schedule = from_plan(problem, greedy, planner="greedy")
     else:
-        schedule = from_plan(problem, solve(problem, args.time_limit, hint=greedy))
+        result = solve(problem, args.time_limit, hint=greedy)
+        schedule = from_plan(problem, result)
+        if schedule.soc is not None and problem.battery is not None:
+            from vlbisched.planner import power_cost
+
+            floor = problem.battery.min_soc * problem.battery.capacity_wh
+            if schedule.soc[1].min() <= floor + 0.01 * problem.battery.capacity_wh:
+                schedule.metrics.update(power_cost(problem, result, args.time_limit))
     violations = validate(schedule)
     if violations:
         for v in violations:
@@ -218,6 +234,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return 1
     out = args.out or Path("schedules") / scenario.name / f"{source.name}-{start:%Y-%m-%d}"
     written = schedule.write(out)
+    if args.plot and schedule.soc is not None:
+        from vlbisched.plots import plot_soc, save_figure
+
+        written.append(save_figure(plot_soc(schedule), out / "battery.png"))
     if args.json:
         print(json.dumps(schedule.to_dict(), indent=2))
     else:
@@ -225,6 +245,39 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print("validated at 1 s: no violations")
         for p in written:
             print(f"wrote {p}")
+    return 0
+
+
+def cmd_power(args: argparse.Namespace) -> int:
+    from vlbisched.ephemeris import Horizon
+    from vlbisched.geometry import Geometry
+    from vlbisched.power import daily_power
+
+    scenario = _load(args)
+    source = scenario.source(args.source)
+    start = parse_utc(args.start, "--start")
+    days = round(args.days)
+    craft = scenario.spacecraft[0]
+    if craft.power is None:
+        raise UsageError(
+            f"{args.scenario}: spacecraft {craft.name} has no [spacecraft.power] section "
+            "(loads and battery); add one to model power"
+        )
+    geo = Geometry(scenario, source, Horizon(start, days * 86400.0), craft)
+    table = daily_power(
+        geo, craft.power, craft.solar_panel, days, roll_deg=craft.attitude.roll_states_deg[0]
+    )
+    if args.out is not None:
+        from vlbisched.io import write_csv
+
+        write_csv(args.out / "power.csv", table)
+    loads = craft.power.loads
+    print(
+        f"{scenario.name} / {craft.name}: {source.name}, panel {craft.solar_panel.area_m2:g} "
+        f"m2, bus {loads.bus_w:g} W, observing + link {loads.observing_w + loads.link_w:g} W, "
+        f"battery {craft.power.battery.capacity_wh:g} Wh (min {craft.power.battery.min_soc:g})"
+    )
+    print(table.to_string(index=False))
     return 0
 
 

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from vlbisched.planner import PlanResult
-from vlbisched.problem import PlanProblem, runs, score
+from vlbisched.problem import EnergyUnits, PlanProblem, runs, score
 from vlbisched.scenario import ScenarioError
 
 __all__ = ["greedy_plan"]
@@ -71,6 +71,9 @@ def greedy_plan(p: PlanProblem) -> PlanResult:
             end += 1
         scan_roll[nxt:end] = -1
     station = _links(p, scan_roll)
+    status = "FEASIBLE"
+    if p.battery is not None:
+        slew, station, status = _fit_battery(p, scan_roll, slew, desat, station, fixed_roll)
 
     roll = _roll_track(p, scan_roll, slew, fixed_roll)
     data = station >= 0
@@ -81,11 +84,11 @@ def greedy_plan(p: PlanProblem) -> PlanResult:
         else (figures["weighted_long_baseline_minutes"])
     )
     return PlanResult(
-        status="FEASIBLE",
+        status=status,
         objective=float(value),
         bound=float("nan"),
         solve_time_s=time.perf_counter() - t0,
-        phases=[{"objective": "greedy", "status": "FEASIBLE", "value": value}],
+        phases=[{"objective": "greedy", "status": status, "value": value}],
         roll=roll,
         scan=scan_roll >= 0,
         station=station,
@@ -209,6 +212,44 @@ def _links(p: PlanProblem, scan_roll: np.ndarray) -> np.ndarray:
                 continue
             current, k = best[1], best[2]
     return station
+
+
+def _fit_battery(
+    p: PlanProblem,
+    scan_roll: np.ndarray,
+    slew: np.ndarray,
+    desat: np.ndarray,
+    station: np.ndarray,
+    fixed_roll: int | None,
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """Shorten (or drop) the scan before each point where the battery would fall too low."""
+    e = EnergyUnits.of(p)
+    saving = max(1, (e.observing + e.link) * e.eff_out // 1000)
+    while True:
+        roll = _roll_track(p, scan_roll, slew, fixed_roll)
+        soc = e.simulate(roll, scan_roll >= 0, station >= 0, slew, desat)
+        low = np.flatnonzero(soc < e.floor)
+        if not low.size:
+            return slew, station, "FEASIBLE"
+        k = int(low[0])  # boundary after bin k - 1
+        before = np.flatnonzero(scan_roll[:k] >= 0)
+        if not before.size:
+            return slew, station, "INFEASIBLE"  # the bus alone drains the battery
+        cut_at = int(before[-1]) + 1  # the charge must be saved before bin k
+        start = cut_at
+        while start > 0 and scan_roll[start - 1] >= 0:
+            start -= 1
+        end = cut_at
+        while end < p.n_bins and scan_roll[end] >= 0:
+            end += 1
+        cut = max(1, -(-(e.floor - int(soc[k])) // saving))
+        new_end = max(start, cut_at - cut)
+        if new_end - start < p.min_scan_bins:
+            new_end = start
+        # The scan ends earlier; what followed the cut goes too.
+        scan_roll[new_end:end] = -1
+        station[new_end:end] = -1
+        slew = _slews(p, scan_roll, fixed_roll)
 
 
 def _roll_track(

@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 from ortools.sat.python import cp_model
 
-from vlbisched.problem import WEIGHT_SCALE, PlanProblem, score
+from vlbisched.problem import WEIGHT_SCALE, EnergyUnits, PlanProblem, score
 
 __all__ = ["PlanResult", "explain", "solve"]
 
@@ -45,6 +45,7 @@ FAMILY_WORDS = {
     "links": "every data bin needs an optical station whose window holds it",
     "blackouts": "nothing may overlap a blackout",
     "initial_state": "the state carried in (roll, time since the last desaturation)",
+    "power": "the battery stays at or above battery.min_soc (array, loads and capacity)",
     "want_scan": "at least one scan",
 }
 
@@ -253,6 +254,7 @@ class _Model:
         for b in range(0, nb - gap + 1):
             m.add(count[b + gap] - count[b] >= 1).only_enforce_if(lits)
         self.desat_starts = starts
+        self.desat_count = count
 
     def add_blackouts(self) -> None:
         p, m = self.p, self.m
@@ -262,6 +264,46 @@ class _Model:
             m.add(self.slew[b] == 0).only_enforce_if(lits)
             m.add(self.desat[b] == 0).only_enforce_if(lits)
 
+    def add_power(self) -> None:
+        """State of charge per bin boundary, kept at or above the battery's minimum.
+
+        Energy in hundredths of a Wh (:class:`EnergyUnits`, rounded in the safe direction).
+        The update is an inequality, so surplus beyond the charge limit or a full battery is
+        spilled, as a real battery does.
+        """
+        p, m = self.p, self.m
+        if p.battery is None:
+            self.soc = None
+            return
+        e = EnergyUnits.of(p)
+        nb, nr = p.n_bins, len(p.roll_states)
+        lits = self.lits("power")
+        soc = [m.new_int_var(0, e.cap, f"soc_b{b}") for b in range(nb + 1)]
+        self.charge: list[cp_model.IntVar] = []
+        self.drain: list[cp_model.IntVar] = []
+        m.add(soc[0] == e.soc0)
+        most = e.bus + e.observing + e.link + e.slew + e.desat
+        for b in range(nb):
+            load = (
+                e.bus
+                + e.observing * self.on[b]
+                + e.link * sum(self.data_lits[b])
+                + e.slew * self.slew[b]
+                + e.desat * self.desat[b]
+            )
+            supply = (
+                sum(int(e.gen[r, b]) * self.att[r][b] for r in range(nr))
+                + int(e.gen[:, b].min()) * self.slew[b]
+            )
+            charge = m.new_int_var(0, e.max_in, f"charge_b{b}")
+            drain = m.new_int_var(0, most, f"drain_b{b}")
+            self.charge.append(charge)
+            self.drain.append(drain)
+            m.add(charge - drain <= supply - load)
+            m.add(1000 * soc[b + 1] <= 1000 * soc[b] + e.eff_in * charge - e.eff_out * drain)
+            m.add(soc[b + 1] >= e.floor).only_enforce_if(lits)
+        self.soc = soc
+
     def build(self) -> None:
         self.add_windows()
         self.add_attitude_and_slews()
@@ -269,6 +311,7 @@ class _Model:
         self.add_links()
         self.add_desats()
         self.add_blackouts()
+        self.add_power()
 
     # --- objective ---------------------------------------------------------------------------
     def cell_terms(self) -> list[tuple[int, cp_model.IntVar]]:
@@ -298,13 +341,20 @@ class _Model:
         return sum(int(w[b]) * v for b, lits in self.data_lits.items() for v in lits if w[b])
 
     def tidy_expr(self) -> Any:
-        """Pointing that adds no long-baseline data, slews and desaturations: fewer is tidier."""
+        """Penalty among equally good plans: scan bins that add no long-baseline data, scan
+        bins without a link, slews and desaturations."""
         p = self.p
         useful = (p.long * p.weights[:, None]).sum(axis=0) > 0
-        idle = sum(self.pointing) - sum(
-            v for b, lits in self.data_lits.items() if useful[b] for v in lits
+        data = [v for lits in self.data_lits.values() for v in lits]
+        useful_data = [v for b, lits in self.data_lits.items() if useful[b] for v in lits]
+        pointing = sum(self.pointing)
+        return (
+            2 * pointing
+            - sum(data)
+            - sum(useful_data)
+            + sum(self.slew_starts)
+            + sum(self.desat_starts)
         )
-        return idle + sum(self.slew_starts) + sum(self.desat_starts)
 
 
 # The time objective is scaled so that it always outweighs the tidiness penalty.
@@ -341,10 +391,13 @@ def solve(
     objectives: list[tuple[str, Any]] = []
     if settings.objective == "cells":
         terms = model.cell_terms()
-        objectives.append(("long-baseline cells (weighted)", sum(w * y for w, y in terms)))
+        cells = sum(w * y for w, y in terms)
+        # Every reachable cell at its best weight: a valid bound the relaxation can miss.
+        m.add(cells <= cell_upper_bound(p))
+        objectives.append(("long-baseline cells (weighted)", cells))
     objectives.append(
         (
-            f"weighted long-baseline bins x {TIDY_SCALE} - (idle scan bins + slews + desats)",
+            f"weighted long-baseline bins x {TIDY_SCALE} - tidiness penalty",
             TIDY_SCALE * model.time_expr() - model.tidy_expr(),
         )
     )
@@ -357,20 +410,20 @@ def solve(
         if k == 0 and settings.objective == "cells" and hint is not None:
             # Every reachable cell at its best weight bounds the objective; a hint that
             # reaches it is optimal, and the search would only re-prove it.
-            bound = cell_upper_bound(p)
+            cap = cell_upper_bound(p)
             value = score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE
-            if round(value) == bound:
+            if round(value) == cap and power_ok(p, hint):
                 phases.append(
                     {
                         "objective": label,
                         "status": "OPTIMAL",
-                        "value": bound,
-                        "bound": bound,
+                        "value": cap,
+                        "bound": cap,
                         "solve_time_s": 0.0,
                         "proof": "the hint reaches the reachable-cell bound",
                     }
                 )
-                m.add(expr >= bound)
+                m.add(expr >= cap)
                 best = _as_arrays(hint)
                 continue
         m.maximize(expr)
@@ -394,9 +447,11 @@ def solve(
         if k + 1 < len(objectives):
             # Keep this phase's value (its proven optimum, or the best found) and hint the plan.
             m.add(expr >= round(solver.objective_value))
+            # Hint every variable, so that the next phase starts from a complete solution.
+            values = [solver.value(v) for v in _all_vars(m)]
             m.clear_hints()
-            for var in _decision_vars(model):
-                m.add_hint(var, solver.value(var))
+            for v, x in zip(_all_vars(m), values, strict=True):
+                m.add_hint(v, x)
     elapsed = time.perf_counter() - t0
     solved = len(phases) == len(objectives) and phases[-1]["value"] is not None
     if solved and all(ph["status"] == "OPTIMAL" for ph in phases):
@@ -415,10 +470,15 @@ def solve(
             "slew": np.zeros(nb, bool),
         }
     main = phases[0]
+    bound = float(main["bound"] or 0.0)
+    if settings.objective == "cells" and main["bound"] is not None:
+        # CP-SAT's bound can stay above the explicit cap when search stops early; both hold.
+        bound = min(bound, float(cell_upper_bound(p)))
+        main["bound"] = bound
     result = PlanResult(
         status=overall,
         objective=float(main["value"] or 0.0),
-        bound=float(main["bound"] or 0.0),
+        bound=bound,
         solve_time_s=elapsed,
         phases=phases,
         **best,
@@ -426,6 +486,15 @@ def solve(
     if not result.feasible or not result.scan.any():
         result.explanation = explain(p)
     return result
+
+
+def power_ok(p: PlanProblem, plan: PlanResult) -> bool:
+    """Whether a plan keeps the model's battery at or above its minimum."""
+    if p.battery is None:
+        return True
+    e = EnergyUnits.of(p)
+    soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
+    return bool(soc.min() >= e.floor)
 
 
 def cell_upper_bound(p: PlanProblem) -> int:
@@ -484,6 +553,7 @@ def _hint(model: _Model, plan: PlanResult) -> None:
                 best[c] = k
     for (c, k), y in model.cells.items():
         m.add_hint(y, best.get(c) == k)
+    desat_first: set[int] = set()
     for flags, starts, length in (
         (plan.slew, model.slew_starts, p.slew_bins),
         (plan.desat, model.desat_starts, p.desat_bins),
@@ -498,12 +568,39 @@ def _hint(model: _Model, plan: PlanResult) -> None:
                 b += 1
         for b, v in enumerate(starts):
             m.add_hint(v, b in first)
+        desat_first = first
+    # Counters and the battery, so that the hint is complete and accepted at once.
+    run = 0
+    for b in range(p.n_bins):
+        m.add_hint(model.on[b], bool(plan.scan[b]))
+        run = run + 1 if plan.scan[b] else 0
+        m.add_hint(model.run[b], min(run, p.max_scan_bins))
+    total = 0
+    for b, v in enumerate(model.desat_count):
+        m.add_hint(v, total)
+        total += b in desat_first
+    if model.soc is not None:
+        e = EnergyUnits.of(p)
+        soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
+        low = e.gen.min(axis=0)
+        for b in range(p.n_bins):
+            supply = low[b] if plan.roll[b] < 0 else e.gen[plan.roll[b], b]
+            load = (
+                e.bus
+                + e.observing * plan.scan[b]
+                + e.link * (plan.station[b] >= 0)
+                + e.slew * plan.slew[b]
+                + e.desat * plan.desat[b]
+            )
+            net = int(supply - load)
+            m.add_hint(model.charge[b], min(max(net, 0), e.max_in))
+            m.add_hint(model.drain[b], max(-net, 0))
+        for b, v in enumerate(model.soc):
+            m.add_hint(v, int(soc[b]))
 
 
-def _decision_vars(model: _Model) -> list[cp_model.IntVar]:
-    out = [v for row in model.att for v in row] + list(model.slew) + list(model.desat)
-    out += [v for row in model.scan for v in row] + list(model.link.values())
-    return out
+def _all_vars(m: cp_model.CpModel) -> list[cp_model.IntVar]:
+    return [m.get_int_var_from_proto_index(i) for i in range(len(m.proto.variables))]
 
 
 def explain(p: PlanProblem, time_limit_s: float = 20.0) -> list[str]:
@@ -531,3 +628,27 @@ def explain(p: PlanProblem, time_limit_s: float = 20.0) -> list[str]:
     minimum = p.min_scan_bins * p.resolution_s / 60
     lines.append(f"longest scan window: {facts}; minimum scan {minimum:g} min")
     return ["no scan can be planned; these rules conflict:", *lines]
+
+
+def power_cost(
+    p: PlanProblem, result: PlanResult, time_limit_s: float | None = None
+) -> dict[str, Any]:
+    """What the battery costs: the same day planned with an unlimited battery, compared."""
+    from dataclasses import replace
+
+    from vlbisched.greedy import greedy_plan
+
+    free = replace(p, battery=None, loads=None, generation_w=None)
+    unlimited = solve(free, time_limit_s, hint=greedy_plan(free))
+    with_battery = score(p, result.station >= 0)
+    without = score(free, unlimited.station >= 0)
+    return {
+        "power_limited": True,
+        "unlimited_battery_weighted_cells": without["weighted_cells"],
+        "power_loss_weighted_cells": round(
+            without["weighted_cells"] - with_battery["weighted_cells"], 3
+        ),
+        "power_loss_long_baseline_minutes": round(
+            without["long_baseline_minutes"] - with_battery["long_baseline_minutes"], 3
+        ),
+    }

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
     from vlbisched.uv import UVPoints
 
-__all__ = ["plot_timeline", "plot_uv", "save_figure"]
+__all__ = ["plot_soc", "plot_timeline", "plot_uv", "save_figure"]
 
 ROLE_COLOURS = {
     "spacecraft": "tab:blue",
@@ -91,6 +91,25 @@ def plot_uv(points: UVPoints, ax: Axes | None = None, title: str = "") -> Axes:
     ax.set_ylabel("v (G$\\lambda$)")
     ax.legend(loc="upper right", fontsize=8, markerscale=4)
     ax.set_title(title or "space-ground (u,v) coverage", fontsize=10)
+    return ax
+
+
+def plot_soc(schedule: Any, ax: Axes | None = None) -> Axes:
+    """Battery state of charge over a schedule, with its minimum and the scans shaded."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(10, 3.2))
+    t, wh = schedule.soc
+    ax.plot(t / 3600, wh, color="tab:green", label="state of charge")
+    floor = schedule._floor_wh()
+    ax.axhline(floor, color="tab:red", ls="--", label=f"minimum {floor:g} Wh")
+    for a in schedule.of_kind("scan"):
+        ax.axvspan(a.start_s / 3600, a.end_s / 3600, color="tab:blue", alpha=0.12)
+    ax.set_xlabel(f"hours since {schedule.start_utc}")
+    ax.set_ylabel("charge (Wh)")
+    ax.set_xlim(0, schedule.days * 24)
+    ax.set_title(f"{schedule.spacecraft}: battery (scans shaded)", fontsize=10)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
     return ax
 
 

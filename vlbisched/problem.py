@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vlbisched.intervals import IntervalSet
-from vlbisched.scenario import PlannerSettings, ScenarioError
+from vlbisched.scenario import Battery, Loads, PlannerSettings, ScenarioError
 from vlbisched.timeline import Timeline
 
 __all__ = ["PlanProblem", "PlanState", "build_problem", "runs", "score", "uv_cells"]
@@ -36,6 +36,7 @@ class PlanState:
     roll_deg: float | None = None  # None: free
     since_desat_s: float = 0.0  # time since the last desaturation started
     link_station: str | None = None  # station carrying the link at the start, if any
+    soc_wh: float | None = None  # battery charge; None: the scenario's initial_soc
 
 
 @dataclass
@@ -71,6 +72,18 @@ class PlanProblem:
     state: PlanState = field(default_factory=PlanState)
     blackouts: IntervalSet = field(default_factory=IntervalSet)
     thermal_guard: IntervalSet = field(default_factory=IntervalSet)
+    #: power, when the scenario models it: generation per roll and bin (the least over the
+    #: bin, W), loads (W) and the battery
+    generation_w: FloatArray | None = None
+    loads: Loads | None = None
+    battery: Battery | None = None
+
+    @property
+    def soc0_wh(self) -> float:
+        assert self.battery is not None
+        if self.state.soc_wh is not None:
+            return self.state.soc_wh
+        return self.battery.capacity_wh * self.battery.initial_soc
 
     def __post_init__(self) -> None:
         nr, ns, nb, nt = (
@@ -228,6 +241,9 @@ def build_problem(
 
     slew_s = 180.0 / ops.slew_rate_deg_s + ops.slew_settle_s
     st = state or PlanState()
+    generation = None
+    if craft.power is not None:
+        generation = bin_generation_w(tl, edges)
     return PlanProblem(
         timeline=tl,
         settings=settings,
@@ -255,7 +271,100 @@ def build_problem(
         state=st,
         blackouts=blackouts,
         thermal_guard=guard,
+        generation_w=generation,
+        loads=craft.power.loads if craft.power else None,
+        battery=craft.power.battery if craft.power else None,
     )
+
+
+@dataclass(frozen=True)
+class EnergyUnits:
+    """The battery model in integers (hundredths of a Wh per bin), shared by the planners.
+
+    Generation is rounded down, loads up, charge efficiency down and the cost of discharge
+    up, so a plan that holds here holds for the true battery.
+    """
+
+    gen: IntArray  # (rolls, bins)
+    bus: int
+    observing: int
+    link: int
+    slew: int
+    desat: int
+    cap: int
+    floor: int
+    soc0: int
+    eff_in: int  # per mille
+    eff_out: int  # per mille of the energy drawn
+    max_in: int
+
+    @classmethod
+    def of(cls, p: PlanProblem) -> EnergyUnits:
+        assert p.battery is not None and p.loads is not None and p.generation_w is not None
+        bat, loads = p.battery, p.loads
+        per_bin = p.resolution_s / 3600.0 * 100
+
+        def up(w: float) -> int:
+            return math.ceil(w * per_bin - 1e-9)
+
+        return cls(
+            gen=np.floor(p.generation_w * per_bin + 1e-9).astype(np.int64),
+            bus=up(loads.bus_w),
+            observing=up(loads.observing_w),
+            link=up(loads.link_w),
+            slew=up(loads.slew_w),
+            desat=up(loads.desat_w),
+            cap=math.floor(bat.capacity_wh * 100),
+            floor=math.ceil(bat.min_soc * bat.capacity_wh * 100),
+            soc0=min(math.floor(p.soc0_wh * 100), math.floor(bat.capacity_wh * 100)),
+            eff_in=math.floor(bat.charge_efficiency * 1000),
+            eff_out=math.ceil(1000 / bat.discharge_efficiency),
+            max_in=math.floor(bat.max_charge_w * per_bin),
+        )
+
+    def simulate(
+        self,
+        roll: IntArray,
+        scan: BoolArray,
+        data: BoolArray,
+        slew: BoolArray,
+        desat: BoolArray,
+    ) -> IntArray:
+        """Charge at each bin boundary (hundredths of a Wh) for given per-bin decisions."""
+        nb = roll.size
+        soc = np.empty(nb + 1, dtype=np.int64)
+        soc[0] = self.soc0
+        low = self.gen.min(axis=0)
+        for b in range(nb):
+            supply = low[b] if roll[b] < 0 else self.gen[roll[b], b]
+            load = (
+                self.bus
+                + self.observing * scan[b]
+                + self.link * data[b]
+                + self.slew * slew[b]
+                + self.desat * desat[b]
+            )
+            net = int(supply - load)
+            charge = min(max(net, 0), self.max_in)
+            drain = max(-net, 0)
+            soc[b + 1] = min(
+                self.cap, (1000 * soc[b] + self.eff_in * charge - self.eff_out * drain) // 1000
+            )
+        return soc
+
+
+def bin_generation_w(tl: Timeline, edges: FloatArray, samples: int = 7) -> FloatArray:
+    """Least array power over each bin, per roll state, (rolls, bins), W."""
+    from vlbisched.power import generation_w
+
+    width = edges[1] - edges[0]
+    sub = (edges[:-1, None] + width * np.linspace(0.0, 1.0, samples)[None, :]).ravel()
+    snap = tl.geometry.at(sub)
+    panel = tl.spacecraft.solar_panel
+    out = np.empty((len(tl.roll_states), edges.size - 1))
+    for i, r in enumerate(tl.roll_states):
+        out[i] = generation_w(snap, r, panel).reshape(-1, samples).min(axis=1)
+    return out
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:

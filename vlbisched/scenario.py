@@ -190,10 +190,50 @@ class Terminal(Model):
 
 
 class SolarPanel(Model):
+    """A flat panel: fixed along ``normal``, or turning about ``steerable_axis`` (body frame)
+    to face the Sun as closely as that one axis allows."""
+
     normal: Direction = (0.0, 0.0, -1.0)
     area_m2: Annotated[float, Field(gt=0)] = 4.0
     efficiency: Annotated[float, Field(gt=0, le=1)] = 0.3
+    degradation: Annotated[float, Field(gt=0, le=1)] = 1.0
     max_incidence_deg: Annotated[float, Field(ge=0, le=90)] = 60.0
+    steerable_axis: Direction | None = None
+
+
+class Loads(Model):
+    """Electrical loads in W: the bus always, the others on top in their modes."""
+
+    bus_w: Annotated[float, Field(ge=0)] = 200.0
+    observing_w: Annotated[float, Field(ge=0)] = 400.0
+    link_w: Annotated[float, Field(ge=0)] = 100.0
+    slew_w: Annotated[float, Field(ge=0)] = 50.0
+    desat_w: Annotated[float, Field(ge=0)] = 30.0
+
+
+class Battery(Model):
+    capacity_wh: Annotated[float, Field(gt=0)]
+    initial_soc: Annotated[float, Field(ge=0, le=1)] = 0.8
+    min_soc: Annotated[float, Field(ge=0, lt=1)] = 0.3
+    charge_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.95
+    discharge_efficiency: Annotated[float, Field(gt=0, le=1)] = 0.95
+    max_charge_w: Annotated[float, Field(gt=0)] = 500.0
+
+    @model_validator(mode="after")
+    def _start_above_min(self) -> Self:
+        if self.initial_soc < self.min_soc:
+            raise ValueError(
+                f"initial_soc {self.initial_soc:g} is below min_soc {self.min_soc:g}; "
+                "the plan would start in violation"
+            )
+        return self
+
+
+class Power(Model):
+    """Loads and battery; the planner keeps the state of charge at or above ``min_soc``."""
+
+    loads: Loads = Loads()
+    battery: Battery
 
 
 class Blackout(Model):
@@ -247,6 +287,7 @@ class Spacecraft(Model):
     radiator: Radiator | None = None
     terminal: Terminal | None = Terminal()
     solar_panel: SolarPanel = SolarPanel()
+    power: Power | None = None
     operations: Operations = Operations()
 
 

@@ -27,6 +27,18 @@ __all__ = ["Activity", "Schedule", "from_plan", "load_schedule"]
 
 FORMAT = "vlbisched-schedule/1"
 KINDS = ("scan", "link", "handover", "slew", "desaturation", "blackout")
+ACTIVITY_COLUMNS = (
+    "kind",
+    "start_utc",
+    "end_utc",
+    "duration_s",
+    "roll_deg",
+    "station",
+    "source",
+    "from_station",
+    "from_roll_deg",
+    "label",
+)
 
 
 @dataclass(frozen=True)
@@ -61,6 +73,8 @@ class Schedule:
     state_out: PlanState = field(default_factory=PlanState)
     explanation: list[str] = field(default_factory=list)
     planner: str = "cp-sat"
+    #: battery charge over the horizon: (seconds since the start, Wh), when power is modelled
+    soc: tuple[np.ndarray, np.ndarray] | None = None
 
     def of_kind(self, kind: str) -> list[Activity]:
         return [a for a in self.activities if a.kind == kind]
@@ -79,6 +93,13 @@ class Schedule:
         h = self.horizon()
         rows = []
         for a in self.activities:
+            soc: dict[str, float] = {}
+            if self.soc is not None:
+                t, wh = self.soc
+                soc = {
+                    "soc_start_wh": round(float(np.interp(a.start_s, t, wh)), 2),
+                    "soc_end_wh": round(float(np.interp(a.end_s, t, wh)), 2),
+                }
             rows.append(
                 {
                     "kind": a.kind,
@@ -91,23 +112,13 @@ class Schedule:
                     "from_station": a.from_station,
                     "from_roll_deg": a.from_roll_deg,
                     "label": a.label,
+                    **soc,
                 }
             )
-        return pd.DataFrame(
-            rows,
-            columns=[
-                "kind",
-                "start_utc",
-                "end_utc",
-                "duration_s",
-                "roll_deg",
-                "station",
-                "source",
-                "from_station",
-                "from_roll_deg",
-                "label",
-            ],
-        )
+        columns = list(ACTIVITY_COLUMNS)
+        if self.soc is not None:
+            columns += ["soc_start_wh", "soc_end_wh"]
+        return pd.DataFrame(rows, columns=columns)
 
     def to_dict(self) -> dict[str, Any]:
         table = self.activity_table()
@@ -130,8 +141,28 @@ class Schedule:
             "state_in": asdict(self.state_in),
             "state_out": asdict(self.state_out),
             "activities": activities,
+            "state_of_charge": self._soc_dict(),
             "scenario": self.scenario.model_dump(mode="json"),
         }
+
+    def _soc_dict(self) -> dict[str, Any] | None:
+        if self.soc is None:
+            return None
+        h = self.horizon()
+        t, wh = self.soc
+        step = max(1, round(self.resolution_s / max(t[1] - t[0], 1e-9))) if t.size > 1 else 1
+        idx = np.unique(np.append(np.arange(0, t.size, step), t.size - 1))
+        return {
+            "times_utc": [h.iso(float(x)) for x in t[idx]],
+            "wh": [round(float(x), 2) for x in wh[idx]],
+            "min_wh": round(float(wh.min()), 2),
+            "floor_wh": round(self._floor_wh(), 2),
+        }
+
+    def _floor_wh(self) -> float:
+        craft = next(c for c in self.scenario.spacecraft if c.name == self.spacecraft)
+        assert craft.power is not None
+        return craft.power.battery.min_soc * craft.power.battery.capacity_wh
 
     def write(self, out_dir: str | Path) -> list[Path]:
         out = Path(out_dir)
@@ -170,6 +201,10 @@ def load_schedule(path: str | Path) -> Schedule:
         planner=data.get("planner", "cp-sat"),
     )
     h = sched.horizon()
+    curve = data.get("state_of_charge")
+    if curve:
+        times = np.array([h.seconds_since_start(_parse(x)) for x in curve["times_utc"]])
+        sched.soc = (times, np.array(curve["wh"], dtype=np.float64))
     for i, rec in enumerate(data.get("activities", [])):
         where = f"{p}: activities[{i}]"
         kind = rec.get("kind")
@@ -261,7 +296,26 @@ def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat")
         acts.append(Activity("blackout", b_start, b_end, label="blackout"))
     acts.sort(key=lambda x: (x.start_s, KINDS.index(x.kind)))
 
+    soc = None
+    craft = tl.spacecraft
+    if craft.power is not None:
+        from vlbisched.power import soc_curve
+
+        soc = soc_curve(
+            tl.geometry,
+            acts,
+            craft.power,
+            craft.solar_panel,
+            tl.horizon.duration_s,
+            step_s=10.0,
+            start_roll=problem.state.roll_deg,
+            initial_wh=problem.soc0_wh,
+            roll_states=problem.roll_states,
+        )
+
     metrics = score(problem, result.station >= 0)
+    if soc is not None:
+        metrics["min_soc_wh"] = round(float(soc[1].min()), 2)
     metrics["scan_hours"] = float(result.scan.sum() * res / 3600)
     metrics["data_hours"] = float((result.station >= 0).sum() * res / 3600)
     metrics["scans"] = sum(1 for x in acts if x.kind == "scan")
@@ -292,9 +346,10 @@ def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat")
         solver=solver,
         metrics=metrics,
         state_in=problem.state,
-        state_out=_state_out(problem, result),
+        state_out=_state_out(problem, result, soc),
         explanation=result.explanation,
         planner=planner,
+        soc=soc,
     )
 
 
@@ -315,7 +370,9 @@ def _stationruns(stations: np.ndarray) -> list[tuple[int, int]]:
     return out
 
 
-def _state_out(problem: PlanProblem, result: PlanResult) -> PlanState:
+def _state_out(
+    problem: PlanProblem, result: PlanResult, soc: tuple[np.ndarray, np.ndarray] | None
+) -> PlanState:
     res = problem.resolution_s
     last_roll = next((int(r) for r in result.roll[::-1] if r >= 0), None)
     desat_starts = [k for a, b in runs(result.desat) for k in range(a, b, problem.desat_bins)]
@@ -331,4 +388,5 @@ def _state_out(problem: PlanProblem, result: PlanResult) -> PlanState:
         roll_deg=problem.roll_states[last_roll] if last_roll is not None else None,
         since_desat_s=float(since),
         link_station=link,
+        soc_wh=round(float(soc[1][-1]), 3) if soc is not None else None,
     )

@@ -21,6 +21,7 @@ __all__ = ["Violation", "validate"]
 
 STEP_S = 1.0
 EPS_S = 1e-3  # tolerance on activity boundaries (schedule times are stored to the ms)
+SOC_TOLERANCE_WH = 0.01
 
 
 @dataclass(frozen=True)
@@ -240,6 +241,31 @@ def validate(schedule: Schedule) -> list[Violation]:
                 lo,
                 f"{used / 3600:.2f} h of scans on day {day + 1}; "
                 f"daily_budget_h = {ops.daily_budget_h:g}",
+            )
+
+    # The battery, integrated again from the geometry at 1 s.
+    if craft.power is not None:
+        from vlbisched.power import soc_curve
+
+        floor = craft.power.battery.min_soc * craft.power.battery.capacity_wh
+        t, soc = soc_curve(
+            geo,
+            schedule.activities,
+            craft.power,
+            craft.solar_panel,
+            horizon.duration_s,
+            STEP_S,
+            start_roll=schedule.state_in.roll_deg,
+            initial_wh=schedule.state_in.soc_wh,
+            roll_states=list(craft.attitude.roll_states_deg),
+        )
+        low = np.flatnonzero(soc < floor - SOC_TOLERANCE_WH)
+        if low.size:
+            report(
+                "power",
+                float(t[low[0]]),
+                f"battery at {soc[low[0]]:.1f} Wh, below the "
+                f"minimum {floor:.1f} Wh (min_soc = {craft.power.battery.min_soc:g})",
             )
 
     for a in schedule.activities:

@@ -1,0 +1,177 @@
+"""Power: energy balance by hand, the Earth's shadow, and plans the battery can carry."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vlbisched.cli import main
+from vlbisched.ephemeris import Horizon, SolarSystem
+from vlbisched.geometry import Geometry
+from vlbisched.power import generation_w, incidence_deg, integrate_soc, lit_fraction
+from vlbisched.scenario import Battery, SolarPanel
+from vlbisched.schedule import load_schedule
+from vlbisched.validate import validate
+
+from .conftest import BHEX, DAY0, one_second
+from .test_windows import _custom
+
+Wh = 1.0
+
+
+def battery(**kw: float) -> Battery:
+    base = dict(
+        capacity_wh=1000.0,
+        initial_soc=0.5,
+        min_soc=0.1,
+        charge_efficiency=0.9,
+        discharge_efficiency=0.8,
+        max_charge_w=400.0,
+    )
+    base.update(kw)
+    return Battery(**base)  # type: ignore[arg-type]
+
+
+def test_energy_balance_by_hand() -> None:
+    b = battery()
+    # 2 h at 500 W generated, 300 W used: +200 W x 2 h x 0.9 = +360 Wh.
+    soc = integrate_soc(np.full(120, 500.0), np.full(120, 300.0), 60.0, b)
+    assert soc[-1] == pytest.approx(500 + 360, abs=1e-9 * Wh)
+    # 1 h at 100 W generated, 400 W used: -300 W x 1 h / 0.8 = -375 Wh.
+    soc = integrate_soc(np.full(60, 100.0), np.full(60, 400.0), 60.0, b)
+    assert soc[-1] == pytest.approx(500 - 375, abs=1e-9 * Wh)
+    # Charging is capped at 400 W: 1 h of +900 W surplus stores 400 x 0.9 = 360 Wh.
+    soc = integrate_soc(np.full(60, 1000.0), np.full(60, 100.0), 60.0, b)
+    assert soc[-1] == pytest.approx(860, abs=1e-9 * Wh)
+    # A full battery spills: 3 h of surplus end at the capacity, and the next drain counts
+    # from there.
+    gen = np.r_[np.full(180, 1000.0), np.full(60, 0.0)]
+    soc = integrate_soc(gen, np.full(240, 200.0), 60.0, b)
+    assert soc[180] == pytest.approx(1000.0)
+    assert soc[-1] == pytest.approx(1000.0 - 200 / 0.8, abs=1e-9 * Wh)
+
+
+def test_lit_fraction_of_two_discs() -> None:
+    sun, earth = 0.2666, 14.0
+    assert lit_fraction(sun, earth, earth + sun + 0.01) == 1.0
+    assert lit_fraction(sun, earth, earth - sun - 0.01) == 0.0
+    half = float(lit_fraction(sun, earth, earth))  # Sun's centre on the Earth's limb
+    assert half == pytest.approx(0.5, abs=0.01)
+    seps = np.linspace(earth - sun, earth + sun, 50)
+    assert np.all(np.diff(lit_fraction(sun, earth, seps)) >= 0)
+
+
+def test_eclipse_and_penumbra_durations(bhex) -> None:  # type: ignore[no-untyped-def]
+    horizon = Horizon(DAY0, 86400.0)
+    system = SolarSystem(horizon)
+    sun = system.sun_km(np.array([43200.0]))[:, 0]
+    ra = math.degrees(math.atan2(sun[1], sun[0])) % 360
+    sc = _custom(bhex, {"spacecraft.0.orbit.eccentricity": 0.0, "spacecraft.0.orbit.raan_deg": ra})
+    geo = Geometry(sc, sc.sources[0], horizon, solar_system=system)
+    t = np.arange(0.0, 86400.0, 1.0)
+    snap = geo.at(t)
+    from vlbisched.vectors import angle_deg
+
+    lit = lit_fraction(
+        snap.sun.radius_deg,
+        snap.earth.radius_deg,
+        angle_deg(snap.sun.direction, snap.earth.direction),
+    )
+    r = float(np.linalg.norm(snap.r_sc[:, 0]))
+    cylinder = geo.orbit.period_s * math.asin(sc.mission.earth.radius_km / r) / math.pi
+    eclipses = int(86400 // geo.orbit.period_s)
+    shadowed = (lit < 1).sum() / eclipses
+    umbra = (lit == 0).sum() / eclipses
+    assert umbra < cylinder < shadowed
+    assert abs(0.5 * (umbra + shadowed) - cylinder) < 10 * one_second
+    # The Sun's 0.53 deg crossed at the orbit's angular rate, stretched by the geometry.
+    assert 60 < (shadowed - umbra) / 2 < 240
+    # No power in the umbra, full power in sunlight.
+    gen = generation_w(snap, 0.0, sc.spacecraft[0].solar_panel)
+    assert gen[lit == 0].max() == 0.0 and gen[lit == 1].min() > 0
+
+
+def test_steerable_panel_faces_the_sun(bhex) -> None:  # type: ignore[no-untyped-def]
+    horizon = Horizon(DAY0, 3600.0)
+    geo = Geometry(bhex, bhex.source("M87"), horizon)
+    snap = geo.at(np.array([0.0]))
+    fixed = SolarPanel(normal=(0.0, 0.0, -1.0))
+    sun_body = snap.pointing(0.0).matrix()[0] @ snap.sun.direction[:, 0]
+    # An axis perpendicular to the Sun lets the panel face it exactly.
+    axis = np.cross(sun_body, [1.0, 0.0, 0.0])
+    steer = SolarPanel(normal=(0.0, 0.0, -1.0), steerable_axis=tuple(axis))
+    assert float(incidence_deg(snap, 0.0, steer)[0]) == pytest.approx(0.0, abs=1e-6)
+    assert float(incidence_deg(snap, 0.0, fixed)[0]) > 60.0
+
+
+def test_power_command(capsys: pytest.CaptureFixture[str]) -> None:
+    assert (
+        main(["power", str(BHEX), "--source", "M87", "--start", "2025-01-01", "--days", "3"]) == 0
+    )
+    out = capsys.readouterr().out
+    assert "incidence_min_deg" in out and "eclipse_min" in out and "array_h" in out
+    assert out.count("2025-01-0") == 3
+
+
+@pytest.fixture(scope="module")
+def small_battery(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("small")
+    code = main(
+        [
+            "plan",
+            str(BHEX),
+            "--source",
+            "M87",
+            "--date",
+            "2025-01-01",
+            "--out",
+            str(out),
+            "--time-limit",
+            "10",
+            "--plot",
+            "--set",
+            "spacecraft.0.power.battery.capacity_wh=600",
+        ]
+    )
+    assert code == 0
+    return out
+
+
+def test_a_small_battery_shortens_scans_and_reports_the_loss(small_battery: Path) -> None:
+    data = json.loads((small_battery / "schedule.json").read_text())
+    ref = json.loads(
+        (
+            Path(BHEX).parents[1] / "schedules" / "bhex" / "M87-2025-01-01" / "schedule.json"
+        ).read_text()
+    )
+    soc = data["state_of_charge"]
+    assert soc["min_wh"] >= soc["floor_wh"] == 0.3 * 600
+    assert data["metrics"]["scan_hours"] < ref["metrics"]["scan_hours"]
+    assert data["metrics"]["power_limited"] is True
+    assert data["metrics"]["power_loss_weighted_cells"] > 0
+    assert data["solver"]["objective"] <= data["solver"]["bound"]
+    scan = next(a for a in data["activities"] if a["kind"] == "scan")
+    assert "soc_start_wh" in scan and "soc_end_wh" in scan
+    assert (small_battery / "battery.png").read_bytes()[:4] == b"\x89PNG"
+    assert validate(load_schedule(small_battery)) == []
+
+
+def test_validator_integrates_the_battery_itself(small_battery: Path) -> None:
+    s = load_schedule(small_battery)
+    craft = s.scenario.spacecraft[0]
+    assert craft.power is not None
+    tighter = craft.power.model_copy(
+        update={
+            "battery": craft.power.battery.model_copy(update={"min_soc": 0.7, "initial_soc": 0.8})
+        }
+    )
+    scenario = s.scenario.model_copy(
+        update={"spacecraft": [craft.model_copy(update={"power": tighter})]}
+    )
+    rules = {v.rule for v in validate(replace(s, scenario=scenario))}
+    assert "power" in rules
