@@ -14,6 +14,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from vlbisched.ephemeris import EphemerisRangeError
 from vlbisched.scenario import Scenario, ScenarioError, load_scenario
 
@@ -127,6 +129,102 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--days", type=positive("--days"), default=30.0, help="number of days")
     pw.add_argument("--out", type=Path, default=None, help="also write power.csv here")
     pw.set_defaults(func=cmd_power)
+
+    se = sub.add_parser("season", help="plan day after day, carrying the state (resumable)")
+    _common(se)
+    se.add_argument("--source", required=True, help="source name, e.g. M87")
+    se.add_argument("--from", dest="start", required=True, help="first day, e.g. 2025-01-01")
+    se.add_argument("--to", dest="end", required=True, help="last day, e.g. 2025-04-30")
+    se.add_argument("--out", type=Path, required=True, help="output directory")
+    se.add_argument(
+        "--time-limit",
+        type=positive("--time-limit"),
+        default=5.0,
+        help="solver time limit per day in s (default 5)",
+    )
+    se.add_argument("--no-progress", action="store_true", help="no progress bar")
+    se.set_defaults(func=cmd_season)
+
+    sw = sub.add_parser("sweep", help="seasons over a product of design choices, on Dask")
+    sw.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/bhex.toml")
+    sw.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="PATH=V1,V2,...",
+        help="a field and its values to sweep (or one value to fix); repeatable",
+    )
+    sw.add_argument("--source", required=True, help="source name, e.g. M87")
+    sw.add_argument("--from", dest="start", required=True, help="first day, e.g. 2025-01-01")
+    sw.add_argument("--to", dest="end", required=True, help="last day, e.g. 2025-04-30")
+    sw.add_argument("--out", type=Path, required=True, help="output directory")
+    sw.add_argument(
+        "--sample-days",
+        type=int,
+        default=None,
+        help="plan N evenly spread days per point instead of the whole season",
+    )
+    sw.add_argument(
+        "--time-limit",
+        type=positive("--time-limit"),
+        default=5.0,
+        help="solver time limit per day in s (default 5)",
+    )
+    sw.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of an existing Dask scheduler (default: a local cluster)",
+    )
+    sw.add_argument("--workers", type=int, default=None, help="local cluster workers")
+    sw.set_defaults(func=cmd_sweep)
+
+    pl = sub.add_parser("place", help="rank body-frame directions for a component")
+    _common(pl)
+    pl.add_argument(
+        "--component",
+        required=True,
+        choices=["star_tracker", "radiator", "terminal", "solar_panel"],
+    )
+    pl.add_argument(
+        "--cone-deg",
+        "--baffle-deg",
+        dest="cone_deg",
+        type=positive("--cone-deg"),
+        default=None,
+        help="cone half-angle (default: the scenario's)",
+    )
+    pl.add_argument("--sources", required=True, help="comma-separated, e.g. M87,SgrA")
+    pl.add_argument("--from", dest="start", required=True, help="first day, e.g. 2025-01-01")
+    pl.add_argument("--to", dest="end", required=True, help="last day, e.g. 2025-12-31")
+    pl.add_argument("--step", type=positive("--step"), default=600.0, help="step in s")
+    pl.add_argument("--candidates", type=int, default=3072, help="candidate directions")
+    pl.add_argument(
+        "--pair-deg",
+        default=None,
+        help="MIN,MAX separation for a pair (star trackers: min_separation,90)",
+    )
+    pl.add_argument("--out", type=Path, default=None, help="write placement.csv, sphere.png")
+    pl.set_defaults(func=cmd_place)
+
+    ex = sub.add_parser("export", help="station tables, CCSDS OEM and VEX 2.0 of a schedule")
+    ex.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
+    ex.add_argument("--station-tables", action="store_true", help="CSV, Parquet, iCalendar")
+    ex.add_argument("--oem", action="store_true", help="CCSDS OEM 2.0 ephemeris")
+    ex.add_argument(
+        "--oem-step", type=positive("--oem-step"), default=60.0, help="OEM step in s (default 60)"
+    )
+    ex.add_argument("--vex", action="store_true", help="VEX 2.0 schedule")
+    ex.add_argument("--out", type=Path, required=True, help="output directory")
+    ex.add_argument(
+        "--force", action="store_true", help="export even if the validator rejects the schedule"
+    )
+    ex.set_defaults(func=cmd_export)
+
+    rp = sub.add_parser("report", help="one self-contained HTML report of a schedule")
+    rp.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
+    rp.add_argument("-o", "--output", type=Path, required=True, help="report.html to write")
+    rp.set_defaults(func=cmd_report)
 
     v = sub.add_parser("validate", help="re-check a schedule from geometry, second by second")
     v.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
@@ -278,6 +376,173 @@ def cmd_power(args: argparse.Namespace) -> int:
         f"battery {craft.power.battery.capacity_wh:g} Wh (min {craft.power.battery.min_soc:g})"
     )
     print(table.to_string(index=False))
+    return 0
+
+
+def cmd_season(args: argparse.Namespace) -> int:
+    from vlbisched.plots import plot_season_losses, plot_uv_season, save_figure
+    from vlbisched.season import run_season, season_uv
+
+    scenario = _load(args)
+    source = scenario.source(args.source)
+    start, end = parse_utc(args.start, "--from"), parse_utc(args.end, "--to")
+    if end < start:
+        raise UsageError(f"--to {args.end} is before --from {args.start}; swap them")
+    table = run_season(
+        scenario, source, start, end, args.out, args.time_limit, progress=not args.no_progress
+    )
+    title = f"{scenario.name}: {source.name}, {args.start} to {args.end}"
+    save_figure(plot_season_losses(table), args.out / "losses.png")
+    save_figure(
+        plot_uv_season(season_uv(args.out), scenario.mission.long_baseline_glambda, title=title),
+        args.out / "uv.png",
+    )
+    print(
+        f"{title}: {len(table)} days, {table.scan_hours.sum():.1f} h of scans, "
+        f"{table.weighted_cells.sum():g} weighted long-baseline cells "
+        f"(greedy {table.greedy_weighted_cells.sum():g}); "
+        f"{(table.status == 'OPTIMAL').sum()} days proven optimal"
+    )
+    print(f"wrote {args.out / 'season.csv'}, losses.png, uv.png and days/")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from vlbisched.plots import plot_sweep, save_figure
+    from vlbisched.sweep import expand_overrides, run_sweep
+
+    start, end = parse_utc(args.start, "--from"), parse_utc(args.end, "--to")
+    if end < start:
+        raise UsageError(f"--to {args.end} is before --from {args.start}; swap them")
+    if args.sample_days is not None and args.sample_days < 1:
+        raise UsageError("--sample-days must be at least 1")
+    scenario = load_scenario(args.scenario, expand_overrides(args.overrides)[0])
+    scenario.source(args.source)
+    _, points = expand_overrides(args.overrides)
+    params = list(points[0]) if points and points[0] else []
+    table = run_sweep(
+        args.scenario,
+        args.overrides,
+        args.source,
+        start,
+        end,
+        args.out,
+        args.sample_days,
+        args.time_limit,
+        args.scheduler,
+        args.workers,
+    )
+    if params:
+        summary = table.groupby(params)[
+            ["weighted_cells", "loss_combined_percent", "scan_hours"]
+        ].mean()
+        print(summary.round(3).to_string())
+        for metric in ("loss_combined_percent", "weighted_cells"):
+            save_figure(plot_sweep(table, params, metric), args.out / f"sweep_{metric}.png")
+    print(f"wrote {args.out / 'sweep.csv'} ({len(table)} rows, {len(points)} points)")
+    return 0
+
+
+def cmd_place(args: argparse.Namespace) -> int:
+    from vlbisched.placement import body_tracks, place
+
+    scenario = _load(args)
+    sources = [scenario.source(x) for x in args.sources.split(",") if x.strip()]
+    start, end = parse_utc(args.start, "--from"), parse_utc(args.end, "--to")
+    days = (end - start).total_seconds() / 86400.0 + 1.0
+    if days <= 0:
+        raise UsageError(f"--to {args.end} is before --from {args.start}; swap them")
+    if args.candidates < 12:
+        raise UsageError("--candidates must be at least 12")
+    pair = None
+    if args.pair_deg:
+        try:
+            lo, hi = (float(x) for x in args.pair_deg.split(","))
+        except ValueError:
+            raise UsageError(f"--pair-deg {args.pair_deg!r}: expected MIN,MAX in degrees") from None
+        pair = (lo, hi)
+    elif args.component == "star_tracker":
+        pair = (scenario.spacecraft[0].star_trackers.min_separation_deg, 90.0)
+    tracks = body_tracks(scenario, sources, start, days, args.step)
+    result = place(
+        scenario,
+        args.component,
+        sources,
+        start,
+        days,
+        args.step,
+        args.candidates,
+        args.cone_deg,
+        pair,
+        tracks=tracks,
+    )
+    verb = "in view" if result.maximise else "inside the cone"
+    cones = ", ".join(f"{b} {c:.1f} deg" for b, c in result.cones_deg.items())
+    print(
+        f"{scenario.name}: {args.component}, cones {cones}; {len(sources)} source(s), "
+        f"{tracks.n_epochs} epochs each, {args.candidates} candidates"
+    )
+    print(f"  rank  {'x':>7} {'y':>7} {'z':>7}  fraction of epochs with a body {verb}")
+    rows = []
+    for k, (v, sc) in enumerate(result.ranked(10), start=1):
+        print(f"  {k:>4}  {v[0]:7.3f} {v[1]:7.3f} {v[2]:7.3f}  {sc:.4f}")
+    for k, (v, sc) in enumerate(result.ranked(len(result.score)), start=1):
+        rows.append({"rank": k, "x": v[0], "y": v[1], "z": v[2], "score": sc})
+    if result.pair is not None:
+        a, b = (result.candidates[i] for i in result.pair)
+        sep = float(np.degrees(np.arccos(np.clip(a @ b, -1, 1))))
+        print(
+            f"  best pair: ({a[0]:.3f}, {a[1]:.3f}, {a[2]:.3f}) and ({b[0]:.3f}, {b[1]:.3f}, "
+            f"{b[2]:.3f}), {sep:.1f} deg apart; either blinded "
+            f"{100 * (result.pair_score or 0):.2f} % of epochs"
+        )
+    if args.out is not None:
+        import pandas as pd
+
+        from vlbisched.io import write_csv
+        from vlbisched.plots import plot_attitude_sphere, save_figure
+
+        write_csv(args.out / "placement.csv", pd.DataFrame(rows))
+        save_figure(plot_attitude_sphere(tracks, result), args.out / "sphere.png")
+        print(f"wrote {args.out / 'placement.csv'} and sphere.png")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from vlbisched.exports import export_oem, export_station_tables, export_vex
+    from vlbisched.schedule import load_schedule
+    from vlbisched.validate import validate
+
+    schedule = load_schedule(args.schedule)
+    parts = {"station_tables": args.station_tables, "oem": args.oem, "vex": args.vex}
+    if not any(parts.values()):
+        parts = dict.fromkeys(parts, True)
+    violations = validate(schedule)
+    if violations and not args.force:
+        first = violations[0]
+        raise UsageError(
+            f"{args.schedule}: the validator rejects this schedule ({len(violations)} "
+            f"violation(s), first: {first.rule} at {schedule.horizon().iso(first.t_s)}: "
+            f"{first.message}); run vlbisched validate, or export anyway with --force"
+        )
+    written: list[Path] = []
+    if parts["station_tables"]:
+        written += export_station_tables(schedule, args.out)
+    if parts["oem"]:
+        written.append(export_oem(schedule, args.out, args.oem_step))
+    if parts["vex"]:
+        written.append(export_vex(schedule, args.out))
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from vlbisched.report import write_report
+    from vlbisched.schedule import load_schedule
+
+    path = write_report(load_schedule(args.schedule), args.output)
+    print(f"wrote {path}")
     return 0
 
 

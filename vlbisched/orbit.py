@@ -46,7 +46,8 @@ GM_MOON = 4902.800066  # km^3 s^-2
 
 
 class OrbitModel(Protocol):
-    period_s: float
+    @property
+    def period_s(self) -> float: ...
 
     def state(self, t: npt.ArrayLike) -> tuple[FloatArray, FloatArray]: ...
 

@@ -442,6 +442,11 @@ def solve(
             }
         )
         if not ok:
+            if k == 0 and hint is not None and status == "UNKNOWN" and power_ok(p, hint):
+                # The search ran out of time before its first solution: the hint obeys every
+                # rule, so it stands, with the search's phase marked as such.
+                phases[-1]["note"] = "no solution within the limit; the hint is kept"
+                best = _as_arrays(hint)
             break
         best = _extract(model, solver)
         if k + 1 < len(objectives):
@@ -458,6 +463,13 @@ def solve(
         overall = "OPTIMAL"
     elif best is not None:
         overall = "FEASIBLE"
+        if phases[0]["value"] is None and hint is not None:
+            figures = score(p, hint.station >= 0)
+            if settings.objective == "cells":
+                phases[0]["value"] = figures["weighted_cells"] * WEIGHT_SCALE
+                phases[0]["bound"] = float(cell_upper_bound(p))
+            else:
+                phases[0]["value"] = figures["weighted_long_baseline_minutes"]
     else:
         overall = phases[-1]["status"]
     nb = p.n_bins

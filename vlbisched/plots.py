@@ -19,7 +19,16 @@ if TYPE_CHECKING:
 
     from vlbisched.uv import UVPoints
 
-__all__ = ["plot_soc", "plot_timeline", "plot_uv", "save_figure"]
+__all__ = [
+    "plot_attitude_sphere",
+    "plot_season_losses",
+    "plot_soc",
+    "plot_sweep",
+    "plot_timeline",
+    "plot_uv",
+    "plot_uv_season",
+    "save_figure",
+]
 
 ROLE_COLOURS = {
     "spacecraft": "tab:blue",
@@ -110,6 +119,137 @@ def plot_soc(schedule: Any, ax: Axes | None = None) -> Axes:
     ax.set_title(f"{schedule.spacecraft}: battery (scans shaded)", fontsize=10)
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
+    return ax
+
+
+def plot_season_losses(table: Any, ax: Axes | None = None) -> Axes:
+    """Share of (u,v) points each constraint loses, day by day."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(10, 4))
+    dates = np.array(table["date"], dtype="datetime64[D]")
+    for col in [c for c in table.columns if c.startswith("loss_") and c.endswith("_percent")]:
+        name = col.removeprefix("loss_").removesuffix("_percent")
+        style = {"color": "black", "lw": 2} if name == "combined" else {"lw": 1}
+        ax.plot(dates, table[col], label=name, **style)
+    ax.set_ylabel("(u,v) points lost (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title("losses across the season", fontsize=10)
+    ax.legend(fontsize=7, ncol=3, loc="lower right")
+    ax.grid(alpha=0.3)
+    ax.figure.autofmt_xdate()
+    return ax
+
+
+def plot_uv_season(
+    samples: dict[str, Any], threshold: float, ax: Axes | None = None, title: str = ""
+) -> Axes:
+    """The season's planned (u,v) coverage against the unconstrained one."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 6.4))
+    for sign in (1, -1):
+        ax.scatter(
+            sign * samples["u_all"],
+            sign * samples["v_all"],
+            s=1,
+            color="lightgrey",
+            label="unconstrained" if sign == 1 else None,
+        )
+        ax.scatter(
+            sign * samples["u_planned"],
+            sign * samples["v_planned"],
+            s=1,
+            color="tab:blue",
+            label="scheduled" if sign == 1 else None,
+        )
+    ax.add_patch(
+        plt.Circle(
+            (0, 0),
+            threshold,
+            fill=False,
+            ls="--",
+            color="tab:red",
+            label=f"{threshold:g} G$\\lambda$",
+        )
+    )
+    lim = 1.05 * max(
+        np.abs(samples["u_all"]).max(initial=1), np.abs(samples["v_all"]).max(initial=1)
+    )
+    ax.set_xlim(lim, -lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("u (G$\\lambda$)")
+    ax.set_ylabel("v (G$\\lambda$)")
+    ax.legend(loc="upper right", fontsize=8, markerscale=6)
+    ax.set_title(title or "season (u,v) coverage", fontsize=10)
+    return ax
+
+
+def plot_attitude_sphere(
+    tracks: Any, placement: Any = None, ax: Axes | None = None, stride: int = 7, top: int = 10
+) -> Axes:
+    """Body-frame tracks of the Sun, Earth and Moon (equal-area Mollweide projection), with
+    the best directions of a placement and the spacecraft axes."""
+    if ax is None:
+        fig = plt.figure(figsize=(10, 5.4))
+        ax = fig.add_subplot(projection="mollweide")
+
+    def lonlat(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.arctan2(v[..., 1], v[..., 0]), np.arcsin(np.clip(v[..., 2], -1, 1))
+
+    colours = {"sun": "gold", "earth": "tab:blue", "moon": "grey"}
+    for body, colour in colours.items():
+        pts = np.concatenate([per[body][::stride] for per in tracks.vectors.values()])
+        lon, lat = lonlat(pts)
+        ax.scatter(lon, lat, s=1, color=colour, alpha=0.4, label=f"{body} (body frame)")
+    for name, v in {"+X": (1, 0, 0), "+Y": (0, 1, 0), "+Z": (0, 0, 1), "-Z": (0, 0, -1)}.items():
+        lon, lat = lonlat(np.array(v, dtype=float))
+        ax.plot(lon, lat, "k+", ms=10)
+        ax.annotate(name, (lon, lat), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    if placement is not None:
+        best = np.array([v for v, _ in placement.ranked(top)])
+        lon, lat = lonlat(best)
+        ax.scatter(
+            lon,
+            lat,
+            marker="*",
+            s=90,
+            color="tab:red",
+            edgecolor="k",
+            label=f"best {top} for the {placement.component}",
+        )
+        if placement.pair is not None:
+            lon, lat = lonlat(placement.candidates[list(placement.pair)])
+            ax.scatter(
+                lon, lat, marker="D", s=60, color="tab:green", edgecolor="k", label="best pair"
+            )
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("body-frame longitude, atan2(y, x)")
+    ax.set_ylabel("body-frame latitude, asin(z)")
+    ax.legend(loc="lower right", fontsize=7, markerscale=3)
+    ax.set_title("attitude sphere", fontsize=10)
+    return ax
+
+
+def plot_sweep(table: Any, params: list[str], metric: str, ax: Axes | None = None) -> Axes:
+    """A metric (mean over days) against one swept parameter (line) or two (heatmap)."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 4.8))
+    means = table.groupby(params[:2])[metric].mean()
+    if len(params) == 1:
+        ax.plot(means.index, means.values, "o-")
+        ax.set_xlabel(params[0])
+        ax.set_ylabel(f"{metric} (mean per day)")
+    else:
+        grid = means.unstack(params[1])
+        im = ax.imshow(grid.values, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(grid.shape[1]), [f"{v:g}" for v in grid.columns])
+        ax.set_yticks(range(grid.shape[0]), [f"{v:g}" for v in grid.index])
+        ax.set_xlabel(params[1])
+        ax.set_ylabel(params[0])
+        for (i, j), value in np.ndenumerate(grid.values):
+            ax.text(j, i, f"{value:.1f}", ha="center", va="center", color="w", fontsize=8)
+        ax.figure.colorbar(im, ax=ax, label=f"{metric} (mean per day)")
+    ax.set_title(metric, fontsize=10)
     return ax
 
 

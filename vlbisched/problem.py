@@ -72,6 +72,9 @@ class PlanProblem:
     state: PlanState = field(default_factory=PlanState)
     blackouts: IntervalSet = field(default_factory=IntervalSet)
     thermal_guard: IntervalSet = field(default_factory=IntervalSet)
+    #: (u,v) at mid-bin per telescope, Glambda (for coverage plots), when built from geometry
+    u_glambda: FloatArray | None = None
+    v_glambda: FloatArray | None = None
     #: power, when the scenario models it: generation per roll and bin (the least over the
     #: bin, W), loads (W) and the battery
     generation_w: FloatArray | None = None
@@ -224,6 +227,8 @@ def build_problem(
     visible = np.zeros((len(tels), n_bins), bool)
     long = np.zeros_like(visible)
     cell = np.full(visible.shape, -1, dtype=np.int64)
+    u_all = np.zeros(visible.shape)
+    v_all = np.zeros(visible.shape)
     from vlbisched.uv import uv_glambda
 
     threshold = sc.mission.long_baseline_glambda
@@ -234,6 +239,7 @@ def build_problem(
         u, v = uv_glambda(
             snap.r_sc - pos, tl.source.ra_deg, tl.source.dec_deg, sc.mission.wavelength_m
         )
+        u_all[k], v_all[k] = u, v
         long[k] = visible[k] & (np.hypot(u, v) >= threshold)
         cells = uv_cells(u, v, threshold, settings.cell_radial_glambda, settings.cell_angle_deg)
         cell[k] = np.where(long[k], cells, -1)
@@ -271,6 +277,8 @@ def build_problem(
         state=st,
         blackouts=blackouts,
         thermal_guard=guard,
+        u_glambda=u_all,
+        v_glambda=v_all,
         generation_w=generation,
         loads=craft.power.loads if craft.power else None,
         battery=craft.power.battery if craft.power else None,

@@ -1,0 +1,135 @@
+"""Exports of the reference day: station tables, OEM read by an independent parser, VEX."""
+
+from __future__ import annotations
+
+import json
+import re
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from vlbisched.cli import main
+from vlbisched.geometry import Geometry
+from vlbisched.schedule import load_schedule
+
+from .conftest import ROOT, meter
+
+REFERENCE = ROOT / "schedules" / "bhex" / "M87-2025-01-01" / "schedule.json"
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("export")
+    assert (
+        main(
+            [
+                "export",
+                str(REFERENCE),
+                "--station-tables",
+                "--oem",
+                "--vex",
+                "--oem-step",
+                "300",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    return out
+
+
+def test_oem_reads_back_with_an_independent_parser(exported: Path) -> None:
+    from oem import OrbitEphemerisMessage
+
+    schedule = load_schedule(REFERENCE)
+    sc = schedule.scenario
+    geo = Geometry(sc, sc.source(schedule.source), schedule.horizon())
+    states = list(OrbitEphemerisMessage.open(exported / "BHEX.oem").states)
+    assert len(states) == 86400 // 300 + 1
+    h = schedule.horizon()
+    for st in states[::37]:
+        when = st.epoch.to_datetime().replace(tzinfo=UTC)
+        t = h.seconds_since_start(when)
+        ours = geo.position_km(np.array([t]))[:, 0]
+        assert np.linalg.norm(np.asarray(st.position) - ours) < 1 * meter
+
+
+def test_station_tables(exported: Path) -> None:
+    schedule = load_schedule(REFERENCE)
+    combined = pd.read_parquet(exported / "stations" / "all_stations.parquet")
+    assert set(combined.station) >= {"Perth", "ALMA"}
+    links = [a for a in schedule.activities if a.kind == "link"]
+    for lk in links:
+        table = pd.read_csv(exported / "stations" / f"{lk.station}.csv")
+        passes = table[table.kind == "pass"]
+        start = schedule.horizon().iso(lk.start_s)
+        # Every link lies inside one of its station's passes.
+        assert ((passes.start_utc <= start) & (passes.end_utc >= start)).any()
+        assert (passes.max_elevation_deg >= 20).all()
+        assert passes.az_aos_deg.between(0, 360).all()
+    alma = pd.read_csv(exported / "stations" / "ALMA.csv")
+    assert (alma.kind == "scan").all() and (alma.elevation_min_deg >= 15).all()
+    ics = (exported / "stations" / "Achaea.ics").read_text()
+    assert (
+        ics.startswith("BEGIN:VCALENDAR")
+        and ics.count("BEGIN:VEVENT") == ics.count("END:VEVENT") >= 1
+    )
+
+
+def test_vex_blocks_scans_and_stations(exported: Path) -> None:
+    text = next(exported.glob("*.vex")).read_text()
+    assert text.startswith("VEX_rev = 2.0;")
+    blocks = re.findall(r"^\$(\w+);", text, flags=re.M)
+    assert blocks == [
+        "GLOBAL",
+        "EXPER",
+        "STATION",
+        "SITE",
+        "ANTENNA",
+        "SOURCE",
+        "MODE",
+        "FREQ",
+        "SCHED",
+    ]
+    assert len(re.findall(r"^def ", text, flags=re.M)) == text.count("enddef;")
+    assert "site_type = earth_orbit;" in text and "inclination = 90.000000 deg;" in text
+    schedule = load_schedule(REFERENCE)
+    scans = [a for a in schedule.activities if a.kind == "scan"]
+    vex_scans = re.findall(r"scan (No\d+);(.*?)endscan;", text, flags=re.S)
+    assert len(vex_scans) == len(scans)
+    stations = pd.read_csv(exported / "stations" / "all_stations.csv")
+    codes = dict(re.findall(r"def (\w+);\n    ref \$SITE = (\w+);", text))
+    h = schedule.horizon()
+    for (_, body), scan in zip(vex_scans, scans, strict=True):
+        listed = {codes[c] for c in re.findall(r"station = (\w+) :", body)}
+        start, end = h.iso(scan.start_s), h.iso(scan.end_s)
+        taking_part = set(
+            stations[
+                (stations.kind == "scan")
+                & (stations.start_utc >= start)
+                & (stations.end_utc <= end)
+            ].station
+        )
+        assert listed == {"BHEX"} | taking_part
+
+
+def test_export_refuses_an_invalid_schedule(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = json.loads(REFERENCE.read_text())
+    data["activities"] = [a for a in data["activities"] if a["kind"] != "desaturation"]
+    bad = tmp_path / "schedule.json"
+    bad.write_text(json.dumps(data))
+    assert main(["export", str(bad), "--vex", "--out", str(tmp_path / "x")]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    assert main(["export", str(bad), "--vex", "--force", "--out", str(tmp_path / "x")]) == 0
+
+
+def test_utc_round_trip_of_the_reference() -> None:
+    s = load_schedule(REFERENCE)
+    assert s.horizon().start_utc == datetime(2025, 1, 1, tzinfo=UTC)

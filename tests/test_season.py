@@ -1,0 +1,228 @@
+"""Seasons, sweeps on a Dask local cluster, and component placement."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from vlbisched.cli import main
+from vlbisched.placement import BodyTracks, EqualAreaGrid, cone_scores, fibonacci_sphere, place
+from vlbisched.scenario import load_scenario
+from vlbisched.season import run_season
+from vlbisched.sweep import expand_overrides, point_id, run_sweep
+
+from .conftest import BHEX
+
+D0 = datetime(2025, 1, 1, tzinfo=UTC)
+D1 = datetime(2025, 1, 2, tzinfo=UTC)
+VOLATILE = ["solve_time_s"]
+
+
+def stable(table: pd.DataFrame) -> pd.DataFrame:
+    return table.drop(columns=[c for c in VOLATILE if c in table.columns]).reset_index(drop=True)
+
+
+def test_season_carries_state_and_resumes(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    table = run_season(bhex, bhex.source("M87"), D0, D1, tmp_path, 3.0, progress=False)
+    assert list(table.date) == ["2025-01-01", "2025-01-02"]
+    for col in (
+        "scan_hours",
+        "long_baseline_cells",
+        "objective",
+        "bound",
+        "min_soc_wh",
+        "loss_combined_percent",
+        "loss_star_trackers_percent",
+    ):
+        assert col in table.columns
+    day1 = json.loads((tmp_path / "days" / "2025-01-01" / "schedule.json").read_text())
+    day2 = json.loads((tmp_path / "days" / "2025-01-02" / "row.json").read_text())
+    assert day2["state_in"] == day1["state_out"]  # battery, roll, desaturation clock, link
+    # Interrupted after day 1: a rerun plans only day 2, and the same way.
+    first = (tmp_path / "days" / "2025-01-01" / "row.json").stat().st_mtime_ns
+    shutil.rmtree(tmp_path / "days" / "2025-01-02")
+    again = run_season(bhex, bhex.source("M87"), D0, D1, tmp_path, 3.0, progress=False)
+    assert (tmp_path / "days" / "2025-01-01" / "row.json").stat().st_mtime_ns == first
+    pd.testing.assert_frame_equal(stable(again), stable(table))
+
+
+def test_season_command_writes_table_and_plots(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(
+        [
+            "season",
+            str(BHEX),
+            "--source",
+            "M87",
+            "--from",
+            "2025-01-01",
+            "--to",
+            "2025-01-01",
+            "--out",
+            str(tmp_path),
+            "--time-limit",
+            "3",
+        ]
+    )
+    assert code == 0
+    assert "1 days" in capsys.readouterr().out
+    assert len(pd.read_csv(tmp_path / "season.csv")) == 1
+    for png in ("losses.png", "uv.png"):
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+    assert (
+        main(
+            [
+                "season",
+                str(BHEX),
+                "--source",
+                "M87",
+                "--from",
+                "2025-01-02",
+                "--to",
+                "2025-01-01",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 2
+    )
+
+
+def test_override_expansion() -> None:
+    fixed, points = expand_overrides(
+        ["terminal.gimbal_deg=60,70", "radiator.baffle_deg=40,50,60", "star_trackers.required=1"]
+    )
+    assert fixed == ["star_trackers.required=1"]
+    assert len(points) == 6 and points[0] == {"terminal.gimbal_deg": 60, "radiator.baffle_deg": 40}
+    assert len({point_id(p) for p in points}) == 6
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
+@pytest.mark.filterwarnings("ignore::ResourceWarning")
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_sweep_on_a_local_dask_cluster(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    sets = ["terminal.gimbal_deg=60,90"]
+    table = run_sweep(BHEX, sets, "M87", D0, D1, tmp_path / "sweep", time_limit_s=3.0, workers=2)
+    assert sorted(set(table["terminal.gimbal_deg"])) == [60, 90]
+    assert len(table) == 4
+    # Each point equals a season run on its own.
+    for gimbal in (60, 90):
+        alone = run_season(
+            load_scenario(BHEX, [f"terminal.gimbal_deg={gimbal}"]),
+            bhex.source("M87"),
+            D0,
+            D1,
+            tmp_path / f"alone{gimbal}",
+            3.0,
+            progress=False,
+        )
+        rows = table[table["terminal.gimbal_deg"] == gimbal].drop(columns=["terminal.gimbal_deg"])
+        pd.testing.assert_frame_equal(stable(rows), stable(alone), check_dtype=False)
+    # A rerun redoes nothing; a lost point is redone alone.
+    points = sorted((tmp_path / "sweep" / "points").glob("*/rows.csv"))
+    stamps = [p.stat().st_mtime_ns for p in points]
+    points[0].unlink()
+    run_sweep(BHEX, sets, "M87", D0, D1, tmp_path / "sweep", time_limit_s=3.0, workers=1)
+    assert points[0].is_file()
+    assert points[1].stat().st_mtime_ns == stamps[1]
+    heat = main(
+        [
+            "sweep",
+            str(BHEX),
+            "--source",
+            "M87",
+            "--from",
+            "2025-01-01",
+            "--to",
+            "2025-01-02",
+            "--set",
+            "terminal.gimbal_deg=60,90",
+            "--out",
+            str(tmp_path / "sweep"),
+            "--workers",
+            "1",
+        ]
+    )
+    assert heat == 0
+    assert (tmp_path / "sweep" / "sweep_loss_combined_percent.png").is_file()
+
+
+def test_placement_opposite_a_body_fixed_in_the_body_frame() -> None:
+    # The Sun stays within 60 deg of body +Z; a 115 deg exclusion cone is clear only within
+    # 5 deg of -Z: the best directions point away from it.
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(4000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    cap = v[v[:, 2] >= math.cos(math.radians(60))]
+    tracks = BodyTracks({"S": {"sun": cap}}, {"sun": 0.27}, cap.shape[0])
+    cand = fibonacci_sphere(3072)
+    score = cone_scores(tracks, cand, {"sun": 115.0}, EqualAreaGrid(180, 360))
+    best = cand[np.argsort(score, kind="stable")[:5]]
+    away = np.degrees(np.arccos(np.clip(best @ np.array([0, 0, -1.0]), -1, 1)))
+    assert np.all(away < 8.0) and score.min() == 0.0
+    assert score[np.argmax(cand @ np.array([0, 0, 1.0]))] == pytest.approx(1.0)
+
+
+def test_placement_agrees_with_brute_force(bhex) -> None:  # type: ignore[no-untyped-def]
+    from vlbisched.placement import body_tracks
+
+    tracks = body_tracks(bhex, [bhex.source("M87")], D0, 10.0, 3600.0)
+    cand = fibonacci_sphere(400)
+    cones = {"sun": 30.0, "earth": 45.0}
+    fast = cone_scores(tracks, cand, cones, EqualAreaGrid(180, 360))
+    brute = np.zeros(cand.shape[0])
+    for body, cone in cones.items():
+        d = tracks.vectors["M87"][body]
+        brute += (cand @ d.T >= math.cos(math.radians(cone))).mean(axis=1)
+    # Binning moves a sample by at most half a 1-deg pixel: only directions grazing a cone's
+    # edge can differ, and then by a few samples.
+    assert np.abs(fast - brute).max() < 0.05
+    assert np.abs(fast - brute).mean() < 0.005
+
+
+def test_place_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(
+        [
+            "place",
+            str(BHEX),
+            "--component",
+            "radiator",
+            "--baffle-deg",
+            "40",
+            "--sources",
+            "M87,SgrA",
+            "--from",
+            "2025-01-01",
+            "--to",
+            "2025-01-31",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "rank" in out and "radiator" in out
+    table = pd.read_csv(tmp_path / "placement.csv")
+    assert len(table) == 3072 and table.score.is_monotonic_increasing
+    assert (tmp_path / "sphere.png").read_bytes()[:4] == b"\x89PNG"
+    p = place(
+        load_scenario(BHEX),
+        "star_tracker",
+        [load_scenario(BHEX).source("M87")],
+        D0,
+        5.0,
+        3600.0,
+        500,
+        pair_separation_deg=(45.0, 90.0),
+    )
+    assert p.pair is not None
+    a, b = p.candidates[list(p.pair)]
+    assert 45.0 <= math.degrees(math.acos(float(a @ b))) <= 90.0

@@ -1,0 +1,374 @@
+"""Exports for the people who execute a schedule.
+
+- Station tables: per optical station its passes (AOS, LOS, maximum elevation, azimuth at
+  AOS and LOS) and the link sessions and handovers assigned to it; per radio telescope the
+  scans it takes part in (source, start, stop, elevation range). CSV and Parquet, one file a
+  station and one combined; an iCalendar file a station with its tracking slots.
+- CCSDS OEM 2.0 (KVN, GCRF, UTC) of the spacecraft over the schedule span.
+- VEX 2.0: the spacecraft as an ``earth_orbit`` site with its Keplerian elements, the
+  ground sites with ITRF positions, and ``$SCHED`` with each scan and its stations.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vlbisched.geometry import Geometry
+from vlbisched.intervals import IntervalSet
+from vlbisched.io import write_csv, write_parquet, write_text
+from vlbisched.schedule import Schedule
+from vlbisched.search import find_windows
+from vlbisched.vectors import dot
+
+__all__ = ["export_oem", "export_station_tables", "export_vex", "station_tables"]
+
+
+def _geometry(schedule: Schedule) -> Geometry:
+    sc = schedule.scenario
+    craft = next(c for c in sc.spacecraft if c.name == schedule.spacecraft)
+    return Geometry(sc, sc.source(schedule.source), schedule.horizon(), craft)
+
+
+def _enu(lat_deg: float, lon_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    east = np.array([-math.sin(lon), math.cos(lon), 0.0])
+    north = np.array(
+        [-math.sin(lat) * math.cos(lon), -math.sin(lat) * math.sin(lon), math.cos(lat)]
+    )
+    return east, north
+
+
+def _azimuth_deg(geo: Geometry, station: Any, t: np.ndarray) -> np.ndarray:
+    snap = geo.at(t)
+    _, los = snap.spacecraft_from_station(station.name)
+    east, north = _enu(station.latitude_deg, station.longitude_deg)
+    rot = snap.rotation
+    e, n = rot.to_gcrs(east), rot.to_gcrs(north)
+    return np.degrees(np.arctan2(dot(los, e), dot(los, n))) % 360.0
+
+
+def station_tables(schedule: Schedule) -> dict[str, pd.DataFrame]:
+    """One table per station (optical passes and links, or radio scans)."""
+    geo = _geometry(schedule)
+    h = schedule.horizon()
+    span = h.duration_s
+    out: dict[str, pd.DataFrame] = {}
+    links = schedule.of_kind("link")
+    handovers = schedule.of_kind("handover")
+    for st in schedule.scenario.optical_stations:
+
+        def elevation(t: np.ndarray, st: Any = st) -> np.ndarray:
+            el, _ = geo.at(t).spacecraft_from_station(st.name)
+            return (el - st.min_elevation_deg)[None, :]
+
+        (passes,) = find_windows(elevation, 0.0, span, 60.0, 0.5)
+        rows = []
+        for a, b in passes:
+            t = np.linspace(a, b, max(2, int((b - a) / 10)))
+            el, _ = geo.at(t).spacecraft_from_station(st.name)
+            az = _azimuth_deg(geo, st, np.array([a, b]))
+            rows.append(
+                {
+                    "kind": "pass",
+                    "start_utc": h.iso(a),
+                    "end_utc": h.iso(b),
+                    "duration_s": round(b - a, 1),
+                    "max_elevation_deg": round(float(el.max()), 2),
+                    "az_aos_deg": round(float(az[0]), 2),
+                    "az_los_deg": round(float(az[1]), 2),
+                    "detail": "visible",
+                }
+            )
+        for lk in links:
+            if lk.station == st.name:
+                rows.append(
+                    {
+                        "kind": "link",
+                        "start_utc": h.iso(lk.start_s),
+                        "end_utc": h.iso(lk.end_s),
+                        "duration_s": lk.duration_s,
+                        "detail": f"real-time downlink, roll {lk.roll_deg:g} deg",
+                    }
+                )
+        for ho in handovers:
+            if st.name in (ho.station, ho.from_station):
+                role = "acquire" if ho.station == st.name else "release"
+                rows.append(
+                    {
+                        "kind": "handover",
+                        "start_utc": h.iso(ho.start_s),
+                        "end_utc": h.iso(ho.end_s),
+                        "duration_s": ho.duration_s,
+                        "detail": f"{role}: {ho.from_station} -> {ho.station}",
+                    }
+                )
+        out[st.name] = _frame(rows, st.name, "optical")
+    scans = schedule.of_kind("scan")
+    for tel in schedule.scenario.radio_telescopes:
+        rows = []
+        for s in scans:
+            t = np.arange(s.start_s, s.end_s, 10.0)
+            el = geo.at(t).source_elevation_deg(tel.name)
+            up = IntervalSet.from_mask(
+                np.append(t, s.end_s), np.append(el >= tel.min_elevation_deg, False)
+            )
+            for a, b in up:
+                sel = (t >= a) & (t < b)
+                rows.append(
+                    {
+                        "kind": "scan",
+                        "start_utc": h.iso(a),
+                        "end_utc": h.iso(b),
+                        "duration_s": round(b - a, 1),
+                        "source": s.source,
+                        "elevation_min_deg": round(float(el[sel].min()), 2),
+                        "elevation_max_deg": round(float(el[sel].max()), 2),
+                        "detail": f"with {schedule.spacecraft}",
+                    }
+                )
+        out[tel.name] = _frame(rows, tel.name, "radio")
+    return out
+
+
+def _frame(rows: list[dict[str, Any]], station: str, kind: str) -> pd.DataFrame:
+    cols = [
+        "station",
+        "station_type",
+        "kind",
+        "start_utc",
+        "end_utc",
+        "duration_s",
+        "max_elevation_deg",
+        "az_aos_deg",
+        "az_los_deg",
+        "source",
+        "elevation_min_deg",
+        "elevation_max_deg",
+        "detail",
+    ]
+    frame = pd.DataFrame(rows, columns=cols[2:])
+    frame.insert(0, "station_type", kind)
+    frame.insert(0, "station", station)
+    return frame.sort_values(["start_utc", "kind"], kind="stable").reset_index(drop=True)
+
+
+def _ics(table: pd.DataFrame, station: str, stamp: str) -> str:
+    lines = [
+        "BEGIN:VCALENDAR",
+        "VERSION:2.0",
+        "PRODID:-//vlbisched//station slots//EN",
+        "CALSCALE:GREGORIAN",
+    ]
+    for i, r in table[table.kind.isin(["link", "scan", "handover"])].iterrows():
+        start = r.start_utc.replace("-", "").replace(":", "")
+        end = r.end_utc.replace("-", "").replace(":", "")
+        lines += [
+            "BEGIN:VEVENT",
+            f"UID:{station}-{i}-{start}@vlbisched",
+            f"DTSTAMP:{stamp}",
+            f"DTSTART:{start}",
+            f"DTEND:{end}",
+            f"SUMMARY:{station}: {r.kind} ({r.detail})",
+            "END:VEVENT",
+        ]
+    lines.append("END:VCALENDAR")
+    return "\r\n".join(lines) + "\r\n"
+
+
+def export_station_tables(schedule: Schedule, out_dir: str | Path) -> list[Path]:
+    out = Path(out_dir) / "stations"
+    tables = station_tables(schedule)
+    written: list[Path] = []
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    for name, table in tables.items():
+        written.append(write_csv(out / f"{name}.csv", table))
+        written.append(write_parquet(out / f"{name}.parquet", table))
+        written.append(write_text(out / f"{name}.ics", _ics(table, name, stamp)))
+    combined = pd.concat(tables.values(), ignore_index=True)
+    written.append(write_csv(out / "all_stations.csv", combined))
+    written.append(write_parquet(out / "all_stations.parquet", combined))
+    return written
+
+
+def export_oem(schedule: Schedule, out_dir: str | Path, step_s: float = 60.0) -> Path:
+    from vlbisched.oem import write_oem
+
+    geo = _geometry(schedule)
+    return write_oem(
+        Path(out_dir) / f"{schedule.spacecraft}.oem",
+        geo.orbit,
+        geo.horizon,
+        step_s,
+        object_name=schedule.spacecraft,
+        object_id=schedule.spacecraft,
+    )
+
+
+def _vex_time(h: Any, t: float) -> str:
+    stamp = datetime.fromisoformat(h.iso(t).replace("Z", "+00:00"))
+    day = stamp.timetuple().tm_yday
+    return f"{stamp:%Y}y{day:03d}d{stamp:%H}h{stamp:%M}m{stamp:%S}s"
+
+
+def _code(name: str, taken: set[str]) -> str:
+    base = "".join(ch for ch in name if ch.isalnum())
+    for cand in [
+        base[:2].capitalize(),
+        *(base[0].upper() + c for c in base[1:].lower()),
+        *(f"{base[0].upper()}{k}" for k in range(10)),
+    ]:
+        if cand not in taken:
+            taken.add(cand)
+            return cand
+    raise ValueError(f"no free two-letter code for {name}")
+
+
+def export_vex(schedule: Schedule, out_dir: str | Path) -> Path:
+    """A VEX 2.0 file of the schedule's scans (space and ground stations taking part)."""
+    sc = schedule.scenario
+    craft = next(c for c in sc.spacecraft if c.name == schedule.spacecraft)
+    h = schedule.horizon()
+    geo = _geometry(schedule)
+    exper = f"{sc.name}_{schedule.source}_{h.iso(0.0)[:10].replace('-', '')}".lower()
+    taken: set[str] = set()
+    codes = {craft.name: _code(craft.name, taken)}
+    for tel in sc.radio_telescopes:
+        codes[tel.name] = _code(tel.name, taken)
+    src = sc.source(schedule.source)
+    lines = [
+        "VEX_rev = 2.0;",
+        "* written by vlbisched",
+        "*",
+        "$GLOBAL;",
+        f"    ref $EXPER = {exper};",
+        "*",
+        "$EXPER;",
+        f"def {exper};",
+        f"    exper_name = {exper};",
+        f'    exper_description = "{sc.name}: {src.name} with {craft.name}";',
+        f"    exper_nominal_start = {_vex_time(h, 0.0)};",
+        f"    exper_nominal_stop = {_vex_time(h, h.duration_s)};",
+        "enddef;",
+        "*",
+        "$STATION;",
+    ]
+    for name, code in codes.items():
+        lines += [
+            f"def {code};",
+            f"    ref $SITE = {name};",
+            f"    ref $ANTENNA = {name};",
+            "enddef;",
+        ]
+    lines += ["*", "$SITE;"]
+    orbit = craft.orbit
+    lines += [
+        f"def {craft.name};",
+        "    site_type = earth_orbit;",
+        f"    site_name = {craft.name};",
+        f"    site_ID = {codes[craft.name]};",
+    ]
+    if orbit.kind == "kepler":
+        from vlbisched.orbit import true_to_mean
+
+        mean = (
+            math.degrees(true_to_mean(math.radians(orbit.true_anomaly_deg), orbit.eccentricity))
+            % 360
+        )
+        lines += [
+            f"    orbit_epoch = {_vex_time(h, h.seconds_since_start(orbit.epoch_utc))};",
+            f"    semi-major_axis = {orbit.semi_major_axis_km * 1e3:.3f} m;",
+            f"    eccentricity = {orbit.eccentricity:.9f};",
+            f"    inclination = {orbit.inclination_deg:.6f} deg;",
+            f"    ascending_node = {orbit.raan_deg:.6f} deg;",
+            f"    argument_of_perigee = {orbit.arg_perigee_deg:.6f} deg;",
+            f"    mean_anomaly = {mean:.6f} deg;",
+        ]
+    lines.append("enddef;")
+    for tel in sc.radio_telescopes:
+        pos, _ = geo.stations[tel.name]
+        x, y, z = (1e3 * pos).tolist()
+        lines += [
+            f"def {tel.name};",
+            "    site_type = fixed;",
+            f"    site_name = {tel.name};",
+            f"    site_ID = {codes[tel.name]};",
+            f"    site_position = {x:.3f} m : {y:.3f} m : {z:.3f} m;",
+            "enddef;",
+        ]
+    lines += [
+        "*",
+        "$ANTENNA;",
+        f"def {craft.name};",
+        f"    antenna_diam = {craft.antenna.diameter_m:g} m;",
+        "    axis_type = x : y;",
+        "enddef;",
+    ]
+    for tel in sc.radio_telescopes:
+        lines += [
+            f"def {tel.name};",
+            f"    antenna_diam = {tel.dish_m:g} m;",
+            "    axis_type = az : el;",
+            "enddef;",
+        ]
+    ra = src.ra_deg / 15
+    ra_h, ra_m = int(ra), int((ra % 1) * 60)
+    ra_s = ((ra * 60) % 1) * 60
+    sign = "-" if src.dec_deg < 0 else "+"
+    dec = abs(src.dec_deg)
+    dec_d, dec_m = int(dec), int((dec % 1) * 60)
+    dec_s = ((dec * 60) % 1) * 60
+    lines += [
+        "*",
+        "$SOURCE;",
+        f"def {src.name};",
+        f"    source_name = {src.name};",
+        f"    ra = {ra_h:02d}h{ra_m:02d}m{ra_s:09.6f}s;",
+        f"    dec = {sign}{dec_d:02d}d{dec_m:02d}'{dec_s:08.5f}\";",
+        "    ref_coord_frame = J2000;",
+        "enddef;",
+    ]
+    freq = sc.mission.frequency_ghz * 1e3
+    lines += [
+        "*",
+        "$MODE;",
+        "def vlbisched_mode;",
+        "    ref $FREQ = vlbisched_freq : " + " : ".join(codes.values()) + ";",
+        "enddef;",
+        "*",
+        "$FREQ;",
+        "def vlbisched_freq;",
+        f"    chan_def = : {freq:.2f} MHz : U : 2048.00 MHz : &CH01 : &BBC01 : &L_cal;",
+        "    sample_rate = 4096.0 Ms/sec;",
+        "enddef;",
+        "*",
+        "$SCHED;",
+    ]
+    tables = station_tables(schedule)
+    for k, s in enumerate(schedule.of_kind("scan"), start=1):
+        lines += [
+            f"scan No{k:04d};",
+            f"    start = {_vex_time(h, s.start_s)};",
+            "    mode = vlbisched_mode;",
+            f"    source = {s.source};",
+            f"    station = {codes[craft.name]} : 0 sec : {s.duration_s:.0f} sec : : : : 1;",
+        ]
+        for tel in sc.radio_telescopes:
+            table = tables[tel.name]
+            for _, r in table.iterrows():
+                a = h.seconds_since_start(
+                    datetime.fromisoformat(r.start_utc.replace("Z", "+00:00"))
+                )
+                b = h.seconds_since_start(datetime.fromisoformat(r.end_utc.replace("Z", "+00:00")))
+                if a >= s.start_s - 1 and b <= s.end_s + 1:
+                    lines.append(
+                        f"    station = {codes[tel.name]} : {max(0.0, a - s.start_s):.0f} sec : "
+                        f"{min(s.duration_s, b - s.start_s):.0f} sec : : : : 1;"
+                    )
+        lines.append("endscan;")
+    return write_text(Path(out_dir) / f"{exper}.vex", "\n".join(lines) + "\n")

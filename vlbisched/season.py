@@ -1,0 +1,199 @@
+"""Seasons: plan day after day, carrying the spacecraft's state, resumable.
+
+Each day is planned on its own horizon (one CP-SAT model a day, which closes its gap where a
+single model of a whole season would not) with the state the previous day left: battery
+charge, roll state, time since the last desaturation, the optical station carrying the link.
+Every finished day is written at once to ``DIR/days/<date>/`` (schedule, summary row and
+(u,v) samples); a rerun reads those back and goes on from the first missing day.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from datetime import datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vlbisched.ephemeris import Horizon, SolarSystem
+from vlbisched.greedy import greedy_plan
+from vlbisched.io import write_atomic, write_csv, write_json
+from vlbisched.planner import solve
+from vlbisched.problem import PlanState, build_problem
+from vlbisched.scenario import Scenario, Source
+from vlbisched.schedule import from_plan, load_schedule
+from vlbisched.timeline import compute_timeline
+from vlbisched.uv import loss_percent, uv_points
+
+__all__ = ["Progress", "plan_day", "run_season", "season_days"]
+
+UV_STRIDE = 5  # keep every 5th bin of (u,v) samples for the season plots
+
+
+def season_days(start: datetime, end: datetime) -> list[datetime]:
+    """Days from ``start`` to ``end`` inclusive (UTC midnights)."""
+    first = start.replace(hour=0, minute=0, second=0, microsecond=0)
+    if end < first:
+        raise ValueError(
+            f"the season ends ({end:%Y-%m-%d}) before it starts ({first:%Y-%m-%d}); "
+            "give --to on or after --from"
+        )
+    n = (end.replace(hour=0, minute=0, second=0, microsecond=0) - first).days + 1
+    return [first + timedelta(days=k) for k in range(n)]
+
+
+def plan_day(
+    scenario: Scenario,
+    source: Source,
+    day: datetime,
+    state: PlanState,
+    time_limit_s: float | None,
+    solar_system: SolarSystem | None = None,
+) -> tuple[Any, dict[str, Any], dict[str, np.ndarray]]:
+    """One day: its schedule, its summary row and its (u,v) samples."""
+    tl = compute_timeline(scenario, source, day, 1.0, solar_system=solar_system)
+    problem = build_problem(tl, state=state)
+    greedy = greedy_plan(problem)
+    result = solve(problem, time_limit_s, hint=greedy)
+    schedule = from_plan(problem, result)
+    loss = loss_percent(uv_points(tl))
+    sv, mt = schedule.solver, schedule.metrics
+    row: dict[str, Any] = {
+        "date": f"{day:%Y-%m-%d}",
+        "status": sv["status"],
+        "objective": sv["objective"],
+        "bound": sv["bound"],
+        "gap": sv["gap"],
+        "solve_time_s": sv["solve_time_s"],
+        "scans": mt["scans"],
+        "scan_hours": round(mt["scan_hours"], 4),
+        "data_hours": round(mt["data_hours"], 4),
+        "long_baseline_cells": mt["long_baseline_cells"],
+        "weighted_cells": mt["weighted_cells"],
+        "long_baseline_minutes": mt["long_baseline_minutes"],
+        "greedy_weighted_cells": greedy.objective,
+        "min_soc_wh": mt.get("min_soc_wh"),
+        "end_soc_wh": schedule.state_out.soc_wh,
+    }
+    for name, value in loss.items():
+        row[f"loss_{name}_percent"] = round(value, 3)
+    data = result.station >= 0
+    u, v = problem.u_glambda, problem.v_glambda
+    assert u is not None and v is not None
+    keep = np.zeros(problem.n_bins, bool)
+    keep[::UV_STRIDE] = True
+    seen = problem.visible & keep[None, :]
+    samples = {
+        "u_all": u[seen],
+        "v_all": v[seen],
+        "u_planned": u[seen & data[None, :]],
+        "v_planned": v[seen & data[None, :]],
+    }
+    return schedule, row, samples
+
+
+class Progress:
+    """Days done and time left, on one line of stderr (a line per day when not a tty)."""
+
+    def __init__(self, total: int, label: str = "days") -> None:
+        self.total, self.label = total, label
+        self.t0 = time.perf_counter()
+        self.done = 0
+        self.computed = 0
+        self.tty = sys.stderr.isatty()
+
+    def step(self, computed: bool, note: str = "") -> None:
+        self.done += 1
+        self.computed += computed
+        elapsed = time.perf_counter() - self.t0
+        per = elapsed / max(self.computed, 1)
+        left = per * (self.total - self.done) if self.computed else 0.0
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        bar = "#" * filled + "-" * (width - filled)
+        text = (
+            f"[{bar}] {self.done}/{self.total} {self.label}, {_clock(elapsed)} elapsed, "
+            f"~{_clock(left)} left {note}"
+        )
+        if self.tty:
+            end = "\n" if self.done == self.total else ""
+            print("\r" + text, end=end, file=sys.stderr, flush=True)
+        else:
+            print(text, file=sys.stderr, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    h, m = divmod(m, 60)
+    return f"{h:d}:{m:02d}:{s:02d}"
+
+
+def run_season(
+    scenario: Scenario,
+    source: Source,
+    start: datetime,
+    end: datetime,
+    out_dir: str | Path,
+    time_limit_s: float | None = None,
+    progress: bool = True,
+    state: PlanState | None = None,
+    on_day: Callable[[dict[str, Any]], None] | None = None,
+) -> pd.DataFrame:
+    """Plan every day from ``start`` to ``end``; returns (and writes) the season table."""
+    out = Path(out_dir)
+    days = season_days(start, end)
+    system = SolarSystem(Horizon(days[0], len(days) * 86400.0))
+    bar = Progress(len(days)) if progress else None
+    current = state or PlanState()
+    rows: list[dict[str, Any]] = []
+    for day in days:
+        folder = out / "days" / f"{day:%Y-%m-%d}"
+        row_file = folder / "row.json"
+        computed = not row_file.is_file()
+        if computed:
+            schedule, row, samples = plan_day(scenario, source, day, current, time_limit_s, system)
+            schedule.write(folder)
+            write_atomic(folder / "uv.npz", _npz_writer(samples))
+            row["state_in"] = asdict(current)
+            write_json(row_file, row)
+            current = schedule.state_out
+        else:
+            row = json.loads(row_file.read_text())
+            current = load_schedule(folder).state_out
+        rows.append({k: v for k, v in row.items() if k != "state_in"})
+        if on_day is not None:
+            on_day(row)
+        if bar is not None:
+            bar.step(computed, f"({row['date']}: {row['weighted_cells']:g} weighted cells)")
+    table = pd.DataFrame(rows)
+    write_csv(out / "season.csv", table)
+    return table
+
+
+def _npz_writer(samples: dict[str, np.ndarray]) -> Callable[[Path], None]:
+    def write(path: Path) -> None:
+        with path.open("wb") as fh:
+            np.savez_compressed(fh, allow_pickle=False, **samples)
+
+    return write
+
+
+def season_uv(out_dir: str | Path) -> dict[str, np.ndarray]:
+    """All the season's (u,v) samples, planned and unconstrained."""
+    parts: dict[str, list[np.ndarray]] = {
+        "u_all": [],
+        "v_all": [],
+        "u_planned": [],
+        "v_planned": [],
+    }
+    for f in sorted(Path(out_dir).glob("days/*/uv.npz")):
+        with np.load(f) as data:
+            for k in parts:
+                parts[k].append(data[k])
+    return {k: np.concatenate(v) if v else np.empty(0) for k, v in parts.items()}
