@@ -57,7 +57,12 @@ def plot_timeline(tl: Timeline, roll: RollKey = PLAN, ax: Axes | None = None) ->
     return ax
 
 
-def plot_uv(points: UVPoints, ax: Axes | None = None, title: str = "") -> Axes:
+def plot_uv(
+    points: UVPoints,
+    ax: Axes | None = None,
+    title: str = "",
+    labels: tuple[str, str] = ("observable", "lost to constraints"),
+) -> Axes:
     """(u,v) points kept by the combined window, and those lost, with the long-baseline circle."""
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 6.4))
@@ -69,14 +74,14 @@ def plot_uv(points: UVPoints, ax: Axes | None = None, title: str = "") -> Axes:
             sign * points.v_glambda[lost],
             s=2,
             color="lightgrey",
-            label="lost to constraints" if sign == 1 else None,
+            label=labels[1] if sign == 1 else None,
         )
         ax.scatter(
             sign * points.u_glambda[kept],
             sign * points.v_glambda[kept],
             s=2,
             color="tab:blue",
-            label="observable" if sign == 1 else None,
+            label=labels[0] if sign == 1 else None,
         )
     circle = plt.Circle(
         (0, 0),

@@ -115,7 +115,9 @@ def render_report(schedule: Schedule) -> str:
         taken |= (points.t >= lk.start_s) & (points.t < lk.end_s)
     points.holds["combined"] = taken
     figures["(u,v) coverage: scheduled against what both ends could see"] = _png(
-        plot_uv(points, title="scheduled (blue) and unused (grey) (u,v) points")
+        plot_uv(
+            points, title="scheduled and unused (u,v) points", labels=("scheduled", "not scheduled")
+        )
     )
     if schedule.soc is not None:
         figures["Battery"] = _png(plot_soc(schedule))
