@@ -1,0 +1,24 @@
+"""The README's Python example runs as written."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+
+from .conftest import ROOT
+
+
+def test_readme_python_examples_run() -> None:
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        for code in blocks:
+            with contextlib.redirect_stdout(io.StringIO()):
+                exec(compile(code, "README.md", "exec"), {})
+    finally:
+        os.chdir(cwd)
