@@ -115,7 +115,8 @@ def read_oem(path: str | Path) -> OemFile:
             if "=" not in line:
                 raise OemError(f"{where}: expected KEY = value, got {line!r}")
             key, value = (x.strip() for x in line.split("=", 1))
-            (header if state == "header" else meta)[key] = value  # type: ignore[index]
+            target = header if state == "header" or meta is None else meta
+            target[key] = value
             continue
         parts = line.split()
         if len(parts) not in (7, 10):

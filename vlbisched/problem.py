@@ -180,9 +180,11 @@ def uv_cells(
     return np.where(rho >= threshold, radial_bin * n_angle + angle_bin, -1)
 
 
-def blackout_set(tl: Timeline, extra: list[tuple[datetime, datetime]] = ()) -> IntervalSet:  # type: ignore[assignment]
+def blackout_set(tl: Timeline, extra: list[tuple[datetime, datetime]] | None = None) -> IntervalSet:
+    """The scenario's blackouts and any extra ones, in seconds of the horizon."""
     h = tl.horizon
-    spans = [(b.start_utc, b.end_utc) for b in tl.spacecraft.operations.blackouts] + list(extra)
+    spans = [(b.start_utc, b.end_utc) for b in tl.spacecraft.operations.blackouts]
+    spans += list(extra or [])
     starts = [h.seconds_since_start(a) for a, _ in spans]
     ends = [h.seconds_since_start(b) for _, b in spans]
     return IntervalSet(starts, ends).clip(0.0, h.duration_s)
