@@ -143,6 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="solver time limit per day in s (default 5)",
     )
     se.add_argument("--no-progress", action="store_true", help="no progress bar")
+    se.add_argument(
+        "--events",
+        type=Path,
+        default=None,
+        help="events to replay (outages, safe modes, blackouts, desaturations)",
+    )
     se.set_defaults(func=cmd_season)
 
     sw = sub.add_parser("sweep", help="seasons over a product of design choices, on Dask")
@@ -220,6 +226,28 @@ def build_parser() -> argparse.ArgumentParser:
         "--force", action="store_true", help="export even if the validator rejects the schedule"
     )
     ex.set_defaults(func=cmd_export)
+
+    rl = sub.add_parser("replan", help="replan the rest of a schedule after events")
+    rl.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
+    rl.add_argument("--events", type=Path, default=None, help="events file (TOML or JSON)")
+    rl.add_argument(
+        "--event",
+        action="append",
+        default=[],
+        metavar="TABLE",
+        help='one event as a TOML inline table, e.g. {kind="station_outage", '
+        'station="Perth", start_utc=2025-01-01T09:00:00Z, end_utc=...}',
+    )
+    rl.add_argument("--now", required=True, help="the current UTC time")
+    rl.add_argument("--freeze", default="0", help="committed time after now, e.g. 2h")
+    rl.add_argument("--out", type=Path, required=True, help="output directory")
+    rl.add_argument(
+        "--time-limit",
+        type=positive("--time-limit"),
+        default=6.0,
+        help="solver time limit in s (default 6)",
+    )
+    rl.set_defaults(func=cmd_replan)
 
     rp = sub.add_parser("report", help="one self-contained HTML report of a schedule")
     rp.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
@@ -534,6 +562,93 @@ def cmd_export(args: argparse.Namespace) -> int:
         written.append(export_vex(schedule, args.out))
     for p in written:
         print(f"wrote {p}")
+    return 0
+
+
+def cmd_replan(args: argparse.Namespace) -> int:
+    from vlbisched.events import describe, load_events, parse_event
+    from vlbisched.io import write_csv, write_json, write_text
+    from vlbisched.replan import parse_duration, replan
+    from vlbisched.schedule import load_schedule
+    from vlbisched.summary import schedule_text
+    from vlbisched.validate import validate
+
+    schedule = load_schedule(args.schedule)
+    h = schedule.horizon()
+    span = (h.start_utc, h.end_utc)
+    events = load_events(args.events, schedule.scenario, span) if args.events else []
+    events += [parse_event(t, schedule.scenario, span) for t in args.event]
+    from vlbisched.events import event_time
+
+    events.sort(key=event_time)
+    now = parse_utc(args.now, "--now")
+    new, changes, log = replan(schedule, events, now, parse_duration(args.freeze), args.time_limit)
+    violations = validate(new)
+    if violations:
+        for v in violations:
+            print(
+                f"vlbisched: invalid replan: {h.iso(v.t_s)} {v.rule}: {v.message}", file=sys.stderr
+            )
+        print(
+            "vlbisched: error: the replanned schedule failed validation; nothing written",
+            file=sys.stderr,
+        )
+        return 1
+    rows = [
+        {
+            "change": c.change,
+            "kind": c.kind,
+            "station": c.station,
+            "old_start_utc": h.iso(c.old[0]) if c.old else None,
+            "old_end_utc": h.iso(c.old[1]) if c.old else None,
+            "new_start_utc": h.iso(c.new[0]) if c.new else None,
+            "new_end_utc": h.iso(c.new[1]) if c.new else None,
+            "reason": c.reason,
+        }
+        for c in changes
+    ]
+    import pandas as pd
+
+    new.write(args.out)
+    write_csv(
+        args.out / "diff.csv",
+        pd.DataFrame(
+            rows,
+            columns=[
+                "change",
+                "kind",
+                "station",
+                "old_start_utc",
+                "old_end_utc",
+                "new_start_utc",
+                "new_end_utc",
+                "reason",
+            ],
+        ),
+    )
+    write_json(
+        args.out / "replan.json",
+        {
+            "now_utc": h.iso(h.seconds_since_start(now)),
+            "freeze": args.freeze,
+            "events": [describe(e) for e in events],
+            "log": log,
+            "changes": rows,
+        },
+    )
+    write_text(args.out / "events.log", "\n".join(log) + "\n")
+    print(schedule_text(new))
+    print("")
+    for line in log:
+        print(f"log: {line}")
+    for r in rows:
+        old = f"{r['old_start_utc']}-{r['old_end_utc']}" if r["old_start_utc"] else ""
+        newt = f"{r['new_start_utc']}-{r['new_end_utc']}" if r["new_start_utc"] else ""
+        print(
+            f"{r['change']:<8} {r['kind']:<13} {r['station'] or '':<10} {old:<42} "
+            f"{newt:<42} {r['reason']}"
+        )
+    print(f"validated at 1 s: no violations; wrote {args.out}")
     return 0
 
 

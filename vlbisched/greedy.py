@@ -45,7 +45,7 @@ def greedy_plan(p: PlanProblem) -> PlanResult:
         keep = a
         for k in range(a, b):
             day = int(p.day[k])
-            if used_per_day[day] >= p.budget_bins:
+            if used_per_day[day] >= p.budget_for(day):
                 break
             used_per_day[day] += 1
             keep = k + 1
@@ -147,9 +147,19 @@ def _desats(p: PlanProblem, scan_roll: np.ndarray, slew: np.ndarray) -> np.ndarr
     """Desaturations as late as each deadline allows; scans are cut where no gap is free."""
     nb, d, gap = p.n_bins, p.desat_bins, p.desat_max_bins
     desat = np.zeros(nb, bool)
+    forced = sorted(p.forced_desat_bins)
+    for f in forced:
+        desat[f : f + d] = True
+        scan_roll[f : f + d] = -1
+    if forced:
+        _drop_short(p, scan_roll)
     last = -round(p.state.since_desat_s / p.resolution_s)
     while last + gap <= nb - 1:
         deadline = min(last + gap - 1, nb - d)
+        due = [f for f in forced if last < f <= deadline]
+        if due:
+            last = due[-1]
+            continue
         spots = range(deadline, max(last, -1), -1)
         hard = p.blocked | desat
 

@@ -191,7 +191,7 @@ class _Model:
         budget = self.lits("budget")
         for day in np.unique(p.day).tolist():
             bins = np.flatnonzero(p.day == day).tolist()
-            m.add(sum(self.pointing[b] for b in bins) <= p.budget_bins).only_enforce_if(budget)
+            m.add(sum(self.pointing[b] for b in bins) <= p.budget_for(day)).only_enforce_if(budget)
         self.run = run
 
     def add_links(self) -> None:
@@ -253,6 +253,8 @@ class _Model:
             m.add(count[first] >= 1).only_enforce_if([*init, *lits])
         for b in range(0, nb - gap + 1):
             m.add(count[b + gap] - count[b] >= 1).only_enforce_if(lits)
+        for b in p.forced_desat_bins:
+            m.add(starts[b] == 1).only_enforce_if(self.lits("initial_state"))
         self.desat_starts = starts
         self.desat_count = count
 

@@ -80,6 +80,13 @@ class PlanProblem:
     generation_w: FloatArray | None = None
     loads: Loads | None = None
     battery: Battery | None = None
+    #: bins where a desaturation must start (forced by an event)
+    forced_desat_bins: list[int] = field(default_factory=list)
+    #: scan bins left per calendar day where less than the full budget remains (replans)
+    budget_by_day: dict[int, int] = field(default_factory=dict)
+
+    def budget_for(self, day: int) -> int:
+        return self.budget_by_day.get(day, self.budget_bins)
 
     @property
     def soc0_wh(self) -> float:
@@ -245,7 +252,12 @@ def build_problem(
         long[k] = visible[k] & (np.hypot(u, v) >= threshold)
         cells = uv_cells(u, v, threshold, settings.cell_radial_glambda, settings.cell_angle_deg)
         cell[k] = np.where(long[k], cells, -1)
-    day = np.floor(edges[:-1] / 86400.0).astype(np.int64)
+    # Calendar days (UTC) of the horizon, so a horizon starting mid-day shares its first
+    # day's budget with what came before.
+    start = tl.horizon.start_utc
+    midnight = start.replace(hour=0, minute=0, second=0, microsecond=0)
+    offset = (start - midnight).total_seconds()
+    day = np.floor((edges[:-1] + offset) / 86400.0).astype(np.int64)
 
     slew_s = 180.0 / ops.slew_rate_deg_s + ops.slew_settle_s
     st = state or PlanState()

@@ -75,6 +75,9 @@ class Schedule:
     planner: str = "cp-sat"
     #: battery charge over the horizon: (seconds since the start, Wh), when power is modelled
     soc: tuple[np.ndarray, np.ndarray] | None = None
+    #: after a replan with a new orbit: activities before this time were planned on the old
+    #: orbit and are not re-checked against the new one
+    geometry_valid_from_s: float = 0.0
 
     def of_kind(self, kind: str) -> list[Activity]:
         return [a for a in self.activities if a.kind == kind]
@@ -142,6 +145,7 @@ class Schedule:
             "state_out": asdict(self.state_out),
             "activities": activities,
             "state_of_charge": self._soc_dict(),
+            "geometry_valid_from_utc": self.horizon().iso_ms(self.geometry_valid_from_s),
             "scenario": self.scenario.model_dump(mode="json"),
         }
 
@@ -199,8 +203,13 @@ def load_schedule(path: str | Path) -> Schedule:
         state_out=PlanState(**data.get("state_out", {})),
         explanation=data.get("explanation", []),
         planner=data.get("planner", "cp-sat"),
+        geometry_valid_from_s=0.0,
     )
     h = sched.horizon()
+    if data.get("geometry_valid_from_utc"):
+        sched.geometry_valid_from_s = round(
+            h.seconds_since_start(_parse(data["geometry_valid_from_utc"])), 3
+        )
     curve = data.get("state_of_charge")
     if curve:
         times = np.array([h.seconds_since_start(_parse(x)) for x in curve["times_utc"]])

@@ -55,10 +55,24 @@ def plan_day(
     state: PlanState,
     time_limit_s: float | None,
     solar_system: SolarSystem | None = None,
+    events: list[Any] | None = None,
 ) -> tuple[Any, dict[str, Any], dict[str, np.ndarray]]:
-    """One day: its schedule, its summary row and its (u,v) samples."""
+    """One day: its schedule, its summary row and its (u,v) samples.
+
+    ``events`` (outages, safe modes, blackouts, forced desaturations) are applied to the
+    day's plan where they fall in it.
+    """
+    from vlbisched.events import apply_events
+
     tl = compute_timeline(scenario, source, day, 1.0, solar_system=solar_system)
-    problem = build_problem(tl, state=state)
+    todays = [
+        e
+        for e in events or []
+        if e.kind in ("station_outage", "safe_mode", "blackout", "forced_desaturation")
+    ]
+    blackouts = [(e.start_utc, e.end_utc) for e in todays if e.kind in ("safe_mode", "blackout")]
+    problem = build_problem(tl, state=state, extra_blackouts=blackouts)
+    event_log = apply_events(problem, todays)
     greedy = greedy_plan(problem)
     result = solve(problem, time_limit_s, hint=greedy)
     schedule = from_plan(problem, result)
@@ -80,6 +94,7 @@ def plan_day(
         "greedy_weighted_cells": greedy.objective,
         "min_soc_wh": mt.get("min_soc_wh"),
         "end_soc_wh": schedule.state_out.soc_wh,
+        "events": "; ".join(event_log),
     }
     for name, value in loss.items():
         row[f"loss_{name}_percent"] = round(value, 3)
@@ -144,6 +159,7 @@ def run_season(
     progress: bool = True,
     state: PlanState | None = None,
     on_day: Callable[[dict[str, Any]], None] | None = None,
+    events: list[Any] | None = None,
 ) -> pd.DataFrame:
     """Plan every day from ``start`` to ``end``; returns (and writes) the season table."""
     out = Path(out_dir)
@@ -157,7 +173,9 @@ def run_season(
         row_file = folder / "row.json"
         computed = not row_file.is_file()
         if computed:
-            schedule, row, samples = plan_day(scenario, source, day, current, time_limit_s, system)
+            schedule, row, samples = plan_day(
+                scenario, source, day, current, time_limit_s, system, events
+            )
             schedule.write(folder)
             write_atomic(folder / "uv.npz", _npz_writer(samples))
             row["state_in"] = asdict(current)
@@ -171,9 +189,8 @@ def run_season(
             on_day(row)
         if bar is not None:
             bar.step(computed, f"({row['date']}: {row['weighted_cells']:g} weighted cells)")
-    table = pd.DataFrame(rows)
-    write_csv(out / "season.csv", table)
-    return table
+    write_csv(out / "season.csv", pd.DataFrame(rows))
+    return pd.read_csv(out / "season.csv")  # the table as written, types and all
 
 
 def _npz_writer(samples: dict[str, np.ndarray]) -> Callable[[Path], None]:

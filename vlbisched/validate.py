@@ -66,6 +66,7 @@ def validate(schedule: Schedule) -> list[Violation]:
             (horizon.seconds_since_start(spec.start_utc), horizon.seconds_since_start(spec.end_utc))
         )
 
+    since = schedule.geometry_valid_from_s
     # Every scan second against every spacecraft constraint, at the scan's roll.
     for s in scans:
         if s.roll_deg is None:
@@ -73,7 +74,7 @@ def validate(schedule: Schedule) -> list[Violation]:
             continue
         t = _seconds(s)
         snap = geo.at(t)
-        for c in constraints:
+        for c in constraints if s.start_s >= since - EPS_S else []:
             bad = np.flatnonzero(c.margin(snap, float(s.roll_deg)) < 0)
             if bad.size:
                 report(
@@ -121,6 +122,8 @@ def validate(schedule: Schedule) -> list[Violation]:
             report("link", lk.start_s, f"link via {lk.station} outside any scan")
             continue
         name = f"downlink:{lk.station}"
+        if lk.start_s < since - EPS_S:
+            continue
         if name not in by_name:
             report("link", lk.start_s, f"unknown optical station {lk.station!r}")
             continue

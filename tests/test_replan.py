@@ -1,0 +1,170 @@
+"""Replanning after events: outages, new orbits, the freeze point, determinism."""
+
+from __future__ import annotations
+
+import json
+from datetime import UTC, datetime
+from pathlib import Path
+
+import pytest
+
+from vlbisched.cli import main
+from vlbisched.events import load_events, parse_event
+from vlbisched.replan import parse_duration, replan
+from vlbisched.scenario import ScenarioError
+from vlbisched.schedule import load_schedule
+from vlbisched.validate import validate
+
+from .conftest import ROOT
+
+REFERENCE = ROOT / "schedules" / "bhex" / "M87-2025-01-01" / "schedule.json"
+NOW = datetime(2025, 1, 1, 8, 0, tzinfo=UTC)
+OUTAGE = (
+    '{kind="station_outage", station="Achaea", start_utc=2025-01-01T14:00:00Z, '
+    "end_utc=2025-01-01T16:00:00Z}"
+)
+
+
+def frozen(schedule, until_s: float) -> list:  # type: ignore[no-untyped-def]
+    return [a for a in schedule.activities if a.start_s < until_s and a.kind != "blackout"]
+
+
+@pytest.fixture(scope="module")
+def outage_replan():  # type: ignore[no-untyped-def]
+    s = load_schedule(REFERENCE)
+    events = [parse_event(OUTAGE, s.scenario, (s.horizon().start_utc, s.horizon().end_utc))]
+    return s, events, replan(s, events, NOW, 2 * 3600, time_limit_s=6.0)
+
+
+def test_outage_moves_the_link_and_the_plan_stays_valid(outage_replan) -> None:  # type: ignore[no-untyped-def]
+    old, _, (new, changes, log) = outage_replan
+    h = new.horizon()
+    lo, hi = (
+        h.seconds_since_start(datetime(2025, 1, 1, 14, tzinfo=UTC)),
+        h.seconds_since_start(datetime(2025, 1, 1, 16, tzinfo=UTC)),
+    )
+    # No link through Achaea during its outage any more; there was one before.
+    assert any(
+        a.station == "Achaea" and a.start_s < hi and a.end_s > lo for a in old.of_kind("link")
+    )
+    assert not any(
+        a.station == "Achaea" and a.start_s < hi - 1e-3 and a.end_s > lo + 1e-3
+        for a in new.of_kind("link")
+    )
+    assert validate(new) == []
+    assert any(c.kind == "link" and "Achaea outage" in c.reason for c in changes)
+    assert any("masked" in line for line in log)
+
+
+def test_frozen_activities_are_kept_exactly(outage_replan) -> None:  # type: ignore[no-untyped-def]
+    old, _, (new, _, _) = outage_replan
+    until = 10 * 3600.0
+    assert frozen(new, until) == frozen(old, until)
+
+
+def test_replanning_is_deterministic_and_no_events_change_nothing(outage_replan) -> None:  # type: ignore[no-untyped-def]
+    old, events, (new, _, _) = outage_replan
+    again, _, _ = replan(old, events, NOW, 2 * 3600, time_limit_s=6.0)
+    assert again.activities == new.activities
+    same, changes, log = replan(old, [], NOW, 2 * 3600)
+    assert same.activities == old.activities and changes == []
+    assert "unchanged" in log[-1]
+
+
+def test_a_new_orbit_shifts_the_windows(tmp_path: Path) -> None:
+    s = load_schedule(REFERENCE)
+    ev = tmp_path / "orbit.toml"
+    ev.write_text(
+        '[[events]]\nkind = "new_orbit"\nvalid_from_utc = 2025-01-01T10:00:00Z\n'
+        '[events.orbit]\nkind = "kepler"\nepoch_utc = 2025-01-01T00:00:00Z\n'
+        "semi_major_axis_km = 26563.88\neccentricity = 0.001\ninclination_deg = 90.0\n"
+        "raan_deg = 247.7\narg_perigee_deg = 0.0\ntrue_anomaly_deg = 40.0\n"
+    )
+    events = load_events(ev, s.scenario, (s.horizon().start_utc, s.horizon().end_utc))
+    new, changes, _ = replan(s, events, NOW, 3600, time_limit_s=6.0)
+    assert new.scenario.spacecraft[0].orbit.true_anomaly_deg == 40.0
+    assert changes  # the windows moved, so did the plan
+    assert new.geometry_valid_from_s > 0
+    assert validate(new) == []  # checked against the new orbit after the switch
+
+
+def test_bad_events_are_clear_errors(tmp_path: Path) -> None:
+    s = load_schedule(REFERENCE)
+    span = (s.horizon().start_utc, s.horizon().end_utc)
+    with pytest.raises(ScenarioError, match=r"events.0.station: unknown station 'Paris'"):
+        parse_event(OUTAGE.replace("Achaea", "Paris"), s.scenario, span)
+    with pytest.raises(ScenarioError, match="outside the horizon"):
+        parse_event(
+            OUTAGE.replace("2025-01-01T14", "2025-03-01T14").replace(
+                "2025-01-01T16", "2025-03-01T16"
+            ),
+            s.scenario,
+            span,
+        )
+    with pytest.raises(ScenarioError, match="end_utc must be after start_utc"):
+        parse_event(OUTAGE.replace("T16:00", "T13:00"), s.scenario, span)
+    with pytest.raises(ScenarioError, match="does not match any of the expected tags"):
+        parse_event('{kind="eclipse", start_utc=2025-01-01T14:00:00Z}', s.scenario, span)
+    bad = tmp_path / "e.toml"
+    bad.write_text("events = 3\n")
+    with pytest.raises(ScenarioError, match=r"expected a list 'events'"):
+        load_events(bad, s.scenario, span)
+    assert parse_duration("1h30m") == 5400 and parse_duration("45") == 45
+    with pytest.raises(ScenarioError, match="expected a duration"):
+        parse_duration("soon")
+
+
+def test_replan_command_writes_the_diff_and_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ev = tmp_path / "events.toml"
+    ev.write_text(
+        '[[events]]\nkind = "station_outage"\nstation = "Achaea"\n'
+        "start_utc = 2025-01-01T14:00:00Z\nend_utc = 2025-01-01T16:00:00Z\n"
+    )
+    code = main(
+        [
+            "replan",
+            str(REFERENCE),
+            "--events",
+            str(ev),
+            "--now",
+            "2025-01-01T08:00",
+            "--freeze",
+            "2h",
+            "--out",
+            str(tmp_path / "out"),
+            "--time-limit",
+            "4",
+        ]
+    )
+    assert code == 0
+    report = json.loads((tmp_path / "out" / "replan.json").read_text())
+    assert report["changes"] and report["log"]
+    assert (tmp_path / "out" / "diff.csv").is_file() and (tmp_path / "out" / "events.log").is_file()
+    assert main(["validate", str(tmp_path / "out")]) == 0
+    capsys.readouterr()
+    assert (
+        main(["replan", str(REFERENCE), "--now", "2025-02-01T08:00", "--out", str(tmp_path / "x")])
+        == 2
+    )
+    assert "outside the schedule's horizon" in capsys.readouterr().err
+
+
+def test_season_replays_outages(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from vlbisched.season import run_season
+
+    d = datetime(2025, 1, 1, tzinfo=UTC)
+    outage = parse_event(
+        '{kind="station_outage", station="Achaea", '
+        "start_utc=2025-01-01T00:00:00Z, end_utc=2025-01-02T00:00:00Z}",
+        bhex,
+    )
+    clear = run_season(bhex, bhex.source("M87"), d, d, tmp_path / "a", 3.0, progress=False)
+    cloudy = run_season(
+        bhex, bhex.source("M87"), d, d, tmp_path / "b", 3.0, progress=False, events=[outage]
+    )
+    assert "Achaea outage" in cloudy.events[0]
+    assert cloudy.weighted_cells[0] <= clear.weighted_cells[0]
+    plan = load_schedule(tmp_path / "b" / "days" / "2025-01-01")
+    assert not [a for a in plan.of_kind("link") if a.station == "Achaea"]

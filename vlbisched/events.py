@@ -1,0 +1,254 @@
+"""Operational events, validated like the scenario, and what they do to a plan.
+
+An events file (TOML or JSON) holds a list ``events``; each has a ``kind``:
+
+=====================  ========================================================================
+kind                   fields and effect
+=====================  ========================================================================
+station_outage         ``station``, ``start_utc``, ``end_utc``: an optical station cannot carry
+                       the link, or a radio telescope takes no data, in that span
+safe_mode              ``start_utc``, ``end_utc`` (expected end): nothing but the bus
+forced_desaturation    ``time_utc``: a desaturation starts then (at the next bin)
+new_orbit              ``orbit`` (a kepler, tle or oem table) and ``valid_from_utc``
+weights                ``weights`` {telescope: weight} and ``from_utc``
+blackout               ``start_utc``, ``end_utc``, optional ``label``
+=====================  ========================================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Annotated, Any, Literal, Self
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
+
+from vlbisched.problem import PlanProblem
+from vlbisched.scenario import Orbit, Scenario, ScenarioError, _describe
+
+__all__ = ["Event", "apply_events", "event_time", "load_events", "parse_event"]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _utc(v: datetime) -> datetime:
+    return v.replace(tzinfo=UTC) if v.tzinfo is None else v.astimezone(UTC)
+
+
+class _Span(_Model):
+    start_utc: datetime
+    end_utc: datetime
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        object.__setattr__(self, "start_utc", _utc(self.start_utc))
+        object.__setattr__(self, "end_utc", _utc(self.end_utc))
+        if self.end_utc <= self.start_utc:
+            raise ValueError("end_utc must be after start_utc")
+        return self
+
+
+class StationOutage(_Span):
+    kind: Literal["station_outage"]
+    station: str
+
+
+class SafeMode(_Span):
+    kind: Literal["safe_mode"]
+
+
+class BlackoutEvent(_Span):
+    kind: Literal["blackout"]
+    label: str = "blackout"
+
+
+class ForcedDesaturation(_Model):
+    kind: Literal["forced_desaturation"]
+    time_utc: datetime
+
+    @model_validator(mode="after")
+    def _tz(self) -> Self:
+        object.__setattr__(self, "time_utc", _utc(self.time_utc))
+        return self
+
+
+class NewOrbit(_Model):
+    kind: Literal["new_orbit"]
+    orbit: Orbit
+    valid_from_utc: datetime
+
+    @model_validator(mode="after")
+    def _tz(self) -> Self:
+        object.__setattr__(self, "valid_from_utc", _utc(self.valid_from_utc))
+        return self
+
+
+class Weights(_Model):
+    kind: Literal["weights"]
+    weights: dict[str, Annotated[float, Field(ge=0)]]
+    from_utc: datetime
+
+    @model_validator(mode="after")
+    def _tz(self) -> Self:
+        object.__setattr__(self, "from_utc", _utc(self.from_utc))
+        return self
+
+
+Event = Annotated[
+    StationOutage | SafeMode | BlackoutEvent | ForcedDesaturation | NewOrbit | Weights,
+    Field(discriminator="kind"),
+]
+_EVENTS = TypeAdapter(list[Event])
+
+
+def event_time(e: Any) -> datetime:
+    """When an event starts to matter."""
+    for name in ("start_utc", "time_utc", "valid_from_utc", "from_utc"):
+        if hasattr(e, name):
+            return getattr(e, name)
+    raise TypeError(f"not an event: {e!r}")
+
+
+def event_end(e: Any) -> datetime:
+    return getattr(e, "end_utc", event_time(e))
+
+
+def describe(e: Any) -> str:
+    t = f"{event_time(e):%Y-%m-%d %H:%M}"
+    if e.kind == "station_outage":
+        return f"{e.station} outage {t} to {e.end_utc:%Y-%m-%d %H:%M}"
+    if e.kind in ("safe_mode", "blackout"):
+        return f"{e.kind.replace('_', ' ')} {t} to {e.end_utc:%Y-%m-%d %H:%M}"
+    if e.kind == "forced_desaturation":
+        return f"forced desaturation at {t}"
+    if e.kind == "new_orbit":
+        return f"new {e.orbit.kind} orbit from {t}"
+    return f"new telescope weights from {t}"
+
+
+def _validate(
+    data: list[Any], origin: str, scenario: Scenario, span: tuple[datetime, datetime] | None
+) -> list[Any]:
+    try:
+        events = _EVENTS.validate_python(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        raise ScenarioError(f"{origin}: events.{_describe(errors[0], data)}{more}") from None
+    for i, e in enumerate(events):
+        where = f"{origin}: events.{i}"
+        if e.kind == "station_outage":
+            try:
+                scenario.station(e.station)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{where}.station: {exc}") from None
+        if e.kind == "weights":
+            names = {t.name for t in scenario.radio_telescopes}
+            unknown = sorted(set(e.weights) - names)
+            if unknown:
+                raise ScenarioError(
+                    f"{where}.weights: unknown telescope(s) {', '.join(unknown)}"
+                    f"; known: {', '.join(sorted(names))}"
+                )
+        if span is not None:
+            lo, hi = span
+            if event_end(e) < lo or event_time(e) > hi:
+                raise ScenarioError(
+                    f"{where}: {describe(e)} lies outside the horizon {lo:%Y-%m-%d %H:%M} to "
+                    f"{hi:%Y-%m-%d %H:%M}; drop it or move it inside"
+                )
+    return sorted(events, key=event_time)
+
+
+def load_events(
+    path: str | Path, scenario: Scenario, span: tuple[datetime, datetime] | None = None
+) -> list[Any]:
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"{p}: no such events file")
+    text = p.read_text(encoding="utf-8")
+    try:
+        data = json.loads(text) if p.suffix == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ScenarioError(f"{p}: cannot be read: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("events"), list):
+        raise ScenarioError(f"{p}: expected a list 'events' ([[events]] tables in TOML)")
+    return _validate(data["events"], str(p), scenario, span)
+
+
+def parse_event(
+    text: str, scenario: Scenario, span: tuple[datetime, datetime] | None = None
+) -> Any:
+    """One event from the command line, as a TOML inline table."""
+    try:
+        data = tomllib.loads(f"e = {text}")["e"]
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(
+            f"--event {text!r}: expected a TOML inline table such as "
+            '{kind="station_outage", station="Perth", start_utc=2025-01-01T09:00:00Z, '
+            "end_utc=2025-01-01T12:00:00Z} "
+            f"({exc})"
+        ) from None
+    return _validate([data], "--event", scenario, span)[0]
+
+
+def with_events(scenario: Scenario, events: list[Any]) -> Scenario:
+    """The scenario with new orbits and weights applied (the latest of each)."""
+    craft = scenario.spacecraft[0]
+    tels = list(scenario.radio_telescopes)
+    for e in events:
+        if e.kind == "new_orbit":
+            craft = craft.model_copy(update={"orbit": e.orbit})
+        if e.kind == "weights":
+            tels = [t.model_copy(update={"weight": e.weights.get(t.name, t.weight)}) for t in tels]
+    return scenario.model_copy(
+        update={"spacecraft": [craft, *scenario.spacecraft[1:]], "radio_telescopes": tels}
+    )
+
+
+def apply_events(p: PlanProblem, events: list[Any]) -> list[str]:
+    """Mask a problem's bins for the events; returns a line per event that touched it."""
+    assert p.timeline is not None
+    h = p.timeline.horizon
+    res = p.resolution_s
+    log: list[str] = []
+
+    def bins(a: datetime, b: datetime) -> slice:
+        lo = max(0, math.floor(h.seconds_since_start(a) / res + 1e-6))
+        hi = min(p.n_bins, math.ceil(h.seconds_since_start(b) / res - 1e-6))
+        return slice(lo, max(lo, hi))
+
+    for e in events:
+        if e.kind == "station_outage":
+            span = bins(e.start_utc, e.end_utc)
+            if span.stop <= span.start:
+                continue
+            if e.station in p.stations:
+                p.link_ok[:, p.station_index(e.station), span] = False
+            else:
+                k = p.telescopes.index(e.station)
+                p.visible[k, span] = False
+                p.long[k, span] = False
+                p.cell[k, span] = -1
+            log.append(f"{describe(e)}: {span.stop - span.start} bins masked")
+        elif e.kind in ("safe_mode", "blackout"):
+            span = bins(e.start_utc, e.end_utc)
+            if span.stop > span.start:
+                p.blocked[span] = True
+                p.scan_ok[:, span] = False
+                p.link_ok[:, :, span] = False
+                log.append(f"{describe(e)}: {span.stop - span.start} bins blocked")
+        elif e.kind == "forced_desaturation":
+            b = math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9)
+            if 0 <= b <= p.n_bins - p.desat_bins:
+                p.forced_desat_bins.append(int(b))
+                log.append(f"{describe(e)}: desaturation at bin {b}")
+    p.forced_desat_bins.sort()
+    p.n_cells = int(np.max(p.cell, initial=-1)) + 1
+    return log
