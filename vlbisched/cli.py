@@ -71,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("windows", help="windows of every constraint, combined, and (u,v) loss")
     _common(w)
     w.add_argument("--source", required=True, help="source name, e.g. M87")
+    w.add_argument("--spacecraft", default=None, help="which spacecraft (default: the first)")
     w.add_argument("--start", required=True, help="UTC start, e.g. 2025-01-01")
     w.add_argument("--days", type=positive("--days"), default=1.0, help="length in days")
     w.add_argument(
@@ -96,6 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan scans, slews, desaturations and links (CP-SAT)")
     _common(p)
     p.add_argument("--source", required=True, help="source name, e.g. M87")
+    p.add_argument(
+        "--spacecraft",
+        default=None,
+        help="which spacecraft to plan, alone (needed when there are several)",
+    )
     p.add_argument("--date", required=True, help="UTC start, e.g. 2025-01-01")
     p.add_argument("--days", type=positive("--days"), default=1.0, help="length in days")
     p.add_argument(
@@ -264,6 +270,22 @@ def _load(args: argparse.Namespace) -> Scenario:
     return load_scenario(args.scenario, args.overrides)
 
 
+def _craft(scenario: Scenario, name: str | None, planning: bool = False) -> Any:
+    if name is None:
+        if planning and len(scenario.spacecraft) > 1:
+            names = ", ".join(c.name for c in scenario.spacecraft)
+            raise UsageError(
+                f"{scenario.name} has {len(scenario.spacecraft)} spacecraft ({names}); joint "
+                "planning is not available yet: plan one with --spacecraft NAME"
+            )
+        return scenario.spacecraft[0]
+    for c in scenario.spacecraft:
+        if c.name.lower() == name.lower():
+            return c
+    names = ", ".join(c.name for c in scenario.spacecraft)
+    raise UsageError(f"--spacecraft {name!r}: unknown; this scenario has {names}")
+
+
 def cmd_windows(args: argparse.Namespace) -> int:
     from vlbisched.summary import windows_summary, windows_text
 
@@ -273,7 +295,8 @@ def cmd_windows(args: argparse.Namespace) -> int:
     from vlbisched.timeline import compute_timeline
     from vlbisched.uv import loss_percent, uv_points
 
-    tl = compute_timeline(scenario, source, start, args.days, step_s=args.step)
+    craft = _craft(scenario, args.spacecraft)
+    tl = compute_timeline(scenario, source, start, args.days, step_s=args.step, spacecraft=craft)
     points = uv_points(tl)
     loss = loss_percent(points)
     table = tl.table()
@@ -335,7 +358,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     source = scenario.source(args.source)
     start = parse_utc(args.date, "--date")
     blackouts = [parse_blackout(b) for b in args.blackout]
-    tl = compute_timeline(scenario, source, start, args.days)
+    craft = _craft(scenario, args.spacecraft, planning=True)
+    tl = compute_timeline(scenario, source, start, args.days, spacecraft=craft)
     problem = build_problem(tl, extra_blackouts=blackouts)
     greedy = greedy_plan(problem)
     if args.planner == "greedy":
@@ -358,7 +382,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
             )
         print("vlbisched: error: the plan failed validation; nothing written", file=sys.stderr)
         return 1
-    out = args.out or Path("schedules") / scenario.name / f"{source.name}-{start:%Y-%m-%d}"
+    folder = f"{source.name}-{start:%Y-%m-%d}"
+    if len(scenario.spacecraft) > 1:
+        folder += f"-{craft.name}"
+    out = args.out or Path("schedules") / scenario.name / folder
     written = schedule.write(out)
     if args.plot and schedule.soc is not None:
         from vlbisched.plots import plot_soc, save_figure

@@ -11,13 +11,24 @@ source: the telescope above its mask and the source not occulted from the spacec
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from vlbisched.timeline import PLAN, RollKey, Timeline
 
-__all__ = ["UVPoints", "loss_percent", "sky_basis", "uv_glambda", "uv_points"]
+if TYPE_CHECKING:
+    from vlbisched.geometry import Geometry
+
+__all__ = [
+    "UVPoints",
+    "loss_percent",
+    "sky_basis",
+    "space_space_uv",
+    "uv_glambda",
+    "uv_points",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -107,3 +118,13 @@ def loss_percent(points: UVPoints) -> dict[str, float]:
         lost = int((points.visible & ~ok[None, :]).sum())
         out[name] = 100.0 * lost / n if n else 0.0
     return out
+
+
+def space_space_uv(
+    geo_a: Geometry, geo_b: Geometry, t: FloatArray, wavelength_m: float
+) -> tuple[FloatArray, FloatArray]:
+    """(u,v) in Glambda of the baseline between two spacecraft observing the same source."""
+    if geo_a.source.name != geo_b.source.name:
+        raise ValueError("a space-space baseline needs both spacecraft on the same source")
+    b = geo_a.position_km(t) - geo_b.position_km(t)
+    return uv_glambda(b, geo_a.source.ra_deg, geo_a.source.dec_deg, wavelength_m)
