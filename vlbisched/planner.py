@@ -370,7 +370,7 @@ def _solver(p: PlanProblem, time_limit_s: float) -> cp_model.CpSolver:
     solver.parameters.random_seed = settings.seed
     # A deterministic limit keeps results reproducible; the wall-clock one is a safety net.
     solver.parameters.max_deterministic_time = time_limit_s
-    solver.parameters.max_time_in_seconds = 2 * time_limit_s
+    solver.parameters.max_time_in_seconds = 5 * time_limit_s
     # One worker is deterministic as it is; several need interleaved search to be.
     solver.parameters.interleave_search = settings.workers > 1
     return solver
@@ -617,7 +617,7 @@ def _all_vars(m: cp_model.CpModel) -> list[cp_model.IntVar]:
     return [m.get_int_var_from_proto_index(i) for i in range(len(m.proto.variables))]
 
 
-def explain(p: PlanProblem, time_limit_s: float = 20.0) -> list[str]:
+def explain(p: PlanProblem, time_limit_s: float = 10.0) -> list[str]:
     """Why no scan can be planned: the rule families that conflict, in words."""
     model = _Model(p, explain=True)
     model.build()
@@ -628,7 +628,6 @@ def explain(p: PlanProblem, time_limit_s: float = 20.0) -> list[str]:
     m.add_assumptions(literals)
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = 1
-    # A deterministic limit keeps results reproducible; the wall-clock one is a safety net.
     solver.parameters.max_deterministic_time = time_limit_s
     solver.parameters.max_time_in_seconds = 2 * time_limit_s
     code = solver.solve(m)
