@@ -58,11 +58,7 @@ def test_space_space_baselines_span_the_analytic_range() -> None:
     assert 10 < glambda.min() and glambda.max() < 201  # the brief's 20-200 Glambda regime
 
 
-def test_one_theza_spacecraft_plans_alone(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert main(["plan", str(THEZA), "--source", "M87", "--date", "2025-01-01"]) == 2
-    assert "joint planning is not available yet" in capsys.readouterr().err
+def test_one_theza_spacecraft_plans_alone(tmp_path: Path) -> None:
     code = main(
         [
             "plan",
@@ -81,3 +77,40 @@ def test_one_theza_spacecraft_plans_alone(
     )
     assert code == 0
     assert main(["validate", str(tmp_path)]) == 0
+
+
+def test_joint_plan_counts_space_space_only_where_both_observe(tmp_path: Path) -> None:
+    import json
+
+    from vlbisched.schedule import load_schedule
+
+    code = main(
+        [
+            "plan",
+            str(THEZA),
+            "--source",
+            "M87",
+            "--date",
+            "2025-01-01",
+            "--time-limit",
+            "4",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    joint = json.loads((tmp_path / "joint.json").read_text())
+    pair = joint["pairs"]["THEZA-A-THEZA-B"]
+    plans = [load_schedule(tmp_path / name) for name in ("THEZA-A", "THEZA-B")]
+    for plan in plans:
+        assert main(["validate", str(tmp_path / plan.spacecraft)]) == 0
+    # Recount, from the two schedules alone, the minutes in which both take data.
+    t = np.arange(0.0, 86400.0, 300.0) + 150.0
+    links = [np.zeros(t.size, bool) for _ in plans]
+    for mask, plan in zip(links, plans, strict=True):
+        for a in plan.of_kind("link"):
+            mask |= (t >= a.start_s) & (t < a.end_s)
+    both = links[0] & links[1]
+    assert pair["both_observing_minutes"] == pytest.approx(both.sum() * 5.0)
+    assert pair["space_space_long_minutes"] <= pair["both_observing_minutes"]
+    assert pair["space_space_cells"] >= 1

@@ -358,7 +358,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     source = scenario.source(args.source)
     start = parse_utc(args.date, "--date")
     blackouts = [parse_blackout(b) for b in args.blackout]
-    craft = _craft(scenario, args.spacecraft, planning=True)
+    if len(scenario.spacecraft) > 1 and args.spacecraft is None:
+        return _plan_joint(args, scenario, source, start, blackouts)
+    craft = _craft(scenario, args.spacecraft)
     tl = compute_timeline(scenario, source, start, args.days, spacecraft=craft)
     problem = build_problem(tl, extra_blackouts=blackouts)
     greedy = greedy_plan(problem)
@@ -685,6 +687,77 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     path = write_report(load_schedule(args.schedule), args.output)
     print(f"wrote {path}")
+    return 0
+
+
+def _plan_joint(
+    args: argparse.Namespace,
+    scenario: Scenario,
+    source: Any,
+    start: datetime,
+    blackouts: list[tuple[datetime, datetime]],
+) -> int:
+    from vlbisched.ephemeris import Horizon, SolarSystem
+    from vlbisched.io import write_json
+    from vlbisched.joint import solve_joint
+    from vlbisched.problem import build_problem
+    from vlbisched.schedule import from_plan
+    from vlbisched.summary import schedule_text
+    from vlbisched.timeline import compute_timeline
+    from vlbisched.validate import validate
+
+    system = SolarSystem(Horizon(start, args.days * 86400.0))
+    problems = [
+        build_problem(
+            compute_timeline(scenario, source, start, args.days, spacecraft=c, solar_system=system),
+            extra_blackouts=blackouts,
+        )
+        for c in scenario.spacecraft
+    ]
+    joint = solve_joint(problems, args.time_limit)
+    out = args.out or Path("schedules") / scenario.name / f"{source.name}-{start:%Y-%m-%d}"
+    schedules = [from_plan(p, r) for p, r in zip(problems, joint.results, strict=True)]
+    for s in schedules:
+        violations = validate(s)
+        if violations:
+            v = violations[0]
+            print(
+                f"vlbisched: error: {s.spacecraft}'s plan failed validation ({v.rule}: "
+                f"{v.message}); nothing written",
+                file=sys.stderr,
+            )
+            return 1
+    written = []
+    for s in schedules:
+        written += s.write(out / s.spacecraft)
+        print(schedule_text(s))
+        print("")
+    written.append(
+        write_json(
+            out / "joint.json",
+            {
+                "status": joint.status,
+                "objective": joint.objective,
+                "bound": joint.bound,
+                "solve_time_s": round(joint.solve_time_s, 3),
+                "pairs": joint.pairs,
+                "spacecraft": [s.spacecraft for s in schedules],
+            },
+        )
+    )
+    gap = abs(joint.bound - joint.objective) / max(abs(joint.bound), 1e-9)
+    print(
+        f"joint plan: {joint.status}, objective {joint.objective:g}, bound {joint.bound:g}, "
+        f"gap {100 * gap:.2f} %, {joint.solve_time_s:.1f} s"
+    )
+    for name, figures in joint.pairs.items():
+        print(
+            f"  {name}: {figures['space_space_cells']} space-space cells, "
+            f"{figures['both_observing_minutes']:g} min with both observing"
+        )
+    print("validated at 1 s: no violations")
+    for p in written:
+        print(f"wrote {p}")
     return 0
 
 

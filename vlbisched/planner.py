@@ -78,9 +78,11 @@ class PlanResult:
 
 
 class _Model:
-    def __init__(self, p: PlanProblem, explain: bool = False) -> None:
+    def __init__(
+        self, p: PlanProblem, explain: bool = False, model: cp_model.CpModel | None = None
+    ) -> None:
         self.p = p
-        self.m = cp_model.CpModel()
+        self.m = model if model is not None else cp_model.CpModel()
         self.explain = explain
         self.families: dict[str, cp_model.IntVar] = {}
         self.cells: dict[tuple[int, int], cp_model.IntVar] = {}

@@ -1,0 +1,153 @@
+"""Joint planning of several spacecraft on one source: space-space baselines count only
+where both spacecraft take data at once.
+
+One CP-SAT model holds each spacecraft's rules (one :class:`~vlbisched.planner._Model` each,
+on the same bins) and, per pair, a literal per bin that is true only when both carry data;
+a space-space (u,v) cell counts if one of its bins has that literal. The objective adds the
+space-ground cells of every spacecraft and the space-space cells (weight
+``SPACE_SPACE_WEIGHT``), then, as for one spacecraft, the weighted long-baseline time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from ortools.sat.python import cp_model
+
+from vlbisched.greedy import greedy_plan
+from vlbisched.planner import TIDY_SCALE, PlanResult, _extract, _hint, _Model, _solver
+from vlbisched.problem import PlanProblem, uv_cells
+from vlbisched.uv import space_space_uv
+
+__all__ = ["JointResult", "solve_joint", "space_space_cells"]
+
+SPACE_SPACE_WEIGHT = 100  # hundredths, like a telescope of weight 1
+
+
+@dataclass
+class JointResult:
+    results: list[PlanResult]
+    status: str
+    objective: float
+    bound: float
+    solve_time_s: float
+    pairs: dict[str, dict[str, Any]]
+
+
+def space_space_cells(pa: PlanProblem, pb: PlanProblem) -> tuple[npt.NDArray[np.int64], Any]:
+    """Space-space (u,v) cell per bin (-1 inside the long-baseline threshold) and (u, v)."""
+    assert pa.timeline is not None and pb.timeline is not None
+    if pa.n_bins != pb.n_bins or pa.resolution_s != pb.resolution_s:
+        raise ValueError("joint planning needs both spacecraft on the same bins")
+    sc = pa.timeline.scenario
+    mids = pa.bin_start_s + 0.5 * pa.resolution_s
+    u, v = space_space_uv(pa.timeline.geometry, pb.timeline.geometry, mids, sc.mission.wavelength_m)
+    cells = uv_cells(
+        u,
+        v,
+        sc.mission.long_baseline_glambda,
+        sc.planner.cell_radial_glambda,
+        sc.planner.cell_angle_deg,
+    )
+    return cells, (u, v)
+
+
+def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) -> JointResult:
+    t0 = time.perf_counter()
+    settings = problems[0].settings
+    limit = time_limit_s if time_limit_s is not None else settings.time_limit_s
+    m = cp_model.CpModel()
+    models = [_Model(p, model=m) for p in problems]
+    for mod in models:
+        mod.build()
+    ground = [w * y for mod in models for w, y in mod.cell_terms()]
+    pair_terms: dict[tuple[int, int], tuple[list[Any], list[Any], npt.NDArray[np.int64]]] = {}
+    for i, j in combinations(range(len(models)), 2):
+        cells, _ = space_space_cells(problems[i], problems[j])
+        both: dict[int, Any] = {}
+        for b in range(problems[i].n_bins):
+            da, db = models[i].data_lits[b], models[j].data_lits[b]
+            if cells[b] < 0 or not da or not db:
+                continue
+            z = m.new_bool_var(f"both_s{i}_s{j}_b{b}")
+            m.add(z <= sum(da))
+            m.add(z <= sum(db))
+            both[b] = z
+        ys = []
+        for c in np.unique(cells[cells >= 0]).tolist():
+            lits = [both[b] for b in np.flatnonzero(cells == c).tolist() if b in both]
+            if lits:
+                y = m.new_bool_var(f"ss_cell_s{i}_s{j}_c{c}")
+                m.add_bool_or(lits).only_enforce_if(y)
+                ys.append(y)
+        pair_terms[(i, j)] = (ys, list(both.values()), cells)
+    ss = [SPACE_SPACE_WEIGHT * y for ys, _, _ in pair_terms.values() for y in ys]
+    cells_expr = sum(ground) + sum(ss)
+    ss_time = sum(SPACE_SPACE_WEIGHT * z for _, zs, _ in pair_terms.values() for z in zs)
+    time_expr = sum(mod.time_expr() for mod in models) + ss_time
+    tidy = sum(mod.tidy_expr() for mod in models)
+    for mod, p in zip(models, problems, strict=True):
+        _hint(mod, greedy_plan(p))
+
+    phases = [("cells", cells_expr, 2 / 3), ("time", TIDY_SCALE * time_expr - tidy, 1 / 3)]
+    best: list[dict[str, Any]] | None = None
+    status, value, bound = "UNKNOWN", 0.0, 0.0
+    statuses = []
+    for k, (_, expr, share) in enumerate(phases):
+        m.maximize(expr)
+        solver = _solver(problems[0], limit * share)
+        st = solver.status_name(solver.solve(m))
+        statuses.append(st)
+        if st not in ("OPTIMAL", "FEASIBLE"):
+            break
+        best = [_extract(mod, solver) for mod in models]
+        if k == 0:
+            value, bound = solver.objective_value, solver.best_objective_bound
+            m.add(expr >= round(value))
+            m.clear_hints()
+            for mod, arrays in zip(models, best, strict=True):
+                _hint(mod, _as_result(arrays))
+    if best is None:
+        raise RuntimeError(
+            f"joint planning found no plan ({statuses[-1]}); shorten the horizon "
+            "or raise the time limit"
+        )
+    if all(x == "OPTIMAL" for x in statuses) and len(statuses) == 2:
+        status = "OPTIMAL"
+    else:
+        status = "FEASIBLE"
+    elapsed = time.perf_counter() - t0
+    results = [
+        PlanResult(
+            status=status,
+            objective=value,
+            bound=bound,
+            solve_time_s=elapsed,
+            phases=[{"objective": "joint", "status": s} for s in statuses],
+            **b,
+        )
+        for b in best
+    ]
+    pairs: dict[str, dict[str, Any]] = {}
+    names = [p.timeline.spacecraft.name if p.timeline else str(k) for k, p in enumerate(problems)]
+    for (i, j), (_, _, cells) in pair_terms.items():
+        jointly = (results[i].station >= 0) & (results[j].station >= 0)
+        used = cells[jointly & (cells >= 0)]
+        minutes = problems[i].resolution_s / 60
+        pairs[f"{names[i]}-{names[j]}"] = {
+            "space_space_cells": int(np.unique(used).size),
+            "space_space_long_minutes": float((jointly & (cells >= 0)).sum() * minutes),
+            "both_observing_minutes": float(jointly.sum() * minutes),
+        }
+    return JointResult(results, status, value, bound, elapsed, pairs)
+
+
+def _as_result(arrays: dict[str, Any]) -> PlanResult:
+    return PlanResult(
+        status="FEASIBLE", objective=0.0, bound=0.0, solve_time_s=0.0, phases=[], **arrays
+    )
