@@ -114,3 +114,8 @@ def test_joint_plan_counts_space_space_only_where_both_observe(tmp_path: Path) -
     assert pair["both_observing_minutes"] == pytest.approx(both.sum() * 5.0)
     assert pair["space_space_long_minutes"] <= pair["both_observing_minutes"]
     assert pair["space_space_cells"] >= 1
+    # The validator recounts it too, and catches a joint.json that claims more.
+    assert main(["validate", str(tmp_path)]) == 0
+    joint["pairs"]["THEZA-A-THEZA-B"]["both_observing_minutes"] += 30
+    (tmp_path / "joint.json").write_text(json.dumps(joint))
+    assert main(["validate", str(tmp_path)]) == 1

@@ -763,7 +763,17 @@ def _plan_joint(
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from vlbisched.schedule import load_schedule
-    from vlbisched.validate import validate
+    from vlbisched.validate import validate, validate_joint
+
+    if args.schedule.is_dir() and (args.schedule / "joint.json").is_file():
+        found = validate_joint(args.schedule)
+        for who, v in found:
+            print(f"{who}: {v.rule:<16} {v.message}")
+        if found:
+            print(f"{len(found)} violation(s) in the joint plan")
+            return 1
+        print("valid: every spacecraft's schedule, and the space-space counts of joint.json")
+        return 0
 
     schedule = load_schedule(args.schedule)
     violations = validate(schedule)

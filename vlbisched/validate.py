@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -17,7 +18,7 @@ from vlbisched.constraints import build_constraints
 from vlbisched.geometry import Geometry
 from vlbisched.schedule import Activity, Schedule
 
-__all__ = ["Violation", "validate"]
+__all__ = ["Violation", "validate", "validate_joint"]
 
 STEP_S = 1.0
 EPS_S = 1e-3  # tolerance on activity boundaries (schedule times are stored to the ms)
@@ -275,4 +276,43 @@ def validate(schedule: Schedule) -> list[Violation]:
         if a.start_s < -EPS_S or a.end_s > horizon.duration_s + EPS_S or a.end_s < a.start_s:
             report("horizon", a.start_s, f"{a.kind} lies outside the schedule's horizon")
     out.sort(key=lambda v: v.t_s)
+    return out
+
+
+def validate_joint(folder: Path) -> list[tuple[str, Violation]]:
+    """A joint plan: each spacecraft's schedule, and the space-space figures of joint.json
+    recounted from the schedules' own link sessions (both must take data at once)."""
+    import json
+
+    from vlbisched.schedule import load_schedule
+
+    joint = json.loads((folder / "joint.json").read_text(encoding="utf-8"))
+    plans = [load_schedule(folder / name) for name in joint["spacecraft"]]
+    out = [(p.spacecraft, v) for p in plans for v in validate(p)]
+    res = plans[0].resolution_s
+    t = np.arange(0.0, plans[0].days * 86400.0, res) + 0.5 * res
+    taking = {}
+    for p in plans:
+        mask = np.zeros(t.size, bool)
+        for a in p.of_kind("link"):
+            mask |= (t >= a.start_s) & (t < a.end_s)
+        taking[p.spacecraft] = mask
+    for name, figures in joint.get("pairs", {}).items():
+        a, b = (
+            x for x in joint["spacecraft"] if name.startswith(x + "-") or name.endswith("-" + x)
+        )
+        both = float((taking[a] & taking[b]).sum() * res / 60)
+        claimed = float(figures["both_observing_minutes"])
+        if abs(claimed - both) > 1e-6 or figures["space_space_long_minutes"] > both + 1e-6:
+            out.append(
+                (
+                    name,
+                    Violation(
+                        "space_space",
+                        0.0,
+                        f"joint.json counts {claimed:g} min with both observing; the "
+                        f"schedules give {both:g}",
+                    ),
+                )
+            )
     return out
