@@ -10,23 +10,13 @@ import pandas as pd
 import pytest
 
 from vlbisched.cli import main
-from vlbisched.schedule import Activity, Schedule, load_schedule
+from vlbisched.schedule import ACTIVITY_COLUMNS, Activity, Schedule, load_schedule
 from vlbisched.validate import validate
 
 from .conftest import BHEX, ROOT
 
 REFERENCE = ROOT / "schedules" / "bhex" / "M87-2025-01-01" / "schedule.json"
-STABLE = (
-    "kind",
-    "start_utc",
-    "end_utc",
-    "duration_s",
-    "roll_deg",
-    "station",
-    "source",
-    "from_station",
-    "from_roll_deg",
-)
+STABLE = ACTIVITY_COLUMNS
 
 
 @pytest.fixture(scope="module")

@@ -10,13 +10,13 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from datetime import UTC, datetime
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from vlbisched.ephemeris import EphemerisRangeError
+from vlbisched.ephemeris import EphemerisRangeError, parse_iso_utc
 from vlbisched.scenario import Scenario, ScenarioError, load_scenario
 
 __all__ = ["main"]
@@ -28,12 +28,11 @@ class UsageError(ValueError):
 
 def parse_utc(text: str, flag: str) -> datetime:
     try:
-        value = datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
+        return parse_iso_utc(text)
     except ValueError:
         raise UsageError(
             f"{flag} {text!r}: expected a UTC date or time such as 2025-01-01 or 2025-01-01T06:00"
         ) from None
-    return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
 def positive(flag: str) -> Any:

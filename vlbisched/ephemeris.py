@@ -78,6 +78,11 @@ def j2000_seconds(when: datetime) -> float:
     return float(((tt.whole - 2451545.0) + tt.tt_fraction) * SECONDS_PER_DAY)
 
 
+def parse_iso_utc(text: str) -> datetime:
+    """An ISO 8601 time (``Z`` or an offset, or none for UTC) as an aware UTC datetime."""
+    return as_utc(datetime.fromisoformat(str(text).strip().replace("Z", "+00:00")))
+
+
 def as_utc(value: datetime) -> datetime:
     return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 

@@ -20,84 +20,56 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from datetime import UTC, datetime
+from datetime import datetime
 from pathlib import Path
-from typing import Annotated, Any, Literal, Self
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
+from pydantic import Field, TypeAdapter, ValidationError
 
 from vlbisched.problem import PlanProblem
-from vlbisched.scenario import Orbit, Scenario, ScenarioError, _describe
+from vlbisched.scenario import (
+    Model,
+    Orbit,
+    Scenario,
+    ScenarioError,
+    UtcDatetime,
+    UtcSpan,
+    _describe,
+)
 
 __all__ = ["Event", "apply_events", "event_time", "load_events", "parse_event"]
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-def _utc(v: datetime) -> datetime:
-    return v.replace(tzinfo=UTC) if v.tzinfo is None else v.astimezone(UTC)
-
-
-class _Span(_Model):
-    start_utc: datetime
-    end_utc: datetime
-
-    @model_validator(mode="after")
-    def _ordered(self) -> Self:
-        object.__setattr__(self, "start_utc", _utc(self.start_utc))
-        object.__setattr__(self, "end_utc", _utc(self.end_utc))
-        if self.end_utc <= self.start_utc:
-            raise ValueError("end_utc must be after start_utc")
-        return self
-
-
-class StationOutage(_Span):
+class StationOutage(UtcSpan):
     kind: Literal["station_outage"]
     station: str
 
 
-class SafeMode(_Span):
+class SafeMode(UtcSpan):
     kind: Literal["safe_mode"]
 
 
-class BlackoutEvent(_Span):
+class BlackoutEvent(UtcSpan):
     kind: Literal["blackout"]
     label: str = "blackout"
 
 
-class ForcedDesaturation(_Model):
+class ForcedDesaturation(Model):
     kind: Literal["forced_desaturation"]
-    time_utc: datetime
-
-    @model_validator(mode="after")
-    def _tz(self) -> Self:
-        object.__setattr__(self, "time_utc", _utc(self.time_utc))
-        return self
+    time_utc: UtcDatetime
 
 
-class NewOrbit(_Model):
+class NewOrbit(Model):
     kind: Literal["new_orbit"]
     orbit: Orbit
-    valid_from_utc: datetime
-
-    @model_validator(mode="after")
-    def _tz(self) -> Self:
-        object.__setattr__(self, "valid_from_utc", _utc(self.valid_from_utc))
-        return self
+    valid_from_utc: UtcDatetime
 
 
-class Weights(_Model):
+class Weights(Model):
     kind: Literal["weights"]
     weights: dict[str, Annotated[float, Field(ge=0)]]
-    from_utc: datetime
-
-    @model_validator(mode="after")
-    def _tz(self) -> Self:
-        object.__setattr__(self, "from_utc", _utc(self.from_utc))
-        return self
+    from_utc: UtcDatetime
 
 
 Event = Annotated[
@@ -196,6 +168,15 @@ def parse_event(
             f"({exc})"
         ) from None
     return _validate([data], "--event", scenario, span)[0]
+
+
+def blackout_spans(events: list[Any]) -> list[tuple[datetime, datetime, str]]:
+    """The spans in which safe modes and blackouts stop all activity, with their labels."""
+    return [
+        (e.start_utc, e.end_utc, e.kind.replace("_", " "))
+        for e in events
+        if e.kind in ("blackout", "safe_mode")
+    ]
 
 
 def with_events(scenario: Scenario, events: list[Any]) -> Scenario:

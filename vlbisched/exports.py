@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from vlbisched.ephemeris import parse_iso_utc
 from vlbisched.geometry import Geometry
 from vlbisched.intervals import IntervalSet
 from vlbisched.io import write_csv, write_parquet, write_text
@@ -211,7 +212,7 @@ def export_oem(schedule: Schedule, out_dir: str | Path, step_s: float = 60.0) ->
 
 
 def _vex_time(h: Any, t: float) -> str:
-    stamp = datetime.fromisoformat(h.iso(t).replace("Z", "+00:00"))
+    stamp = parse_iso_utc(h.iso(t))
     day = stamp.timetuple().tm_yday
     return f"{stamp:%Y}y{day:03d}d{stamp:%H}h{stamp:%M}m{stamp:%S}s"
 
@@ -361,10 +362,8 @@ def export_vex(schedule: Schedule, out_dir: str | Path) -> Path:
         for tel in sc.radio_telescopes:
             table = tables[tel.name]
             for _, r in table.iterrows():
-                a = h.seconds_since_start(
-                    datetime.fromisoformat(r.start_utc.replace("Z", "+00:00"))
-                )
-                b = h.seconds_since_start(datetime.fromisoformat(r.end_utc.replace("Z", "+00:00")))
+                a = h.seconds_since_start(parse_iso_utc(r.start_utc))
+                b = h.seconds_since_start(parse_iso_utc(r.end_utc))
                 if a >= s.start_s - 1 and b <= s.end_s + 1:
                     lines.append(
                         f"    station = {codes[tel.name]} : {max(0.0, a - s.start_s):.0f} sec : "

@@ -88,9 +88,6 @@ class _Model:
         self.cells: dict[tuple[int, int], cp_model.IntVar] = {}
         self._variables()
 
-    def pointing_lit(self, b: int) -> cp_model.IntVar:
-        return self.on[b]
-
     def lits(self, family: str) -> list[cp_model.IntVar]:
         """Enforcement literals of a family: none normally, one assumption when explaining."""
         if not self.explain:
@@ -163,7 +160,7 @@ class _Model:
                     [
                         self.slew[b].Not(),
                         self.slew[b + 1],
-                        self.pointing_lit(b + 1),
+                        self.on[b + 1],
                         self.desat[b + 1],
                     ]
                 )
@@ -393,11 +390,12 @@ def solve(
     model.build()
     m = model.m
     objectives: list[tuple[str, Any]] = []
+    cap = cell_upper_bound(p)
     if settings.objective == "cells":
         terms = model.cell_terms()
         cells = sum(w * y for w, y in terms)
         # Every reachable cell at its best weight: a valid bound the relaxation can miss.
-        m.add(cells <= cell_upper_bound(p))
+        m.add(cells <= cap)
         objectives.append(("long-baseline cells (weighted)", cells))
     objectives.append(
         (
@@ -414,7 +412,6 @@ def solve(
         if k == 0 and settings.objective == "cells" and hint is not None:
             # Every reachable cell at its best weight bounds the objective; a hint that
             # reaches it is optimal, and the search would only re-prove it.
-            cap = cell_upper_bound(p)
             value = score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE
             if round(value) == cap and power_ok(p, hint):
                 phases.append(
@@ -471,7 +468,7 @@ def solve(
             figures = score(p, hint.station >= 0)
             if settings.objective == "cells":
                 phases[0]["value"] = figures["weighted_cells"] * WEIGHT_SCALE
-                phases[0]["bound"] = float(cell_upper_bound(p))
+                phases[0]["bound"] = float(cap)
             else:
                 phases[0]["value"] = figures["weighted_long_baseline_minutes"]
     else:
@@ -489,7 +486,7 @@ def solve(
     bound = float(main["bound"] or 0.0)
     if settings.objective == "cells" and main["bound"] is not None:
         # CP-SAT's bound can stay above the explicit cap when search stops early; both hold.
-        bound = min(bound, float(cell_upper_bound(p)))
+        bound = min(bound, float(cap))
         main["bound"] = bound
     result = PlanResult(
         status=overall,

@@ -68,43 +68,55 @@ def plot_uv(
         _, ax = plt.subplots(figsize=(6.4, 6.4))
     kept = points.kept()
     lost = points.visible & ~kept
-    for sign in (1, -1):  # a visibility and its conjugate
-        ax.scatter(
-            sign * points.u_glambda[lost],
-            sign * points.v_glambda[lost],
-            s=2,
-            color="lightgrey",
-            label=labels[1] if sign == 1 else None,
-        )
-        ax.scatter(
-            sign * points.u_glambda[kept],
-            sign * points.v_glambda[kept],
-            s=2,
-            color="tab:blue",
-            label=labels[0] if sign == 1 else None,
-        )
-    circle = plt.Circle(
-        (0, 0),
+    return _uv_axes(
+        ax,
+        (points.u_glambda[lost], points.v_glambda[lost]),
+        (points.u_glambda[kept], points.v_glambda[kept]),
+        (labels[1], labels[0]),
         points.long_baseline_glambda,
-        fill=False,
-        ls="--",
-        color="tab:red",
-        label=f"{points.long_baseline_glambda:g} G$\\lambda$",
-    )
-    ax.add_patch(circle)
-    lim = (
         max(
             np.max(np.abs(points.u_glambda), initial=1), np.max(np.abs(points.v_glambda), initial=1)
-        )
-        * 1.05
+        ),
+        title or "space-ground (u,v) coverage",
+        size=2,
     )
+
+
+def _uv_axes(
+    ax: Axes,
+    back: tuple[Any, Any],
+    front: tuple[Any, Any],
+    labels: tuple[str, str],
+    threshold: float,
+    extent: float,
+    title: str,
+    size: float,
+) -> Axes:
+    """Two sets of (u,v) points with their conjugates, and the long-baseline circle."""
+    for sign in (1, -1):  # a visibility and its conjugate
+        for (u, v), colour, label in (
+            (back, "lightgrey", labels[0]),
+            (front, "tab:blue", labels[1]),
+        ):
+            ax.scatter(sign * u, sign * v, s=size, color=colour, label=label if sign == 1 else None)
+    ax.add_patch(
+        plt.Circle(
+            (0, 0),
+            threshold,
+            fill=False,
+            ls="--",
+            color="tab:red",
+            label=f"{threshold:g} G$\\lambda$",
+        )
+    )
+    lim = 1.05 * extent
     ax.set_xlim(lim, -lim)  # u increases to the east (left)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")
     ax.set_xlabel("u (G$\\lambda$)")
     ax.set_ylabel("v (G$\\lambda$)")
-    ax.legend(loc="upper right", fontsize=8, markerscale=4)
-    ax.set_title(title or "space-ground (u,v) coverage", fontsize=10)
+    ax.legend(loc="upper right", fontsize=8, markerscale=6 / size)
+    ax.set_title(title, fontsize=10)
     return ax
 
 
@@ -151,42 +163,16 @@ def plot_uv_season(
     """The season's planned (u,v) coverage against the unconstrained one."""
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 6.4))
-    for sign in (1, -1):
-        ax.scatter(
-            sign * samples["u_all"],
-            sign * samples["v_all"],
-            s=1,
-            color="lightgrey",
-            label="unconstrained" if sign == 1 else None,
-        )
-        ax.scatter(
-            sign * samples["u_planned"],
-            sign * samples["v_planned"],
-            s=1,
-            color="tab:blue",
-            label="scheduled" if sign == 1 else None,
-        )
-    ax.add_patch(
-        plt.Circle(
-            (0, 0),
-            threshold,
-            fill=False,
-            ls="--",
-            color="tab:red",
-            label=f"{threshold:g} G$\\lambda$",
-        )
+    return _uv_axes(
+        ax,
+        (samples["u_all"], samples["v_all"]),
+        (samples["u_planned"], samples["v_planned"]),
+        ("unconstrained", "scheduled"),
+        threshold,
+        max(np.abs(samples["u_all"]).max(initial=1), np.abs(samples["v_all"]).max(initial=1)),
+        title or "season (u,v) coverage",
+        size=1,
     )
-    lim = 1.05 * max(
-        np.abs(samples["u_all"]).max(initial=1), np.abs(samples["v_all"]).max(initial=1)
-    )
-    ax.set_xlim(lim, -lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("u (G$\\lambda$)")
-    ax.set_ylabel("v (G$\\lambda$)")
-    ax.legend(loc="upper right", fontsize=8, markerscale=6)
-    ax.set_title(title or "season (u,v) coverage", fontsize=10)
-    return ax
 
 
 def plot_attitude_sphere(

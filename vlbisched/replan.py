@@ -19,7 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from vlbisched.events import apply_events, describe, event_end, event_time, with_events
+from vlbisched.ephemeris import parse_iso_utc
+from vlbisched.events import (
+    apply_events,
+    blackout_spans,
+    describe,
+    event_end,
+    event_time,
+    with_events,
+)
 from vlbisched.greedy import greedy_plan
 from vlbisched.planner import solve
 from vlbisched.problem import PlanProblem, PlanState, build_problem, score
@@ -131,7 +139,7 @@ def replan(
         (h.duration_s - t_replan) / 86400.0,
         spacecraft=craft,
     )
-    blackouts = [(e.start_utc, e.end_utc) for e in relevant if e.kind in ("blackout", "safe_mode")]
+    blackouts = [(a, b) for a, b, _ in blackout_spans(relevant)]
     problem = build_problem(tl, state=state, extra_blackouts=blackouts)
     log += apply_events(problem, relevant)
     _budget_left(problem, kept, h, t_replan)
@@ -189,11 +197,7 @@ def _budget_left(p: PlanProblem, kept: list[Activity], h: Any, t0: float) -> Non
 def _blackouts(schedule: Schedule, scenario: Any, events: list[Any], h: Any) -> list[Activity]:
     craft = next(c for c in scenario.spacecraft if c.name == schedule.spacecraft)
     spans = [(b.start_utc, b.end_utc, b.label) for b in craft.operations.blackouts]
-    spans += [
-        (e.start_utc, e.end_utc, e.kind.replace("_", " "))
-        for e in events
-        if e.kind in ("blackout", "safe_mode")
-    ]
+    spans += blackout_spans(events)
     out = []
     for a, b, label in spans:
         lo, hi = max(0.0, h.seconds_since_start(a)), min(h.duration_s, h.seconds_since_start(b))
@@ -204,7 +208,7 @@ def _blackouts(schedule: Schedule, scenario: Any, events: list[Any], h: Any) -> 
 
 def _finish(new: Schedule, events: list[Any]) -> None:
     """Metrics and the battery curve of the merged schedule, over its whole horizon."""
-    start = datetime.fromisoformat(new.start_utc.replace("Z", "+00:00"))
+    start = parse_iso_utc(new.start_utc)
     craft = next(c for c in new.scenario.spacecraft if c.name == new.spacecraft)
     tl = compute_timeline(
         new.scenario, new.scenario.source(new.source), start, new.days, spacecraft=craft

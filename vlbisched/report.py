@@ -9,13 +9,13 @@ from __future__ import annotations
 import base64
 import html
 import io
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 
+from vlbisched.ephemeris import parse_iso_utc
 from vlbisched.io import write_text
 from vlbisched.plots import plot_soc, plot_timeline, plot_uv
 from vlbisched.schedule import Schedule
@@ -95,7 +95,7 @@ def activity_axes(schedule: Schedule, ax: Any) -> Any:
 def render_report(schedule: Schedule) -> str:
     sc = schedule.scenario
     craft = next(c for c in sc.spacecraft if c.name == schedule.spacecraft)
-    start = datetime.fromisoformat(schedule.start_utc.replace("Z", "+00:00"))
+    start = parse_iso_utc(schedule.start_utc)
     tl = compute_timeline(sc, sc.source(schedule.source), start, schedule.days, spacecraft=craft)
     n_rows = len(tl.constraints) + 1
     _fig, (top, bottom) = plt.subplots(

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import copy
 import tomllib
-from datetime import UTC, datetime
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal, Self
 
@@ -28,6 +28,8 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+
+from vlbisched.ephemeris import as_utc
 
 __all__ = [
     "Scenario",
@@ -45,6 +47,22 @@ class ScenarioError(ValueError):
 
 class Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+UtcDatetime = Annotated[datetime, AfterValidator(as_utc)]
+
+
+class UtcSpan(Model):
+    """A span of UTC time, ``start_utc`` before ``end_utc``."""
+
+    start_utc: UtcDatetime
+    end_utc: UtcDatetime
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if self.end_utc <= self.start_utc:
+            raise ValueError("end_utc must be after start_utc")
+        return self
 
 
 def _unit(v: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -68,7 +86,7 @@ class BodyCone(Model):
 # --- orbit sources ---------------------------------------------------------------------------
 class KeplerOrbit(Model):
     kind: Literal["kepler"]
-    epoch_utc: datetime
+    epoch_utc: UtcDatetime
     semi_major_axis_km: Annotated[float, Field(gt=6378.137)]
     eccentricity: Annotated[float, Field(ge=0.0, lt=1.0)]
     inclination_deg: Angle180
@@ -76,11 +94,6 @@ class KeplerOrbit(Model):
     arg_perigee_deg: float
     true_anomaly_deg: float
     propagator: Literal["j2_secular", "cowell"] = "j2_secular"
-
-    @field_validator("epoch_utc")
-    @classmethod
-    def _utc(cls, v: datetime) -> datetime:
-        return v.replace(tzinfo=UTC) if v.tzinfo is None else v.astimezone(UTC)
 
     @model_validator(mode="after")
     def _perigee_above_earth(self) -> Self:
@@ -236,23 +249,10 @@ class Power(Model):
     battery: Battery
 
 
-class Blackout(Model):
+class Blackout(UtcSpan):
     """A fixed span with no observing, slewing or desaturation (e.g. station keeping)."""
 
-    start_utc: datetime
-    end_utc: datetime
     label: str = "blackout"
-
-    @field_validator("start_utc", "end_utc")
-    @classmethod
-    def _utc(cls, v: datetime) -> datetime:
-        return v.replace(tzinfo=UTC) if v.tzinfo is None else v.astimezone(UTC)
-
-    @model_validator(mode="after")
-    def _ordered(self) -> Self:
-        if self.end_utc <= self.start_utc:
-            raise ValueError("end_utc must be after start_utc")
-        return self
 
 
 class Operations(Model):

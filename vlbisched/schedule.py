@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from vlbisched.ephemeris import Horizon, parse_iso_utc
 from vlbisched.io import write_csv, write_json
 from vlbisched.planner import PlanResult
 from vlbisched.problem import PlanProblem, PlanState, runs, score
@@ -82,14 +83,8 @@ class Schedule:
     def of_kind(self, kind: str) -> list[Activity]:
         return [a for a in self.activities if a.kind == kind]
 
-    def horizon(self) -> Any:
-        from datetime import datetime
-
-        from vlbisched.ephemeris import Horizon
-
-        return Horizon(
-            datetime.fromisoformat(self.start_utc.replace("Z", "+00:00")), self.days * 86400.0
-        )
+    def horizon(self) -> Horizon:
+        return Horizon(parse_iso_utc(self.start_utc), self.days * 86400.0)
 
     # --- files ---------------------------------------------------------------------------
     def activity_table(self) -> pd.DataFrame:
@@ -208,11 +203,11 @@ def load_schedule(path: str | Path) -> Schedule:
     h = sched.horizon()
     if data.get("geometry_valid_from_utc"):
         sched.geometry_valid_from_s = round(
-            h.seconds_since_start(_parse(data["geometry_valid_from_utc"])), 3
+            h.seconds_since_start(parse_iso_utc(data["geometry_valid_from_utc"])), 3
         )
     curve = data.get("state_of_charge")
     if curve:
-        times = np.array([h.seconds_since_start(_parse(x)) for x in curve["times_utc"]])
+        times = np.array([h.seconds_since_start(parse_iso_utc(x)) for x in curve["times_utc"]])
         sched.soc = (times, np.array(curve["wh"], dtype=np.float64))
     for i, rec in enumerate(data.get("activities", [])):
         where = f"{p}: activities[{i}]"
@@ -220,8 +215,8 @@ def load_schedule(path: str | Path) -> Schedule:
         if kind not in KINDS:
             raise ScenarioError(f"{where}.kind = {kind!r}: expected one of {', '.join(KINDS)}")
         try:
-            start = h.seconds_since_start(_parse(rec["start_utc"]))
-            end = h.seconds_since_start(_parse(rec["end_utc"]))
+            start = h.seconds_since_start(parse_iso_utc(rec["start_utc"]))
+            end = h.seconds_since_start(parse_iso_utc(rec["end_utc"]))
         except (KeyError, ValueError) as exc:
             raise ScenarioError(f"{where}: bad or missing start_utc/end_utc ({exc})") from None
         sched.activities.append(
@@ -238,13 +233,6 @@ def load_schedule(path: str | Path) -> Schedule:
             )
         )
     return sched
-
-
-def _parse(text: str) -> Any:
-    from datetime import UTC, datetime
-
-    value = datetime.fromisoformat(str(text).replace("Z", "+00:00"))
-    return value.replace(tzinfo=UTC) if value.tzinfo is None else value
 
 
 def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat") -> Schedule:

@@ -62,7 +62,7 @@ def plan_day(
     ``events`` (outages, safe modes, blackouts, forced desaturations) are applied to the
     day's plan where they fall in it.
     """
-    from vlbisched.events import apply_events
+    from vlbisched.events import apply_events, blackout_spans
 
     tl = compute_timeline(scenario, source, day, 1.0, solar_system=solar_system)
     todays = [
@@ -70,7 +70,7 @@ def plan_day(
         for e in events or []
         if e.kind in ("station_outage", "safe_mode", "blackout", "forced_desaturation")
     ]
-    blackouts = [(e.start_utc, e.end_utc) for e in todays if e.kind in ("safe_mode", "blackout")]
+    blackouts = [(a, b) for a, b, _ in blackout_spans(todays)]
     problem = build_problem(tl, state=state, extra_blackouts=blackouts)
     event_log = apply_events(problem, todays)
     greedy = greedy_plan(problem)

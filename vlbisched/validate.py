@@ -49,8 +49,8 @@ def validate(schedule: Schedule) -> list[Violation]:
     horizon = schedule.horizon()
     source = sc.source(schedule.source)
     geo = Geometry(sc, source, horizon, craft)
-    constraints = [c for c in build_constraints(sc, craft) if c.role == "spacecraft"]
     by_name = {c.name: c for c in build_constraints(sc, craft)}
+    constraints = [c for c in by_name.values() if c.role == "spacecraft"]
     out: list[Violation] = []
 
     def report(rule: str, t: float, message: str) -> None:
