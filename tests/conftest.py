@@ -12,6 +12,7 @@ from vlbisched.timeline import Timeline, compute_timeline
 
 ROOT = Path(__file__).resolve().parents[1]
 BHEX = ROOT / "scenarios" / "bhex.toml"
+THEZA = ROOT / "scenarios" / "theza.toml"
 DAY0 = datetime(2025, 1, 1, tzinfo=UTC)
 
 # Named units for tolerances.
@@ -30,3 +31,14 @@ def bhex() -> Scenario:
 @pytest.fixture(scope="session")
 def m87_day(bhex: Scenario) -> Timeline:
     return compute_timeline(bhex, bhex.source("M87"), DAY0, 1.0)
+
+
+@pytest.fixture(scope="session")
+def theza_joint_day(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A joint THEZA plan of one day (both spacecraft), with its plots. Read only."""
+    from vlbisched.cli import main
+
+    out = tmp_path_factory.mktemp("theza-joint")
+    args = ["plan", str(THEZA), "--source", "M87", "--date", "2025-01-01"]
+    assert main([*args, "--time-limit", "4", "--plot", "--out", str(out)]) == 0
+    return out

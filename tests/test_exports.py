@@ -133,3 +133,26 @@ def test_export_refuses_an_invalid_schedule(
 def test_utc_round_trip_of_the_reference() -> None:
     s = load_schedule(REFERENCE)
     assert s.horizon().start_utc == datetime(2025, 1, 1, tzinfo=UTC)
+
+
+def test_vex_scans_list_each_station_once_and_keep_every_second() -> None:
+    from vlbisched.exports import vex_scans
+    from vlbisched.intervals import IntervalSet
+
+    taking_part = {
+        "A": IntervalSet([0.0, 5000.0], [3000.0, 6000.0]),
+        "B": IntervalSet([1000.0], [5500.0]),
+        # A telescope that sets and rises again inside one spacecraft scan.
+        "ALMA": IntervalSet([100.0, 2000.0], [900.0, 2500.0]),
+        "SMA": IntervalSet([7000.0], [8000.0]),  # outside every spacecraft scan
+    }
+    scans = vex_scans(taking_part, ["A", "B"])
+    # Cut where ALMA rises again (2000 s) and where A starts its second scan (5000 s).
+    assert [(a, b) for a, b, _ in scans] == [(0.0, 2000.0), (2000.0, 5000.0), (5000.0, 6000.0)]
+    for a, b, entries in scans:
+        for s0, s1 in entries.values():
+            assert a <= s0 < s1 <= b
+    for name in ("A", "B", "ALMA"):
+        got = IntervalSet.from_data([e[name] for _, _, e in scans if name in e])
+        assert got == taking_part[name]
+    assert all("SMA" not in e for _, _, e in scans)

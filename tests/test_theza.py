@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
 import math
+import re
+import shutil
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from vlbisched.attitude import source_vector
@@ -14,11 +18,10 @@ from vlbisched.cli import main
 from vlbisched.ephemeris import Horizon, SolarSystem
 from vlbisched.geometry import Geometry
 from vlbisched.scenario import ScenarioError, load_scenario
+from vlbisched.schedule import load_schedule
 from vlbisched.uv import space_space_uv
 
-from .conftest import ROOT
-
-THEZA = ROOT / "scenarios" / "theza.toml"
+from .conftest import DAY0, THEZA, meter, one_second
 
 
 def test_two_spacecraft_scenario_and_overrides_by_name() -> None:
@@ -79,31 +82,14 @@ def test_one_theza_spacecraft_plans_alone(tmp_path: Path) -> None:
     assert main(["validate", str(tmp_path)]) == 0
 
 
-def test_joint_plan_counts_space_space_only_where_both_observe(tmp_path: Path) -> None:
-    import json
-
-    from vlbisched.schedule import load_schedule
-
-    code = main(
-        [
-            "plan",
-            str(THEZA),
-            "--source",
-            "M87",
-            "--date",
-            "2025-01-01",
-            "--time-limit",
-            "4",
-            "--out",
-            str(tmp_path),
-        ]
-    )
-    assert code == 0
-    joint = json.loads((tmp_path / "joint.json").read_text())
+def test_joint_plan_counts_space_space_only_where_both_observe(
+    theza_joint_day: Path, tmp_path: Path
+) -> None:
+    joint = json.loads((theza_joint_day / "joint.json").read_text())
     pair = joint["pairs"]["THEZA-A-THEZA-B"]
-    plans = [load_schedule(tmp_path / name) for name in ("THEZA-A", "THEZA-B")]
+    plans = [load_schedule(theza_joint_day / name) for name in ("THEZA-A", "THEZA-B")]
     for plan in plans:
-        assert main(["validate", str(tmp_path / plan.spacecraft)]) == 0
+        assert main(["validate", str(theza_joint_day / plan.spacecraft)]) == 0
     # Recount, from the two schedules alone, the minutes in which both take data.
     t = np.arange(0.0, 86400.0, 300.0) + 150.0
     links = [np.zeros(t.size, bool) for _ in plans]
@@ -115,7 +101,104 @@ def test_joint_plan_counts_space_space_only_where_both_observe(tmp_path: Path) -
     assert pair["space_space_long_minutes"] <= pair["both_observing_minutes"]
     assert pair["space_space_cells"] >= 1
     # The validator recounts it too, and catches a joint.json that claims more.
-    assert main(["validate", str(tmp_path)]) == 0
+    assert main(["validate", str(theza_joint_day)]) == 0
+    tampered = tmp_path / "plan"
+    shutil.copytree(theza_joint_day, tampered)
     joint["pairs"]["THEZA-A-THEZA-B"]["both_observing_minutes"] += 30
-    (tmp_path / "joint.json").write_text(json.dumps(joint))
-    assert main(["validate", str(tmp_path)]) == 1
+    (tampered / "joint.json").write_text(json.dumps(joint))
+    assert main(["validate", str(tampered)]) == 1
+    assert main(["export", str(tampered), "--vex", "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
+
+
+def test_joint_uv_space_space_points_only_where_both_take_data(theza_joint_day: Path) -> None:
+    from vlbisched.report import joint_uv_layers
+    from vlbisched.timeline import compute_timeline
+
+    plans = [load_schedule(theza_joint_day / name) for name in ("THEZA-A", "THEZA-B")]
+    sc = plans[0].scenario
+    tls = [
+        compute_timeline(sc, sc.source("M87"), DAY0, 1.0, spacecraft=c, step_s=300.0)
+        for c in sc.spacecraft
+    ]
+    layers = joint_uv_layers(plans, tls)
+    u, v = layers["THEZA-A-THEZA-B (space-space)"]
+    t = tls[0].grid
+    both = plans[0].taking_data(t) & plans[1].taking_data(t)
+    assert u.size == both.sum() >= 1
+    ref_u, ref_v = space_space_uv(
+        tls[0].geometry, tls[1].geometry, t[both], sc.mission.wavelength_m
+    )
+    np.testing.assert_allclose(u, ref_u, atol=1e-9)
+    np.testing.assert_allclose(v, ref_v, atol=1e-9)
+    for name in ("THEZA-A", "THEZA-B"):
+        assert layers[f"{name}-ground"][0].size >= 1
+    for png in ("uv.png", "THEZA-A/battery.png", "THEZA-B/battery.png"):
+        assert (theza_joint_day / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_joint_export_one_vex_with_each_orbiting_site(
+    theza_joint_day: Path, tmp_path: Path
+) -> None:
+    from oem import OrbitEphemerisMessage
+
+    from vlbisched.ephemeris import parse_iso_utc
+    from vlbisched.intervals import IntervalSet
+
+    out = tmp_path / "export"
+    assert main(["export", str(theza_joint_day), "--oem-step", "600", "--out", str(out)]) == 0
+    plans = [load_schedule(theza_joint_day / name) for name in ("THEZA-A", "THEZA-B")]
+    sc = plans[0].scenario
+    h = plans[0].horizon()
+    # One OEM per spacecraft, each its own orbit (independent parser, within 1 m).
+    for craft in sc.spacecraft:
+        geo = Geometry(sc, sc.source("M87"), h, craft)
+        states = list(OrbitEphemerisMessage.open(out / f"{craft.name}.oem").states)
+        for st in states[::29]:
+            t = h.seconds_since_start(st.epoch.to_datetime().replace(tzinfo=UTC))
+            ours = geo.position_km(np.array([t]))[:, 0]
+            assert np.linalg.norm(np.asarray(st.position) - ours) < 1 * meter
+    # One VEX: both spacecraft as orbiting sites with their own elements.
+    (vex,) = out.glob("*.vex")
+    text = vex.read_text()
+    sites = re.findall(r"def ([\w-]+);\n    site_type = (\w+);", text)
+    assert [n for n, kind in sites if kind == "earth_orbit"] == ["THEZA-A", "THEZA-B"]
+    assert "semi-major_axis = 39100000.000 m;" in text
+    assert "semi-major_axis = 47800000.000 m;" in text
+    codes = dict(re.findall(r"def (\w+);\n    ref \$SITE = ([\w-]+);", text))
+    seen: dict[str, list[tuple[float, float]]] = {}
+    for start, body in re.findall(r"start = (\S+);(.*?)endscan;", text, flags=re.S):
+        t0 = h.seconds_since_start(datetime.strptime(start, "%Yy%jd%Hh%Mm%Ss").replace(tzinfo=UTC))
+        entries = re.findall(r"station = (\w+) : (\d+) sec : (\d+) sec", body)
+        names = [codes[c] for c, _, _ in entries]
+        assert len(names) == len(set(names))  # each station once a scan
+        assert {"THEZA-A", "THEZA-B"} & set(names)
+        for name, (_, a, b) in zip(names, entries, strict=True):
+            seen.setdefault(name, []).append((t0 + float(a), t0 + float(b)))
+    # Each spacecraft takes part exactly over its own scans.
+    for plan in plans:
+        scans = IntervalSet(
+            [a.start_s for a in plan.of_kind("scan")], [a.end_s for a in plan.of_kind("scan")]
+        )
+        assert (IntervalSet.from_data(seen[plan.spacecraft]) ^ scans).duration < 1 * one_second
+    # Radio telescopes: over what their station tables list (both spacecraft's scans).
+    stations = pd.read_csv(out / "stations" / "all_stations.csv")
+    assert (stations.station_type == "radio").any()
+    for tel in sc.radio_telescopes:
+        rows = stations[(stations.station == tel.name) & (stations.kind == "scan")]
+        listed = IntervalSet(
+            [h.seconds_since_start(parse_iso_utc(x)) for x in rows.start_utc],
+            [h.seconds_since_start(parse_iso_utc(x)) for x in rows.end_utc],
+        )
+        got = IntervalSet.from_data(seen.get(tel.name, []))
+        # Offsets are whole seconds: up to half a second at each end of a row.
+        assert (got ^ listed).duration <= len(rows) * one_second
+    # Optical stations: each link of each spacecraft, with its spacecraft named.
+    for plan in plans:
+        for lk in plan.of_kind("link"):
+            rows = stations[
+                (stations.station == lk.station)
+                & (stations.kind == "link")
+                & (stations.spacecraft == plan.spacecraft)
+            ]
+            assert h.iso(lk.start_s) in set(rows.start_utc)

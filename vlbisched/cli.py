@@ -99,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--spacecraft",
         default=None,
-        help="which spacecraft to plan, alone (needed when there are several)",
+        help="plan this spacecraft alone (default: all of a scenario's spacecraft, jointly)",
     )
     p.add_argument("--date", required=True, help="UTC start, e.g. 2025-01-01")
     p.add_argument("--days", type=positive("--days"), default=1.0, help="length in days")
@@ -124,7 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="an extra blackout, e.g. 2025-01-01T06:00/2025-01-01T07:30",
     )
     p.add_argument("--json", action="store_true", help="print schedule.json to stdout too")
-    p.add_argument("--plot", action="store_true", help="also write battery.png")
+    p.add_argument(
+        "--plot", action="store_true", help="also write battery.png (and a joint plan's uv.png)"
+    )
     p.set_defaults(func=cmd_plan)
 
     pw = sub.add_parser("power", help="daily solar power, eclipses and sustainable observing")
@@ -132,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--source", required=True, help="source name, e.g. M87")
     pw.add_argument("--start", required=True, help="UTC start, e.g. 2025-01-01")
     pw.add_argument("--days", type=positive("--days"), default=30.0, help="number of days")
+    pw.add_argument("--spacecraft", default=None, help="one spacecraft (default: each in turn)")
     pw.add_argument("--out", type=Path, default=None, help="also write power.csv here")
     pw.set_defaults(func=cmd_power)
 
@@ -219,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_place)
 
     ex = sub.add_parser("export", help="station tables, CCSDS OEM and VEX 2.0 of a schedule")
-    ex.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
+    ex.add_argument("schedule", type=Path, help="schedule.json or its directory; a joint plan's")
     ex.add_argument("--station-tables", action="store_true", help="CSV, Parquet, iCalendar")
     ex.add_argument("--oem", action="store_true", help="CCSDS OEM 2.0 ephemeris")
     ex.add_argument(
@@ -255,12 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
     rl.set_defaults(func=cmd_replan)
 
     rp = sub.add_parser("report", help="one self-contained HTML report of a schedule")
-    rp.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
+    rp.add_argument("schedule", type=Path, help="schedule.json or its directory; a joint plan's")
     rp.add_argument("-o", "--output", type=Path, required=True, help="report.html to write")
     rp.set_defaults(func=cmd_report)
 
     v = sub.add_parser("validate", help="re-check a schedule from geometry, second by second")
-    v.add_argument("schedule", type=Path, help="schedule.json (or its directory)")
+    v.add_argument("schedule", type=Path, help="schedule.json or its directory; a joint plan's")
     v.set_defaults(func=cmd_validate)
     return parser
 
@@ -269,14 +272,9 @@ def _load(args: argparse.Namespace) -> Scenario:
     return load_scenario(args.scenario, args.overrides)
 
 
-def _craft(scenario: Scenario, name: str | None, planning: bool = False) -> Any:
+def _craft(scenario: Scenario, name: str | None) -> Any:
+    """The spacecraft named by --spacecraft; the first when none is named."""
     if name is None:
-        if planning and len(scenario.spacecraft) > 1:
-            names = ", ".join(c.name for c in scenario.spacecraft)
-            raise UsageError(
-                f"{scenario.name} has {len(scenario.spacecraft)} spacecraft ({names}); joint "
-                "planning is not available yet: plan one with --spacecraft NAME"
-            )
         return scenario.spacecraft[0]
     for c in scenario.spacecraft:
         if c.name.lower() == name.lower():
@@ -403,7 +401,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_power(args: argparse.Namespace) -> int:
-    from vlbisched.ephemeris import Horizon
+    import pandas as pd
+
+    from vlbisched.ephemeris import Horizon, SolarSystem
     from vlbisched.geometry import Geometry
     from vlbisched.power import daily_power
 
@@ -411,27 +411,35 @@ def cmd_power(args: argparse.Namespace) -> int:
     source = scenario.source(args.source)
     start = parse_utc(args.start, "--start")
     days = round(args.days)
-    craft = scenario.spacecraft[0]
-    if craft.power is None:
-        raise UsageError(
-            f"{args.scenario}: spacecraft {craft.name} has no [spacecraft.power] section "
-            "(loads and battery); add one to model power"
+    crafts = [_craft(scenario, args.spacecraft)] if args.spacecraft else scenario.spacecraft
+    horizon = Horizon(start, days * 86400.0)
+    system = SolarSystem(horizon)
+    tables = []
+    for craft in crafts:
+        if craft.power is None:
+            raise UsageError(
+                f"{args.scenario}: spacecraft {craft.name} has no [spacecraft.power] section "
+                "(loads and battery); add one to model power"
+            )
+        geo = Geometry(scenario, source, horizon, craft, solar_system=system)
+        table = daily_power(
+            geo, craft.power, craft.solar_panel, days, roll_deg=craft.attitude.roll_states_deg[0]
         )
-    geo = Geometry(scenario, source, Horizon(start, days * 86400.0), craft)
-    table = daily_power(
-        geo, craft.power, craft.solar_panel, days, roll_deg=craft.attitude.roll_states_deg[0]
-    )
+        loads = craft.power.loads
+        print(
+            f"{scenario.name} / {craft.name}: {source.name}, panel "
+            f"{craft.solar_panel.area_m2:g} m2, bus {loads.bus_w:g} W, observing + link "
+            f"{loads.observing_w + loads.link_w:g} W, battery "
+            f"{craft.power.battery.capacity_wh:g} Wh (min {craft.power.battery.min_soc:g})"
+        )
+        print(table.to_string(index=False))
+        tables.append(table.assign(spacecraft=craft.name))
     if args.out is not None:
         from vlbisched.io import write_csv
 
-        write_csv(args.out / "power.csv", table)
-    loads = craft.power.loads
-    print(
-        f"{scenario.name} / {craft.name}: {source.name}, panel {craft.solar_panel.area_m2:g} "
-        f"m2, bus {loads.bus_w:g} W, observing + link {loads.observing_w + loads.link_w:g} W, "
-        f"battery {craft.power.battery.capacity_wh:g} Wh (min {craft.power.battery.min_soc:g})"
-    )
-    print(table.to_string(index=False))
+        combined = pd.concat(tables, ignore_index=True)
+        combined = combined[["spacecraft", *[c for c in combined.columns if c != "spacecraft"]]]
+        write_csv(args.out / "power.csv", combined)
     return 0
 
 
@@ -566,28 +574,31 @@ def cmd_place(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     from vlbisched.exports import export_oem, export_station_tables, export_vex
-    from vlbisched.schedule import load_schedule
-    from vlbisched.validate import validate
+    from vlbisched.schedule import load_plan
+    from vlbisched.validate import validate, validate_joint
 
-    schedule = load_schedule(args.schedule)
+    plans = load_plan(args.schedule)
     parts = {"station_tables": args.station_tables, "oem": args.oem, "vex": args.vex}
     if not any(parts.values()):
         parts = dict.fromkeys(parts, True)
-    violations = validate(schedule)
-    if violations and not args.force:
-        first = violations[0]
+    if len(plans) > 1:
+        found = validate_joint(args.schedule)
+    else:
+        found = [(plans[0].spacecraft, v) for v in validate(plans[0])]
+    if found and not args.force:
+        who, first = found[0]
         raise UsageError(
-            f"{args.schedule}: the validator rejects this schedule ({len(violations)} "
-            f"violation(s), first: {first.rule} at {schedule.horizon().iso(first.t_s)}: "
+            f"{args.schedule}: the validator rejects this plan ({len(found)} violation(s), "
+            f"first: {who} {first.rule} at {plans[0].horizon().iso(first.t_s)}: "
             f"{first.message}); run vlbisched validate, or export anyway with --force"
         )
     written: list[Path] = []
     if parts["station_tables"]:
-        written += export_station_tables(schedule, args.out)
+        written += export_station_tables(plans, args.out)
     if parts["oem"]:
-        written.append(export_oem(schedule, args.out, args.oem_step))
+        written += [export_oem(s, args.out, args.oem_step) for s in plans]
     if parts["vex"]:
-        written.append(export_vex(schedule, args.out))
+        written.append(export_vex(plans, args.out))
     for p in written:
         print(f"wrote {p}")
     return 0
@@ -681,10 +692,9 @@ def cmd_replan(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from vlbisched.report import write_report
-    from vlbisched.schedule import load_schedule
+    from vlbisched.report import write_plan_report
 
-    path = write_report(load_schedule(args.schedule), args.output)
+    path = write_plan_report(args.schedule, args.output)
     print(f"wrote {path}")
     return 0
 
@@ -731,6 +741,17 @@ def _plan_joint(
         written += s.write(out / s.spacecraft)
         print(schedule_text(s))
         print("")
+    if args.plot:
+        from vlbisched.plots import plot_soc, plot_uv_joint, save_figure
+        from vlbisched.report import joint_uv_layers
+
+        timelines = [p.timeline for p in problems if p.timeline is not None]
+        layers = joint_uv_layers(schedules, timelines)
+        threshold = scenario.mission.long_baseline_glambda
+        written.append(save_figure(plot_uv_joint(layers, threshold), out / "uv.png"))
+        for s in schedules:
+            if s.soc is not None:
+                written.append(save_figure(plot_soc(s), out / s.spacecraft / "battery.png"))
     written.append(
         write_json(
             out / "joint.json",

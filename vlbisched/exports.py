@@ -11,7 +11,9 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -54,93 +56,121 @@ def _azimuth_deg(geo: Geometry, station: Any, t: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(dot(los, e), dot(los, n))) % 360.0
 
 
-def station_tables(schedule: Schedule) -> dict[str, pd.DataFrame]:
-    """One table per station (optical passes and links, or radio scans)."""
-    geo = _geometry(schedule)
-    h = schedule.horizon()
-    span = h.duration_s
-    out: dict[str, pd.DataFrame] = {}
-    links = schedule.of_kind("link")
-    handovers = schedule.of_kind("handover")
-    for st in schedule.scenario.optical_stations:
+def _plans(schedules: Schedule | Sequence[Schedule]) -> list[Schedule]:
+    return [schedules] if isinstance(schedules, Schedule) else list(schedules)
 
-        def elevation(t: np.ndarray, st: Any = st) -> np.ndarray:
-            el, _ = geo.at(t).spacecraft_from_station(st.name)
-            return (el - st.min_elevation_deg)[None, :]
 
-        (passes,) = find_windows(elevation, 0.0, span, 60.0, 0.5)
-        rows = []
-        for a, b in passes:
-            t = np.linspace(a, b, max(2, int((b - a) / 10)))
-            el, _ = geo.at(t).spacecraft_from_station(st.name)
-            az = _azimuth_deg(geo, st, np.array([a, b]))
-            rows.append(
-                {
-                    "kind": "pass",
-                    "start_utc": h.iso(a),
-                    "end_utc": h.iso(b),
-                    "duration_s": round(b - a, 1),
-                    "max_elevation_deg": round(float(el.max()), 2),
-                    "az_aos_deg": round(float(az[0]), 2),
-                    "az_los_deg": round(float(az[1]), 2),
-                    "detail": "visible",
-                }
-            )
-        for lk in links:
-            if lk.station == st.name:
-                rows.append(
-                    {
-                        "kind": "link",
-                        "start_utc": h.iso(lk.start_s),
-                        "end_utc": h.iso(lk.end_s),
-                        "duration_s": lk.duration_s,
-                        "detail": f"real-time downlink, roll {lk.roll_deg:g} deg",
-                    }
-                )
-        for ho in handovers:
-            if st.name in (ho.station, ho.from_station):
-                role = "acquire" if ho.station == st.name else "release"
-                rows.append(
-                    {
-                        "kind": "handover",
-                        "start_utc": h.iso(ho.start_s),
-                        "end_utc": h.iso(ho.end_s),
-                        "duration_s": ho.duration_s,
-                        "detail": f"{role}: {ho.from_station} -> {ho.station}",
-                    }
-                )
-        out[st.name] = _frame(rows, st.name, "optical")
+def _scan_set(schedule: Schedule) -> IntervalSet:
     scans = schedule.of_kind("scan")
-    for tel in schedule.scenario.radio_telescopes:
+    return IntervalSet([s.start_s for s in scans], [s.end_s for s in scans])
+
+
+def station_tables(schedules: Schedule | Sequence[Schedule]) -> dict[str, pd.DataFrame]:
+    """One table per station (optical passes and links, or radio scans).
+
+    With several spacecraft, an optical station's table holds the passes and links of each
+    (column ``spacecraft``) and a radio telescope records whenever any spacecraft scans.
+    """
+    plans = _plans(schedules)
+    geos = {s.spacecraft: _geometry(s) for s in plans}
+    h = plans[0].horizon()
+    out: dict[str, pd.DataFrame] = {}
+    for st in plans[0].scenario.optical_stations:
         rows = []
-        for s in scans:
-            t = np.arange(s.start_s, s.end_s, 10.0)
+        for schedule in plans:
+            geo = geos[schedule.spacecraft]
+            rows += [
+                {"spacecraft": schedule.spacecraft, **r} for r in _optical_rows(schedule, geo, st)
+            ]
+        out[st.name] = _frame(rows, st.name, "optical")
+    scans = IntervalSet.union_all(_scan_set(s) for s in plans)
+    geo = geos[plans[0].spacecraft]  # a source's elevation does not depend on the spacecraft
+    source = plans[0].source
+    for tel in plans[0].scenario.radio_telescopes:
+        rows = []
+        for s0, s1 in scans:
+            t = np.arange(s0, s1, 10.0)
             el = geo.at(t).source_elevation_deg(tel.name)
             up = IntervalSet.from_mask(
-                np.append(t, s.end_s), np.append(el >= tel.min_elevation_deg, False)
+                np.append(t, s1), np.append(el >= tel.min_elevation_deg, False)
             )
             for a, b in up:
                 sel = (t >= a) & (t < b)
+                with_ = [s.spacecraft for s in plans if _scan_set(s) & IntervalSet.span(a, b)]
                 rows.append(
                     {
+                        "spacecraft": ", ".join(with_),
                         "kind": "scan",
                         "start_utc": h.iso(a),
                         "end_utc": h.iso(b),
                         "duration_s": round(b - a, 1),
-                        "source": s.source,
+                        "source": source,
                         "elevation_min_deg": round(float(el[sel].min()), 2),
                         "elevation_max_deg": round(float(el[sel].max()), 2),
-                        "detail": f"with {schedule.spacecraft}",
+                        "detail": f"{source} with {' and '.join(with_)}",
                     }
                 )
         out[tel.name] = _frame(rows, tel.name, "radio")
     return out
 
 
+def _optical_rows(schedule: Schedule, geo: Geometry, st: Any) -> list[dict[str, Any]]:
+    """An optical station's passes of one spacecraft, and the links and handovers to it."""
+    h = schedule.horizon()
+
+    def elevation(t: np.ndarray) -> np.ndarray:
+        el, _ = geo.at(t).spacecraft_from_station(st.name)
+        return (el - st.min_elevation_deg)[None, :]
+
+    (passes,) = find_windows(elevation, 0.0, h.duration_s, 60.0, 0.5)
+    rows = []
+    for a, b in passes:
+        t = np.linspace(a, b, max(2, int((b - a) / 10)))
+        el, _ = geo.at(t).spacecraft_from_station(st.name)
+        az = _azimuth_deg(geo, st, np.array([a, b]))
+        rows.append(
+            {
+                "kind": "pass",
+                "start_utc": h.iso(a),
+                "end_utc": h.iso(b),
+                "duration_s": round(b - a, 1),
+                "max_elevation_deg": round(float(el.max()), 2),
+                "az_aos_deg": round(float(az[0]), 2),
+                "az_los_deg": round(float(az[1]), 2),
+                "detail": "visible",
+            }
+        )
+    for lk in schedule.of_kind("link"):
+        if lk.station == st.name:
+            rows.append(
+                {
+                    "kind": "link",
+                    "start_utc": h.iso(lk.start_s),
+                    "end_utc": h.iso(lk.end_s),
+                    "duration_s": lk.duration_s,
+                    "detail": f"real-time downlink, roll {lk.roll_deg:g} deg",
+                }
+            )
+    for ho in schedule.of_kind("handover"):
+        if st.name in (ho.station, ho.from_station):
+            role = "acquire" if ho.station == st.name else "release"
+            rows.append(
+                {
+                    "kind": "handover",
+                    "start_utc": h.iso(ho.start_s),
+                    "end_utc": h.iso(ho.end_s),
+                    "duration_s": ho.duration_s,
+                    "detail": f"{role}: {ho.from_station} -> {ho.station}",
+                }
+            )
+    return rows
+
+
 def _frame(rows: list[dict[str, Any]], station: str, kind: str) -> pd.DataFrame:
     cols = [
         "station",
         "station_type",
+        "spacecraft",
         "kind",
         "start_utc",
         "end_utc",
@@ -175,16 +205,18 @@ def _ics(table: pd.DataFrame, station: str, stamp: str) -> str:
             f"DTSTAMP:{stamp}",
             f"DTSTART:{start}",
             f"DTEND:{end}",
-            f"SUMMARY:{station}: {r.kind} ({r.detail})",
+            f"SUMMARY:{station}: {r.kind}, {r.spacecraft} ({r.detail})",
             "END:VEVENT",
         ]
     lines.append("END:VCALENDAR")
     return "\r\n".join(lines) + "\r\n"
 
 
-def export_station_tables(schedule: Schedule, out_dir: str | Path) -> list[Path]:
+def export_station_tables(
+    schedules: Schedule | Sequence[Schedule], out_dir: str | Path
+) -> list[Path]:
     out = Path(out_dir) / "stations"
-    tables = station_tables(schedule)
+    tables = station_tables(schedules)
     written: list[Path] = []
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     for name, table in tables.items():
@@ -217,9 +249,13 @@ def _vex_time(h: Any, t: float) -> str:
     return f"{stamp:%Y}y{day:03d}d{stamp:%H}h{stamp:%M}m{stamp:%S}s"
 
 
-def _code(name: str, taken: set[str]) -> str:
+def _code(name: str, taken: set[str], ends: bool = False) -> str:
+    """A two-character station code; ``ends`` tries first and last characters first, which
+    tells apart spacecraft named like THEZA-A and THEZA-B."""
     base = "".join(ch for ch in name if ch.isalnum())
+    first = [base[0].upper() + base[-1].upper()] if ends else []
     for cand in [
+        *first,
         base[:2].capitalize(),
         *(base[0].upper() + c for c in base[1:].lower()),
         *(f"{base[0].upper()}{k}" for k in range(10)),
@@ -230,18 +266,63 @@ def _code(name: str, taken: set[str]) -> str:
     raise ValueError(f"no free two-letter code for {name}")
 
 
-def export_vex(schedule: Schedule, out_dir: str | Path) -> Path:
-    """A VEX 2.0 file of the schedule's scans (space and ground stations taking part)."""
-    sc = schedule.scenario
-    craft = next(c for c in sc.spacecraft if c.name == schedule.spacecraft)
-    h = schedule.horizon()
-    geo = _geometry(schedule)
-    exper = f"{sc.name}_{schedule.source}_{h.iso(0.0)[:10].replace('-', '')}".lower()
+def vex_scans(
+    taking_part: dict[str, IntervalSet], spacecraft: Sequence[str]
+) -> list[tuple[float, float, dict[str, tuple[float, float]]]]:
+    """VEX scans: spans over which some spacecraft scans, each station in at most once.
+
+    A span where any spacecraft scans is cut where a station joins for the second time, so
+    every station of a scan has one interval (its data_good and data_stop offsets).
+    """
+    blocks = IntervalSet.union_all(taking_part[c] for c in spacecraft)
+    out = []
+    for a, b in blocks:
+        parts = {k: v.clip(a, b) for k, v in taking_part.items()}
+        cuts = sorted({s for v in parts.values() for s, _ in list(v)[1:]})
+        edges = [a, *cuts, b]
+        for s0, s1 in itertools.pairwise(edges):
+            entries = {
+                k: next(iter(seg))
+                for k, v in parts.items()
+                if (seg := v.clip(s0, s1).min_duration(1.0))
+            }
+            if any(c in entries for c in spacecraft):
+                out.append((s0, s1, entries))
+    return out
+
+
+def _site_elements(craft: Any, h: Any) -> list[str]:
+    orbit = craft.orbit
+    if orbit.kind != "kepler":
+        return []
+    from vlbisched.orbit import true_to_mean
+
+    mean = math.degrees(true_to_mean(math.radians(orbit.true_anomaly_deg), orbit.eccentricity))
+    return [
+        f"    orbit_epoch = {_vex_time(h, h.seconds_since_start(orbit.epoch_utc))};",
+        f"    semi-major_axis = {orbit.semi_major_axis_km * 1e3:.3f} m;",
+        f"    eccentricity = {orbit.eccentricity:.9f};",
+        f"    inclination = {orbit.inclination_deg:.6f} deg;",
+        f"    ascending_node = {orbit.raan_deg:.6f} deg;",
+        f"    argument_of_perigee = {orbit.arg_perigee_deg:.6f} deg;",
+        f"    mean_anomaly = {mean % 360:.6f} deg;",
+    ]
+
+
+def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) -> Path:
+    """A VEX 2.0 file of the plan's scans: each spacecraft an orbiting site, the ground
+    telescopes fixed sites, every scan with the stations taking part."""
+    plans = _plans(schedules)
+    sc = plans[0].scenario
+    crafts = [next(c for c in sc.spacecraft if c.name == s.spacecraft) for s in plans]
+    h = plans[0].horizon()
+    geo = _geometry(plans[0])
+    exper = f"{sc.name}_{plans[0].source}_{h.iso(0.0)[:10].replace('-', '')}".lower()
     taken: set[str] = set()
-    codes = {craft.name: _code(craft.name, taken)}
+    codes = {c.name: _code(c.name, taken, ends=True) for c in crafts}
     for tel in sc.radio_telescopes:
         codes[tel.name] = _code(tel.name, taken)
-    src = sc.source(schedule.source)
+    src = sc.source(plans[0].source)
     lines = [
         "VEX_rev = 2.0;",
         "* written by vlbisched",
@@ -252,7 +333,8 @@ def export_vex(schedule: Schedule, out_dir: str | Path) -> Path:
         "$EXPER;",
         f"def {exper};",
         f"    exper_name = {exper};",
-        f'    exper_description = "{sc.name}: {src.name} with {craft.name}";',
+        f'    exper_description = "{sc.name}: {src.name} with '
+        f'{" and ".join(c.name for c in crafts)}";',
         f"    exper_nominal_start = {_vex_time(h, 0.0)};",
         f"    exper_nominal_stop = {_vex_time(h, h.duration_s)};",
         "enddef;",
@@ -267,30 +349,15 @@ def export_vex(schedule: Schedule, out_dir: str | Path) -> Path:
             "enddef;",
         ]
     lines += ["*", "$SITE;"]
-    orbit = craft.orbit
-    lines += [
-        f"def {craft.name};",
-        "    site_type = earth_orbit;",
-        f"    site_name = {craft.name};",
-        f"    site_ID = {codes[craft.name]};",
-    ]
-    if orbit.kind == "kepler":
-        from vlbisched.orbit import true_to_mean
-
-        mean = (
-            math.degrees(true_to_mean(math.radians(orbit.true_anomaly_deg), orbit.eccentricity))
-            % 360
-        )
+    for craft in crafts:
         lines += [
-            f"    orbit_epoch = {_vex_time(h, h.seconds_since_start(orbit.epoch_utc))};",
-            f"    semi-major_axis = {orbit.semi_major_axis_km * 1e3:.3f} m;",
-            f"    eccentricity = {orbit.eccentricity:.9f};",
-            f"    inclination = {orbit.inclination_deg:.6f} deg;",
-            f"    ascending_node = {orbit.raan_deg:.6f} deg;",
-            f"    argument_of_perigee = {orbit.arg_perigee_deg:.6f} deg;",
-            f"    mean_anomaly = {mean:.6f} deg;",
+            f"def {craft.name};",
+            "    site_type = earth_orbit;",
+            f"    site_name = {craft.name};",
+            f"    site_ID = {codes[craft.name]};",
+            *_site_elements(craft, h),
+            "enddef;",
         ]
-    lines.append("enddef;")
     for tel in sc.radio_telescopes:
         pos, _ = geo.stations[tel.name]
         x, y, z = (1e3 * pos).tolist()
@@ -302,14 +369,14 @@ def export_vex(schedule: Schedule, out_dir: str | Path) -> Path:
             f"    site_position = {x:.3f} m : {y:.3f} m : {z:.3f} m;",
             "enddef;",
         ]
-    lines += [
-        "*",
-        "$ANTENNA;",
-        f"def {craft.name};",
-        f"    antenna_diam = {craft.antenna.diameter_m:g} m;",
-        "    axis_type = x : y;",
-        "enddef;",
-    ]
+    lines += ["*", "$ANTENNA;"]
+    for craft in crafts:
+        lines += [
+            f"def {craft.name};",
+            f"    antenna_diam = {craft.antenna.diameter_m:g} m;",
+            "    axis_type = x : y;",
+            "enddef;",
+        ]
     for tel in sc.radio_telescopes:
         lines += [
             f"def {tel.name};",
@@ -350,24 +417,25 @@ def export_vex(schedule: Schedule, out_dir: str | Path) -> Path:
         "*",
         "$SCHED;",
     ]
-    tables = station_tables(schedule)
-    for k, s in enumerate(schedule.of_kind("scan"), start=1):
+    taking_part = {s.spacecraft: _scan_set(s) for s in plans}
+    for name, table in station_tables(plans).items():
+        if (table.kind == "scan").any():
+            rows = table[table.kind == "scan"]
+            taking_part[name] = IntervalSet(
+                [h.seconds_since_start(parse_iso_utc(x)) for x in rows.start_utc],
+                [h.seconds_since_start(parse_iso_utc(x)) for x in rows.end_utc],
+            )
+    scans = vex_scans(taking_part, [s.spacecraft for s in plans])
+    for k, (a, _, entries) in enumerate(scans, start=1):
         lines += [
             f"scan No{k:04d};",
-            f"    start = {_vex_time(h, s.start_s)};",
+            f"    start = {_vex_time(h, a)};",
             "    mode = vlbisched_mode;",
-            f"    source = {s.source};",
-            f"    station = {codes[craft.name]} : 0 sec : {s.duration_s:.0f} sec : : : : 1;",
+            f"    source = {src.name};",
         ]
-        for tel in sc.radio_telescopes:
-            table = tables[tel.name]
-            for _, r in table.iterrows():
-                a = h.seconds_since_start(parse_iso_utc(r.start_utc))
-                b = h.seconds_since_start(parse_iso_utc(r.end_utc))
-                if a >= s.start_s - 1 and b <= s.end_s + 1:
-                    lines.append(
-                        f"    station = {codes[tel.name]} : {max(0.0, a - s.start_s):.0f} sec : "
-                        f"{min(s.duration_s, b - s.start_s):.0f} sec : : : : 1;"
-                    )
+        for name, (s0, s1) in entries.items():
+            lines.append(
+                f"    station = {codes[name]} : {s0 - a:.0f} sec : {s1 - a:.0f} sec : : : : 1;"
+            )
         lines.append("endscan;")
     return write_text(Path(out_dir) / f"{exper}.vex", "\n".join(lines) + "\n")

@@ -21,11 +21,13 @@ if TYPE_CHECKING:
 
 __all__ = [
     "plot_attitude_sphere",
+    "plot_joint_activities",
     "plot_season_losses",
     "plot_soc",
     "plot_sweep",
     "plot_timeline",
     "plot_uv",
+    "plot_uv_joint",
     "plot_uv_season",
     "save_figure",
 ]
@@ -93,11 +95,22 @@ def _uv_axes(
     size: float,
 ) -> Axes:
     """Two sets of (u,v) points with their conjugates, and the long-baseline circle."""
+    layers = [(labels[0], *back, "lightgrey"), (labels[1], *front, "tab:blue")]
+    return _uv_layers(ax, layers, threshold, extent, title, size)
+
+
+def _uv_layers(
+    ax: Axes,
+    layers: list[tuple[str, Any, Any, str]],
+    threshold: float,
+    extent: float,
+    title: str,
+    size: float,
+) -> Axes:
+    """(u,v) point sets (label, u, v, colour), drawn in order with their conjugates, and the
+    long-baseline circle."""
     for sign in (1, -1):  # a visibility and its conjugate
-        for (u, v), colour, label in (
-            (back, "lightgrey", labels[0]),
-            (front, "tab:blue", labels[1]),
-        ):
+        for label, u, v, colour in layers:
             ax.scatter(sign * u, sign * v, s=size, color=colour, label=label if sign == 1 else None)
     ax.add_patch(
         plt.Circle(
@@ -117,6 +130,45 @@ def _uv_axes(
     ax.set_ylabel("v (G$\\lambda$)")
     ax.legend(loc="upper right", fontsize=8, markerscale=6 / size)
     ax.set_title(title, fontsize=10)
+    return ax
+
+
+def plot_uv_joint(
+    layers: dict[str, tuple[Any, Any]], threshold: float, ax: Axes | None = None, title: str = ""
+) -> Axes:
+    """A joint plan's (u,v) coverage: ``layers`` maps a label to (u, v) in Glambda, drawn in
+    order; a label starting with "not scheduled" is drawn grey, the others in turn colours."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.8, 6.8))
+    colours = iter(["tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown"])
+    drawn = []
+    for label, (u, v) in layers.items():
+        colour = "lightgrey" if label.startswith("not scheduled") else next(colours)
+        drawn.append((label, np.asarray(u), np.asarray(v), colour))
+    extent = max(
+        (float(np.abs(x).max(initial=1)) for _, u, v, _ in drawn for x in (u, v)), default=1
+    )
+    return _uv_layers(ax, drawn, threshold, extent, title or "joint (u,v) coverage", size=2)
+
+
+def plot_joint_activities(
+    rows: dict[str, list[tuple[float, float]]], hours: float, start_utc: str, ax: Axes | None = None
+) -> Axes:
+    """One row of bars (start_s, end_s) per label, top to bottom: each spacecraft's data
+    taking, then (last, in black) the time they all take data."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(11, 0.45 * len(rows) + 1.4))
+    colours = ["tab:blue", "tab:green", "tab:purple", "tab:orange"]
+    for i, spans in enumerate(rows.values()):
+        bars = [(a / 3600, (b - a) / 3600) for a, b in spans]
+        last = i == len(rows) - 1  # the time all take data, in black
+        colour = "black" if last else colours[i % len(colours)]
+        ax.broken_barh(bars, (len(rows) - 1 - i - 0.35, 0.7), color=colour)
+    ax.set_yticks(range(len(rows)), list(reversed(rows)), fontsize=8)
+    ax.set_xlim(0, hours)
+    ax.set_xlabel(f"hours since {start_utc}")
+    ax.set_title("data taking of each spacecraft, and both at once", fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
     return ax
 
 

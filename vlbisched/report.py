@@ -9,6 +9,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+from itertools import combinations
 from pathlib import Path
 from typing import Any
 
@@ -16,13 +17,20 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from vlbisched.ephemeris import parse_iso_utc
+from vlbisched.intervals import IntervalSet
 from vlbisched.io import write_text
-from vlbisched.plots import plot_soc, plot_timeline, plot_uv
-from vlbisched.schedule import Schedule
-from vlbisched.timeline import PLAN, compute_timeline
-from vlbisched.uv import uv_points
+from vlbisched.plots import plot_joint_activities, plot_soc, plot_timeline, plot_uv, plot_uv_joint
+from vlbisched.schedule import Schedule, load_joint, load_schedule
+from vlbisched.timeline import PLAN, Timeline, compute_timeline
+from vlbisched.uv import space_space_uv, uv_points
 
-__all__ = ["render_report", "write_report"]
+__all__ = [
+    "joint_uv_layers",
+    "render_joint_report",
+    "render_report",
+    "write_plan_report",
+    "write_report",
+]
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 72em; color: #222; }
@@ -92,7 +100,8 @@ def activity_axes(schedule: Schedule, ax: Any) -> Any:
     return ax
 
 
-def render_report(schedule: Schedule) -> str:
+def _spacecraft_part(schedule: Schedule) -> tuple[Timeline, dict[str, str], str]:
+    """One spacecraft's figures (title to PNG) and its activity table."""
     sc = schedule.scenario
     craft = next(c for c in sc.spacecraft if c.name == schedule.spacecraft)
     start = parse_iso_utc(schedule.start_utc)
@@ -107,27 +116,32 @@ def render_report(schedule: Schedule) -> str:
     )
     plot_timeline(tl, PLAN, ax=top)
     activity_axes(schedule, bottom)
-    figures = {"Constraint windows (roll plan) and the schedule": _png(top)}
-    points = uv_points(tl)
-    links = [a for a in schedule.activities if a.kind == "link"]
-    taken = np.zeros(points.t.size, bool)
-    for lk in links:
-        taken |= (points.t >= lk.start_s) & (points.t < lk.end_s)
-    points.holds["combined"] = taken
-    figures["(u,v) coverage: scheduled against what both ends could see"] = _png(
-        plot_uv(
-            points, title="scheduled and unused (u,v) points", labels=("scheduled", "not scheduled")
+    who = f"{craft.name}: " if len(sc.spacecraft) > 1 else ""
+    figures = {f"{who}constraint windows (roll plan) and the schedule": _png(top)}
+    if len(sc.spacecraft) == 1:
+        points = uv_points(tl)
+        points.holds["combined"] = schedule.taking_data(points.t)
+        figures["(u,v) coverage: scheduled against what both ends could see"] = _png(
+            plot_uv(
+                points,
+                title="scheduled and unused (u,v) points",
+                labels=("scheduled", "not scheduled"),
+            )
         )
-    )
     if schedule.soc is not None:
-        figures["Battery"] = _png(plot_soc(schedule))
+        figures[f"{who}battery"] = _png(plot_soc(schedule))
+    table = schedule.activity_table()
+    acts: list[dict[str, Any]] = [
+        {str(k): v for k, v in r.items()} for r in table.to_dict(orient="records")
+    ]
+    cols = [c for c in table.columns if table[c].notna().any()]
+    return tl, figures, _table(acts, cols)
+
+
+def _summary(schedule: Schedule) -> list[dict[str, Any]]:
     sv, mt = schedule.solver, schedule.metrics
-    summary: list[dict[str, Any]] = [
-        {"item": "scenario", "value": sc.name},
-        {"item": "spacecraft", "value": craft.name},
-        {"item": "source", "value": schedule.source},
-        {"item": "start (UTC)", "value": schedule.start_utc},
-        {"item": "days", "value": schedule.days},
+    return [
+        {"item": "spacecraft", "value": schedule.spacecraft},
         {"item": "planner", "value": schedule.planner},
         *(
             {"item": f"solver {k}", "value": sv.get(k)}
@@ -136,30 +150,135 @@ def render_report(schedule: Schedule) -> str:
         ),
         *({"item": k, "value": v} for k, v in mt.items()),
     ]
-    table = schedule.activity_table()
-    acts: list[dict[str, Any]] = [
-        {str(k): v for k, v in r.items()} for r in table.to_dict(orient="records")
-    ]
-    cols = [c for c in table.columns if table[c].notna().any()]
+
+
+def _figures(figures: dict[str, str]) -> str:
     imgs = "".join(
         f'<figure><img alt="{html.escape(t)}" src="data:image/png;base64,{b64}">'
         f"<figcaption>{html.escape(t)}</figcaption></figure>"
         for t, b64 in figures.items()
     )
-    title = f"{sc.name}: {schedule.source} from {schedule.start_utc}"
-    notes = "".join(f"<li>{html.escape(x)}</li>" for x in schedule.explanation)
+    return f'<div class="figures">{imgs}</div>'
+
+
+def _page(title: str, body: str) -> str:
     return (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{STYLE}</style>"
         f"<script>{CHECK}</script></head><body>"
-        f"<h1>{html.escape(title)}</h1>"
+        f"<h1>{html.escape(title)}</h1>{body}</body></html>\n"
+    )
+
+
+def render_report(schedule: Schedule) -> str:
+    sc = schedule.scenario
+    _, figures, acts = _spacecraft_part(schedule)
+    summary: list[dict[str, Any]] = [
+        {"item": "scenario", "value": sc.name},
+        {"item": "source", "value": schedule.source},
+        {"item": "start (UTC)", "value": schedule.start_utc},
+        {"item": "days", "value": schedule.days},
+        *_summary(schedule),
+    ]
+    notes = "".join(f"<li>{html.escape(x)}</li>" for x in schedule.explanation)
+    return _page(
+        f"{sc.name}: {schedule.source} from {schedule.start_utc}",
         f"<h2>Summary</h2>{_table(summary, ['item', 'value'])}"
         + (f"<ul>{notes}</ul>" if notes else "")
-        + f'<h2>Figures</h2><div class="figures">{imgs}</div>'
-        f"<h2>Activities</h2>{_table(acts, cols)}"
-        "</body></html>\n"
+        + f"<h2>Figures</h2>{_figures(figures)}"
+        f"<h2>Activities</h2>{acts}",
     )
+
+
+def joint_uv_layers(
+    schedules: list[Schedule], timelines: list[Timeline]
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """A joint plan's (u,v) samples on the timeline grid: scheduled space-ground points of
+    each spacecraft, scheduled space-space points of each pair (both taking data), and the
+    points either could have had but the plan does not use."""
+    unused_u: list[np.ndarray] = []
+    unused_v: list[np.ndarray] = []
+    layers: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    taking, possible = [], []
+    for s, tl in zip(schedules, timelines, strict=True):
+        pts = uv_points(tl)
+        data = s.taking_data(pts.t)
+        taking.append(data)
+        possible.append(pts.holds["combined"])
+        used = pts.visible & data[None, :]
+        spare = pts.visible & ~data[None, :]
+        layers[f"{s.spacecraft}-ground"] = (pts.u_glambda[used], pts.v_glambda[used])
+        unused_u.append(pts.u_glambda[spare])
+        unused_v.append(pts.v_glambda[spare])
+    wavelength = schedules[0].scenario.mission.wavelength_m
+    t = timelines[0].grid
+    for i, j in combinations(range(len(schedules)), 2):
+        u, v = space_space_uv(timelines[i].geometry, timelines[j].geometry, t, wavelength)
+        both = taking[i] & taking[j]
+        spare = possible[i] & possible[j] & ~both
+        name = f"{schedules[i].spacecraft}-{schedules[j].spacecraft} (space-space)"
+        layers[name] = (u[both], v[both])
+        unused_u.append(u[spare])
+        unused_v.append(v[spare])
+    return {
+        "not scheduled": (np.concatenate(unused_u), np.concatenate(unused_v)),
+        **layers,
+    }
+
+
+def render_joint_report(meta: dict[str, Any], schedules: list[Schedule]) -> str:
+    first = schedules[0]
+    sc = first.scenario
+    parts = [_spacecraft_part(s) for s in schedules]
+    timelines = [tl for tl, _, _ in parts]
+    layers = joint_uv_layers(schedules, timelines)
+    figures = {
+        "(u,v) coverage: space-ground and space-space, scheduled and unused": _png(
+            plot_uv_joint(layers, sc.mission.long_baseline_glambda)
+        )
+    }
+    t = timelines[0].grid
+    rows: dict[str, list[tuple[float, float]]] = {}
+    both = np.ones(t.size, bool)
+    for s in schedules:
+        data = s.taking_data(t)
+        both &= data
+        rows[s.spacecraft] = IntervalSet.from_mask(t, data).to_data()
+    rows["all at once"] = IntervalSet.from_mask(t, both).to_data()
+    figures["data taking"] = _png(plot_joint_activities(rows, first.days * 24, first.start_utc))
+    summary: list[dict[str, Any]] = [
+        {"item": "scenario", "value": sc.name},
+        {"item": "spacecraft", "value": ", ".join(s.spacecraft for s in schedules)},
+        {"item": "source", "value": first.source},
+        {"item": "start (UTC)", "value": first.start_utc},
+        {"item": "days", "value": first.days},
+        *(
+            {"item": f"joint solver {k}", "value": meta.get(k)}
+            for k in ("status", "objective", "bound", "solve_time_s")
+        ),
+    ]
+    for name, figs in meta.get("pairs", {}).items():
+        summary += [{"item": f"{name} {k}", "value": v} for k, v in figs.items()]
+    body = (
+        f"<h2>Joint plan</h2>{_table(summary, ['item', 'value'])}"
+        f"<h2>Joint figures</h2>{_figures(figures)}"
+    )
+    for s, (_, figs, acts) in zip(schedules, parts, strict=True):
+        body += (
+            f"<h2>{html.escape(s.spacecraft)}</h2>{_table(_summary(s), ['item', 'value'])}"
+            f"{_figures(figs)}<h3>Activities</h3>{acts}"
+        )
+    return _page(f"{sc.name}: joint plan, {first.source} from {first.start_utc}", body)
 
 
 def write_report(schedule: Schedule, path: str | Path) -> Path:
     return write_text(path, render_report(schedule))
+
+
+def write_plan_report(plan: str | Path, path: str | Path) -> Path:
+    """The report of a schedule, or of a joint plan's folder (joint.json and its schedules)."""
+    folder = Path(plan)
+    if folder.is_dir() and (folder / "joint.json").is_file():
+        meta, schedules = load_joint(folder)
+        return write_text(path, render_joint_report(meta, schedules))
+    return write_report(load_schedule(folder), path)

@@ -24,7 +24,7 @@ from vlbisched.planner import PlanResult
 from vlbisched.problem import PlanProblem, PlanState, runs, score
 from vlbisched.scenario import Scenario, ScenarioError, scenario_from_dict
 
-__all__ = ["Activity", "Schedule", "from_plan", "load_schedule"]
+__all__ = ["Activity", "Schedule", "from_plan", "load_joint", "load_plan", "load_schedule"]
 
 FORMAT = "vlbisched-schedule/1"
 KINDS = ("scan", "link", "handover", "slew", "desaturation", "blackout")
@@ -85,6 +85,13 @@ class Schedule:
 
     def horizon(self) -> Horizon:
         return Horizon(parse_iso_utc(self.start_utc), self.days * 86400.0)
+
+    def taking_data(self, t: np.ndarray) -> np.ndarray:
+        """At times ``t`` (s since the start): whether a link session carries data."""
+        mask = np.zeros(np.shape(t), bool)
+        for a in self.of_kind("link"):
+            mask |= (t >= a.start_s) & (t < a.end_s)
+        return mask
 
     # --- files ---------------------------------------------------------------------------
     def activity_table(self) -> pd.DataFrame:
@@ -233,6 +240,42 @@ def load_schedule(path: str | Path) -> Schedule:
             )
         )
     return sched
+
+
+def load_joint(folder: str | Path) -> tuple[dict[str, Any], list[Schedule]]:
+    """A joint plan's folder: joint.json and each spacecraft's schedule, checked to share
+    one scenario, source and horizon."""
+    p = Path(folder)
+    f = p / "joint.json"
+    try:
+        meta = json.loads(f.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"{f}: not a readable joint plan ({exc})") from None
+    names = meta.get("spacecraft")
+    if not isinstance(names, list) or not names:
+        raise ScenarioError(f"{f}: 'spacecraft' must list the spacecraft's folder names")
+    plans = [load_schedule(p / str(name)) for name in names]
+    first = plans[0]
+    for s in plans[1:]:
+        if (s.source, s.start_utc, s.days, s.resolution_s) != (
+            first.source,
+            first.start_utc,
+            first.days,
+            first.resolution_s,
+        ):
+            raise ScenarioError(
+                f"{p / s.spacecraft}: source, start, days or resolution differ from "
+                f"{first.spacecraft}'s; a joint plan's schedules share one horizon"
+            )
+    return meta, plans
+
+
+def load_plan(path: str | Path) -> list[Schedule]:
+    """The schedules of a plan: one, or every spacecraft's of a joint plan folder."""
+    p = Path(path)
+    if p.is_dir() and (p / "joint.json").is_file():
+        return load_joint(p)[1]
+    return [load_schedule(p)]
 
 
 def from_plan(problem: PlanProblem, result: PlanResult, planner: str = "cp-sat") -> Schedule:

@@ -16,7 +16,7 @@ import numpy as np
 
 from vlbisched.constraints import build_constraints
 from vlbisched.geometry import Geometry
-from vlbisched.schedule import Activity, Schedule
+from vlbisched.schedule import Activity, Schedule, load_joint
 
 __all__ = ["Violation", "validate", "validate_joint"]
 
@@ -282,21 +282,11 @@ def validate(schedule: Schedule) -> list[Violation]:
 def validate_joint(folder: Path) -> list[tuple[str, Violation]]:
     """A joint plan: each spacecraft's schedule, and the space-space figures of joint.json
     recounted from the schedules' own link sessions (both must take data at once)."""
-    import json
-
-    from vlbisched.schedule import load_schedule
-
-    joint = json.loads((folder / "joint.json").read_text(encoding="utf-8"))
-    plans = [load_schedule(folder / name) for name in joint["spacecraft"]]
+    joint, plans = load_joint(folder)
     out = [(p.spacecraft, v) for p in plans for v in validate(p)]
     res = plans[0].resolution_s
     t = np.arange(0.0, plans[0].days * 86400.0, res) + 0.5 * res
-    taking = {}
-    for p in plans:
-        mask = np.zeros(t.size, bool)
-        for a in p.of_kind("link"):
-            mask |= (t >= a.start_s) & (t < a.end_s)
-        taking[p.spacecraft] = mask
+    taking = {p.spacecraft: p.taking_data(t) for p in plans}
     for name, figures in joint.get("pairs", {}).items():
         a, b = (
             x for x in joint["spacecraft"] if name.startswith(x + "-") or name.endswith("-" + x)
