@@ -18,7 +18,7 @@ from vlbisched.scenario import load_scenario
 from vlbisched.season import run_season
 from vlbisched.sweep import expand_overrides, point_id, run_sweep
 
-from .conftest import BHEX
+from .conftest import BHEX, THEZA
 
 D0 = datetime(2025, 1, 1, tzinfo=UTC)
 D1 = datetime(2025, 1, 2, tzinfo=UTC)
@@ -53,6 +53,33 @@ def test_season_carries_state_and_resumes(bhex, tmp_path: Path) -> None:  # type
     pd.testing.assert_frame_equal(stable(again), stable(table))
 
 
+def test_joint_season_carries_each_spacecraft_state(tmp_path: Path) -> None:
+    theza = load_scenario(THEZA)
+    table = run_season(theza, theza.source("M87"), D0, D1, tmp_path, 2.0, progress=False)
+    assert list(table.date) == ["2025-01-01", "2025-01-02"]
+    for col in ("space_space_cells", "THEZA-A_end_soc_wh", "THEZA-B_weighted_cells"):
+        assert col in table.columns
+    day2 = json.loads((tmp_path / "days" / "2025-01-02" / "row.json").read_text())
+    for name in ("THEZA-A", "THEZA-B"):
+        day1 = json.loads((tmp_path / "days" / "2025-01-01" / name / "schedule.json").read_text())
+        assert day2["state_in"][name] == day1["state_out"]
+    assert main(["validate", str(tmp_path / "days" / "2025-01-02")]) == 0
+    # A rerun reads the days back: the same table, nothing planned again.
+    first = (tmp_path / "days" / "2025-01-02" / "row.json").stat().st_mtime_ns
+    again = run_season(theza, theza.source("M87"), D0, D1, tmp_path, 2.0, progress=False)
+    assert (tmp_path / "days" / "2025-01-02" / "row.json").stat().st_mtime_ns == first
+    pd.testing.assert_frame_equal(again, table)
+    # Events belong to one spacecraft: the command asks which.
+    events = tmp_path / "events.toml"
+    events.write_text(
+        '[[events]]\nkind = "station_outage"\nstation = "Perth"\n'
+        "start_utc = 2025-01-01T09:00:00Z\nend_utc = 2025-01-01T12:00:00Z\n"
+    )
+    args = ["season", str(THEZA), "--source", "M87", "--from", "2025-01-01", "--to"]
+    code = main([*args, "2025-01-01", "--events", str(events), "--out", str(tmp_path / "e")])
+    assert code == 2
+
+
 def test_season_command_writes_table_and_plots(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -77,6 +104,16 @@ def test_season_command_writes_table_and_plots(
     assert len(pd.read_csv(tmp_path / "season.csv")) == 1
     for png in ("losses.png", "uv.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+    # --events replays the events in the days they fall in.
+    events = tmp_path / "events.toml"
+    events.write_text(
+        '[[events]]\nkind = "station_outage"\nstation = "Perth"\n'
+        "start_utc = 2025-01-01T09:00:00Z\nend_utc = 2025-01-01T12:00:00Z\n"
+    )
+    one_day = ["season", str(BHEX), "--source", "M87", "--from", "2025-01-01", "--to"]
+    out = tmp_path / "with-events"
+    assert main([*one_day, "2025-01-01", "--events", str(events), "--out", str(out)]) == 0
+    assert "Perth" in pd.read_csv(out / "season.csv").events[0]
     assert (
         main(
             [

@@ -112,8 +112,8 @@ def test_joint_plan_counts_space_space_only_where_both_observe(
 
 
 def test_joint_uv_space_space_points_only_where_both_take_data(theza_joint_day: Path) -> None:
-    from vlbisched.report import joint_uv_layers
     from vlbisched.timeline import compute_timeline
+    from vlbisched.uv import joint_uv_layers
 
     plans = [load_schedule(theza_joint_day / name) for name in ("THEZA-A", "THEZA-B")]
     sc = plans[0].scenario

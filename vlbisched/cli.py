@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from datetime import datetime
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -143,6 +143,11 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--source", required=True, help="source name, e.g. M87")
     se.add_argument("--from", dest="start", required=True, help="first day, e.g. 2025-01-01")
     se.add_argument("--to", dest="end", required=True, help="last day, e.g. 2025-04-30")
+    se.add_argument(
+        "--spacecraft",
+        default=None,
+        help="plan this spacecraft alone (default: all of a scenario's spacecraft, jointly)",
+    )
     se.add_argument("--out", type=Path, required=True, help="output directory")
     se.add_argument(
         "--time-limit",
@@ -452,8 +457,32 @@ def cmd_season(args: argparse.Namespace) -> int:
     start, end = parse_utc(args.start, "--from"), parse_utc(args.end, "--to")
     if end < start:
         raise UsageError(f"--to {args.end} is before --from {args.start}; swap them")
+    craft = _craft(scenario, args.spacecraft) if args.spacecraft else None
+    events = []
+    if args.events is not None:
+        from vlbisched.events import load_events
+
+        if craft is None and len(scenario.spacecraft) > 1:
+            raise UsageError(
+                f"--events {args.events}: events apply to one spacecraft; name it with --spacecraft"
+            )
+        events = load_events(args.events, scenario, (start, end + timedelta(days=1)))
+        changing = sorted({e.kind for e in events if e.kind in ("new_orbit", "weights")})
+        if changing:
+            raise UsageError(
+                f"--events {args.events}: {', '.join(changing)} events change the scenario "
+                "and are not replayed day by day; give them with --set, or use replan"
+            )
     table = run_season(
-        scenario, source, start, end, args.out, args.time_limit, progress=not args.no_progress
+        scenario,
+        source,
+        start,
+        end,
+        args.out,
+        args.time_limit,
+        progress=not args.no_progress,
+        events=events,
+        spacecraft=craft,
     )
     title = f"{scenario.name}: {source.name}, {args.start} to {args.end}"
     save_figure(plot_season_losses(table), args.out / "losses.png")
@@ -461,10 +490,15 @@ def cmd_season(args: argparse.Namespace) -> int:
         plot_uv_season(season_uv(args.out), scenario.mission.long_baseline_glambda, title=title),
         args.out / "uv.png",
     )
+    space_space = (
+        f", {table.space_space_cells.sum():g} space-space cells"
+        if "space_space_cells" in table
+        else ""
+    )
     print(
         f"{title}: {len(table)} days, {table.scan_hours.sum():.1f} h of scans, "
         f"{table.weighted_cells.sum():g} weighted long-baseline cells "
-        f"(greedy {table.greedy_weighted_cells.sum():g}); "
+        f"(greedy {table.greedy_weighted_cells.sum():g}){space_space}; "
         f"{(table.status == 'OPTIMAL').sum()} days proven optimal"
     )
     print(f"wrote {args.out / 'season.csv'}, losses.png, uv.png and days/")
@@ -743,7 +777,7 @@ def _plan_joint(
         print("")
     if args.plot:
         from vlbisched.plots import plot_soc, plot_uv_joint, save_figure
-        from vlbisched.report import joint_uv_layers
+        from vlbisched.uv import joint_uv_layers
 
         timelines = [p.timeline for p in problems if p.timeline is not None]
         layers = joint_uv_layers(schedules, timelines)
@@ -752,23 +786,11 @@ def _plan_joint(
         for s in schedules:
             if s.soc is not None:
                 written.append(save_figure(plot_soc(s), out / s.spacecraft / "battery.png"))
-    written.append(
-        write_json(
-            out / "joint.json",
-            {
-                "status": joint.status,
-                "objective": joint.objective,
-                "bound": joint.bound,
-                "solve_time_s": round(joint.solve_time_s, 3),
-                "pairs": joint.pairs,
-                "spacecraft": [s.spacecraft for s in schedules],
-            },
-        )
-    )
-    gap = abs(joint.bound - joint.objective) / max(abs(joint.bound), 1e-9)
+    summary = joint.summary([s.spacecraft for s in schedules])
+    written.append(write_json(out / "joint.json", summary))
     print(
         f"joint plan: {joint.status}, objective {joint.objective:g}, bound {joint.bound:g}, "
-        f"gap {100 * gap:.2f} %, {joint.solve_time_s:.1f} s"
+        f"gap {100 * joint.gap:.2f} %, {joint.solve_time_s:.1f} s"
     )
     for name, figures in joint.pairs.items():
         print(

@@ -38,6 +38,23 @@ class JointResult:
     solve_time_s: float
     pairs: dict[str, dict[str, Any]]
 
+    @property
+    def gap(self) -> float:
+        return abs(self.bound - self.objective) / max(abs(self.bound), 1e-9)
+
+    def summary(self, spacecraft: list[str]) -> dict[str, Any]:
+        """joint.json: the solver's figures, each pair's space-space figures, and the
+        spacecraft whose schedules lie in the folders of those names."""
+        return {
+            "status": self.status,
+            "objective": self.objective,
+            "bound": self.bound,
+            "gap": round(self.gap, 6),
+            "solve_time_s": round(self.solve_time_s, 3),
+            "pairs": self.pairs,
+            "spacecraft": spacecraft,
+        }
+
 
 def space_space_cells(pa: PlanProblem, pb: PlanProblem) -> tuple[npt.NDArray[np.int64], Any]:
     """Space-space (u,v) cell per bin (-1 inside the long-baseline threshold) and (u, v)."""

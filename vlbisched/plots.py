@@ -198,7 +198,9 @@ def plot_season_losses(table: Any, ax: Axes | None = None) -> Axes:
     dates = np.array(table["date"], dtype="datetime64[D]")
     for col in [c for c in table.columns if c.startswith("loss_") and c.endswith("_percent")]:
         name = col.removeprefix("loss_").removesuffix("_percent")
-        style = {"color": "black", "lw": 2} if name == "combined" else {"lw": 1}
+        style: dict[str, Any] = {"lw": 2 if name.endswith("combined") else 1}
+        if name == "combined":
+            style["color"] = "black"
         ax.plot(dates, table[col], label=name, **style)
     ax.set_ylabel("(u,v) points lost (%)")
     ax.set_ylim(0, 100)

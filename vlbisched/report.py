@@ -9,7 +9,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-from itertools import combinations
 from pathlib import Path
 from typing import Any
 
@@ -22,10 +21,9 @@ from vlbisched.io import write_text
 from vlbisched.plots import plot_joint_activities, plot_soc, plot_timeline, plot_uv, plot_uv_joint
 from vlbisched.schedule import Schedule, load_joint, load_schedule
 from vlbisched.timeline import PLAN, Timeline, compute_timeline
-from vlbisched.uv import space_space_uv, uv_points
+from vlbisched.uv import joint_uv_layers, uv_points
 
 __all__ = [
-    "joint_uv_layers",
     "render_joint_report",
     "render_report",
     "write_plan_report",
@@ -188,42 +186,6 @@ def render_report(schedule: Schedule) -> str:
         + f"<h2>Figures</h2>{_figures(figures)}"
         f"<h2>Activities</h2>{acts}",
     )
-
-
-def joint_uv_layers(
-    schedules: list[Schedule], timelines: list[Timeline]
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """A joint plan's (u,v) samples on the timeline grid: scheduled space-ground points of
-    each spacecraft, scheduled space-space points of each pair (both taking data), and the
-    points either could have had but the plan does not use."""
-    unused_u: list[np.ndarray] = []
-    unused_v: list[np.ndarray] = []
-    layers: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    taking, possible = [], []
-    for s, tl in zip(schedules, timelines, strict=True):
-        pts = uv_points(tl)
-        data = s.taking_data(pts.t)
-        taking.append(data)
-        possible.append(pts.holds["combined"])
-        used = pts.visible & data[None, :]
-        spare = pts.visible & ~data[None, :]
-        layers[f"{s.spacecraft}-ground"] = (pts.u_glambda[used], pts.v_glambda[used])
-        unused_u.append(pts.u_glambda[spare])
-        unused_v.append(pts.v_glambda[spare])
-    wavelength = schedules[0].scenario.mission.wavelength_m
-    t = timelines[0].grid
-    for i, j in combinations(range(len(schedules)), 2):
-        u, v = space_space_uv(timelines[i].geometry, timelines[j].geometry, t, wavelength)
-        both = taking[i] & taking[j]
-        spare = possible[i] & possible[j] & ~both
-        name = f"{schedules[i].spacecraft}-{schedules[j].spacecraft} (space-space)"
-        layers[name] = (u[both], v[both])
-        unused_u.append(u[spare])
-        unused_v.append(v[spare])
-    return {
-        "not scheduled": (np.concatenate(unused_u), np.concatenate(unused_v)),
-        **layers,
-    }
 
 
 def render_joint_report(meta: dict[str, Any], schedules: list[Schedule]) -> str:

@@ -5,6 +5,9 @@ single model of a whole season would not) with the state the previous day left: 
 charge, roll state, time since the last desaturation, the optical station carrying the link.
 Every finished day is written at once to ``DIR/days/<date>/`` (schedule, summary row and
 (u,v) samples); a rerun reads those back and goes on from the first missing day.
+
+A scenario of several spacecraft is planned jointly each day (each spacecraft's state
+carried on its own); the day's folder then holds joint.json and a folder a spacecraft.
 """
 
 from __future__ import annotations
@@ -26,12 +29,12 @@ from vlbisched.greedy import greedy_plan
 from vlbisched.io import write_atomic, write_csv, write_json
 from vlbisched.planner import solve
 from vlbisched.problem import PlanState, build_problem
-from vlbisched.scenario import Scenario, Source
-from vlbisched.schedule import from_plan, load_schedule
+from vlbisched.scenario import Scenario, Source, Spacecraft
+from vlbisched.schedule import from_plan, load_joint, load_schedule
 from vlbisched.timeline import compute_timeline
-from vlbisched.uv import loss_percent, uv_points
+from vlbisched.uv import joint_uv_layers, loss_percent, uv_points
 
-__all__ = ["Progress", "plan_day", "run_season", "season_days"]
+__all__ = ["Progress", "plan_day", "plan_joint_day", "run_season", "season_days"]
 
 UV_STRIDE = 5  # keep every 5th bin of (u,v) samples for the season plots
 
@@ -56,15 +59,19 @@ def plan_day(
     time_limit_s: float | None,
     solar_system: SolarSystem | None = None,
     events: list[Any] | None = None,
+    spacecraft: Spacecraft | None = None,
 ) -> tuple[Any, dict[str, Any], dict[str, np.ndarray]]:
-    """One day: its schedule, its summary row and its (u,v) samples.
+    """One day of one spacecraft (the first unless named): its schedule, its summary row
+    and its (u,v) samples.
 
     ``events`` (outages, safe modes, blackouts, forced desaturations) are applied to the
     day's plan where they fall in it.
     """
     from vlbisched.events import apply_events, blackout_spans
 
-    tl = compute_timeline(scenario, source, day, 1.0, solar_system=solar_system)
+    tl = compute_timeline(
+        scenario, source, day, 1.0, spacecraft=spacecraft, solar_system=solar_system
+    )
     todays = [
         e
         for e in events or []
@@ -111,6 +118,64 @@ def plan_day(
         "v_planned": v[seen & data[None, :]],
     }
     return schedule, row, samples
+
+
+def plan_joint_day(
+    scenario: Scenario,
+    source: Source,
+    day: datetime,
+    states: dict[str, PlanState],
+    time_limit_s: float | None,
+    solar_system: SolarSystem | None = None,
+) -> tuple[dict[str, Any], list[Any], dict[str, Any], dict[str, np.ndarray]]:
+    """One day of every spacecraft, planned jointly: joint.json's figures, the schedules,
+    the summary row (totals, then per spacecraft and per pair) and the (u,v) samples."""
+    from vlbisched.joint import solve_joint
+
+    problems = []
+    for craft in scenario.spacecraft:
+        tl = compute_timeline(
+            scenario, source, day, 1.0, spacecraft=craft, solar_system=solar_system
+        )
+        problems.append(build_problem(tl, state=states.get(craft.name, PlanState())))
+    joint = solve_joint(problems, time_limit_s)
+    schedules = [from_plan(p, r) for p, r in zip(problems, joint.results, strict=True)]
+    meta = joint.summary([s.spacecraft for s in schedules])
+    row: dict[str, Any] = {
+        "date": f"{day:%Y-%m-%d}",
+        "status": joint.status,
+        "objective": joint.objective,
+        "bound": joint.bound,
+        "gap": round(joint.gap, 6),
+        "solve_time_s": round(joint.solve_time_s, 3),
+        "scans": sum(s.metrics["scans"] for s in schedules),
+        "scan_hours": round(sum(s.metrics["scan_hours"] for s in schedules), 4),
+        "weighted_cells": sum(s.metrics["weighted_cells"] for s in schedules),
+        "space_space_cells": sum(f["space_space_cells"] for f in joint.pairs.values()),
+        "greedy_weighted_cells": sum(greedy_plan(p).objective for p in problems),
+    }
+    for s, p in zip(schedules, problems, strict=True):
+        mt = s.metrics
+        row[f"{s.spacecraft}_scan_hours"] = round(mt["scan_hours"], 4)
+        row[f"{s.spacecraft}_weighted_cells"] = mt["weighted_cells"]
+        row[f"{s.spacecraft}_min_soc_wh"] = mt.get("min_soc_wh")
+        row[f"{s.spacecraft}_end_soc_wh"] = s.state_out.soc_wh
+        assert p.timeline is not None
+        loss = loss_percent(uv_points(p.timeline))
+        row[f"loss_{s.spacecraft}_combined_percent"] = round(loss["combined"], 3)
+    for name, figures in joint.pairs.items():
+        for k, v in figures.items():
+            row[f"{name}_{k}"] = v
+    timelines = [p.timeline for p in problems if p.timeline is not None]
+    layers = joint_uv_layers(schedules, timelines)
+    planned = [uv for label, uv in layers.items() if label != "not scheduled"]
+    samples = {
+        "u_all": np.concatenate([u for u, _ in layers.values()])[::UV_STRIDE],
+        "v_all": np.concatenate([v for _, v in layers.values()])[::UV_STRIDE],
+        "u_planned": np.concatenate([u for u, _ in planned])[::UV_STRIDE],
+        "v_planned": np.concatenate([v for _, v in planned])[::UV_STRIDE],
+    }
+    return meta, schedules, row, samples
 
 
 class Progress:
@@ -160,30 +225,54 @@ def run_season(
     state: PlanState | None = None,
     on_day: Callable[[dict[str, Any]], None] | None = None,
     events: list[Any] | None = None,
+    spacecraft: Spacecraft | None = None,
 ) -> pd.DataFrame:
-    """Plan every day from ``start`` to ``end``; returns (and writes) the season table."""
+    """Plan every day from ``start`` to ``end``; returns (and writes) the season table.
+
+    One spacecraft (the named one, or the only one) is planned alone; a scenario of several
+    with none named is planned jointly, each spacecraft's state carried on its own.
+    """
     out = Path(out_dir)
     days = season_days(start, end)
     system = SolarSystem(Horizon(days[0], len(days) * 86400.0))
     bar = Progress(len(days)) if progress else None
+    jointly = spacecraft is None and len(scenario.spacecraft) > 1
+    if jointly and (events or state is not None):
+        raise ValueError(
+            "events and an initial state apply to one spacecraft; name it (--spacecraft)"
+        )
     current = state or PlanState()
+    states: dict[str, PlanState] = {}
     rows: list[dict[str, Any]] = []
     for day in days:
         folder = out / "days" / f"{day:%Y-%m-%d}"
         row_file = folder / "row.json"
         computed = not row_file.is_file()
-        if computed:
+        if computed and jointly:
+            meta, schedules, row, samples = plan_joint_day(
+                scenario, source, day, states, time_limit_s, system
+            )
+            for sched in schedules:
+                sched.write(folder / sched.spacecraft)
+            write_json(folder / "joint.json", meta)
+            row["state_in"] = {name: asdict(st) for name, st in states.items()}
+            states = {sched.spacecraft: sched.state_out for sched in schedules}
+        elif computed:
             schedule, row, samples = plan_day(
-                scenario, source, day, current, time_limit_s, system, events
+                scenario, source, day, current, time_limit_s, system, events, spacecraft
             )
             schedule.write(folder)
-            write_atomic(folder / "uv.npz", _npz_writer(samples))
             row["state_in"] = asdict(current)
-            write_json(row_file, row)
             current = schedule.state_out
         else:
             row = json.loads(row_file.read_text())
-            current = load_schedule(folder).state_out
+            if jointly:
+                states = {sched.spacecraft: sched.state_out for sched in load_joint(folder)[1]}
+            else:
+                current = load_schedule(folder).state_out
+        if computed:
+            write_atomic(folder / "uv.npz", _npz_writer(samples))
+            write_json(row_file, row)  # last: a day with its row is complete
         rows.append({k: v for k, v in row.items() if k != "state_in"})
         if on_day is not None:
             on_day(row)

@@ -10,7 +10,9 @@ source: the telescope above its mask and the source not occulted from the spacec
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import combinations
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,9 +22,11 @@ from vlbisched.timeline import PLAN, RollKey, Timeline
 
 if TYPE_CHECKING:
     from vlbisched.geometry import Geometry
+    from vlbisched.schedule import Schedule
 
 __all__ = [
     "UVPoints",
+    "joint_uv_layers",
     "loss_percent",
     "sky_basis",
     "space_space_uv",
@@ -128,3 +132,39 @@ def space_space_uv(
         raise ValueError("a space-space baseline needs both spacecraft on the same source")
     b = geo_a.position_km(t) - geo_b.position_km(t)
     return uv_glambda(b, geo_a.source.ra_deg, geo_a.source.dec_deg, wavelength_m)
+
+
+def joint_uv_layers(
+    schedules: Sequence[Schedule], timelines: Sequence[Timeline]
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """A joint plan's (u,v) samples on the timeline grid: scheduled space-ground points of
+    each spacecraft, scheduled space-space points of each pair (both taking data), and the
+    points either could have had but the plan does not use."""
+    unused_u: list[np.ndarray] = []
+    unused_v: list[np.ndarray] = []
+    layers: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    taking, possible = [], []
+    for s, tl in zip(schedules, timelines, strict=True):
+        pts = uv_points(tl)
+        data = s.taking_data(pts.t)
+        taking.append(data)
+        possible.append(pts.holds["combined"])
+        used = pts.visible & data[None, :]
+        spare = pts.visible & ~data[None, :]
+        layers[f"{s.spacecraft}-ground"] = (pts.u_glambda[used], pts.v_glambda[used])
+        unused_u.append(pts.u_glambda[spare])
+        unused_v.append(pts.v_glambda[spare])
+    wavelength = schedules[0].scenario.mission.wavelength_m
+    t = timelines[0].grid
+    for i, j in combinations(range(len(schedules)), 2):
+        u, v = space_space_uv(timelines[i].geometry, timelines[j].geometry, t, wavelength)
+        both = taking[i] & taking[j]
+        spare = possible[i] & possible[j] & ~both
+        name = f"{schedules[i].spacecraft}-{schedules[j].spacecraft} (space-space)"
+        layers[name] = (u[both], v[both])
+        unused_u.append(u[spare])
+        unused_v.append(v[spare])
+    return {
+        "not scheduled": (np.concatenate(unused_u), np.concatenate(unused_v)),
+        **layers,
+    }
