@@ -202,3 +202,33 @@ def test_joint_export_one_vex_with_each_orbiting_site(
                 & (stations.spacecraft == plan.spacecraft)
             ]
             assert h.iso(lk.start_s) in set(rows.start_utc)
+
+
+def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
+    """Over two days the day-window search runs; the reported objective is the plans' own
+    count of cells, never above the bound, and both schedules validate."""
+    from vlbisched.joint import SPACE_SPACE_WEIGHT, solve_joint
+    from vlbisched.problem import WEIGHT_SCALE, build_problem, score
+    from vlbisched.schedule import from_plan
+    from vlbisched.timeline import compute_timeline
+    from vlbisched.validate import validate
+
+    sc = load_scenario(THEZA)
+    system = SolarSystem(Horizon(DAY0, 2 * 86400.0))
+    problems = [
+        build_problem(
+            compute_timeline(sc, sc.source("M87"), DAY0, 2.0, spacecraft=c, solar_system=system)
+        )
+        for c in sc.spacecraft
+    ]
+    joint = solve_joint(problems, 2.0)
+    assert joint.search["window_passes"] == 3 and joint.search["window_gain"] >= 0
+    ground = sum(
+        score(p, r.station >= 0)["weighted_cells"] * WEIGHT_SCALE
+        for p, r in zip(problems, joint.results, strict=True)
+    )
+    space_space = joint.pairs["THEZA-A-THEZA-B"]["space_space_cells"] * SPACE_SPACE_WEIGHT
+    assert joint.objective == pytest.approx(ground + space_space)
+    assert joint.objective <= joint.bound
+    for p, r in zip(problems, joint.results, strict=True):
+        assert validate(from_plan(p, r)) == []

@@ -6,12 +6,15 @@ on the same bins) and, per pair, a literal per bin that is true only when both c
 a space-space (u,v) cell counts if one of its bins has that literal. The objective adds the
 space-ground cells of every spacecraft and the space-space cells (weight
 ``SPACE_SPACE_WEIGHT``), then, as for one spacecraft, the weighted long-baseline time.
+
+Over more than a day one search stalls far from its bound; half the first phase's share then
+goes to re-optimising day-long windows in turn with every other decision fixed.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import combinations
 from typing import Any
 
@@ -20,8 +23,19 @@ import numpy.typing as npt
 from ortools.sat.python import cp_model
 
 from vlbisched.greedy import greedy_plan
-from vlbisched.planner import TIDY_SCALE, PlanResult, _extract, _hint, _Model, _solver
-from vlbisched.problem import PlanProblem, uv_cells
+from vlbisched.planner import (
+    TIDY_SCALE,
+    PlanResult,
+    _as_arrays,
+    _extract,
+    _hint,
+    _Model,
+    _solver,
+    cell_upper_bound,
+    power_ok,
+)
+from vlbisched.problem import WEIGHT_SCALE, PlanProblem, score, uv_cells
+from vlbisched.scenario import ScenarioError
 from vlbisched.uv import space_space_uv
 
 __all__ = ["JointResult", "solve_joint", "space_space_cells"]
@@ -37,6 +51,8 @@ class JointResult:
     bound: float
     solve_time_s: float
     pairs: dict[str, dict[str, Any]]
+    #: the day-window search, when it ran: windows solved and what they added
+    search: dict[str, float] = field(default_factory=dict)
 
     @property
     def gap(self) -> float:
@@ -51,6 +67,7 @@ class JointResult:
             "bound": self.bound,
             "gap": round(self.gap, 6),
             "solve_time_s": round(self.solve_time_s, 3),
+            **self.search,
             "pairs": self.pairs,
             "spacecraft": spacecraft,
         }
@@ -82,7 +99,16 @@ def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) 
     models = [_Model(p, model=m) for p in problems]
     for mod in models:
         mod.build()
-    ground = [w * y for mod in models for w, y in mod.cell_terms()]
+    ground = []
+    cap = 0
+    for mod, p in zip(models, problems, strict=True):
+        terms = [w * y for w, y in mod.cell_terms()]
+        # Each spacecraft's reachable cells at their best weights: a bound the relaxation
+        # can miss (as for one spacecraft).
+        cap_p = cell_upper_bound(p)
+        m.add(sum(terms) <= cap_p)
+        ground += terms
+        cap += cap_p
     pair_terms: dict[tuple[int, int], tuple[list[Any], list[Any], npt.NDArray[np.int64]]] = {}
     for i, j in combinations(range(len(models)), 2):
         cells, _ = space_space_cells(problems[i], problems[j])
@@ -104,40 +130,55 @@ def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) 
                 ys.append(y)
         pair_terms[(i, j)] = (ys, list(both.values()), cells)
     ss = [SPACE_SPACE_WEIGHT * y for ys, _, _ in pair_terms.values() for y in ys]
+    cap += len(ss) * SPACE_SPACE_WEIGHT
     cells_expr = sum(ground) + sum(ss)
     ss_time = sum(SPACE_SPACE_WEIGHT * z for _, zs, _ in pair_terms.values() for z in zs)
     time_expr = sum(mod.time_expr() for mod in models) + ss_time
     tidy = sum(mod.tidy_expr() for mod in models)
-    for mod, p in zip(models, problems, strict=True):
-        _hint(mod, greedy_plan(p))
+    greedy = [greedy_plan(p) for p in problems]
+    for mod, g in zip(models, greedy, strict=True):
+        _hint(mod, g)
 
-    phases = [("cells", cells_expr, 2 / 3), ("time", TIDY_SCALE * time_expr - tidy, 1 / 3)]
-    best: list[dict[str, Any]] | None = None
-    status, value, bound = "UNKNOWN", 0.0, 0.0
-    statuses = []
-    for k, (_, expr, share) in enumerate(phases):
-        m.maximize(expr)
-        solver = _solver(problems[0], limit * share)
-        st = solver.status_name(solver.solve(m))
-        statuses.append(st)
-        if st not in ("OPTIMAL", "FEASIBLE"):
-            break
+    # First the cells; longer than a day, half their share goes to day-long windows.
+    windows = problems[0].n_bins * problems[0].resolution_s > 86400.0 + 1e-6
+    m.maximize(cells_expr)
+    solver = _solver(problems[0], limit * (1 / 3 if windows else 2 / 3))
+    first = solver.status_name(solver.solve(m))
+    if first in ("OPTIMAL", "FEASIBLE"):
         best = [_extract(mod, solver) for mod in models]
-        if k == 0:
-            value, bound = solver.objective_value, solver.best_objective_bound
-            m.add(expr >= round(value))
-            m.clear_hints()
-            for mod, arrays in zip(models, best, strict=True):
-                _hint(mod, _as_result(arrays))
-    if best is None:
-        raise RuntimeError(
-            f"joint planning found no plan ({statuses[-1]}); shorten the horizon "
-            "or raise the time limit"
-        )
-    if all(x == "OPTIMAL" for x in statuses) and len(statuses) == 2:
-        status = "OPTIMAL"
+        values = dict(enumerate(solver.response_proto.solution))
+        value, bound = solver.objective_value, float(min(solver.best_objective_bound, cap))
+    elif first == "UNKNOWN" and all(map(power_ok, problems, greedy)):
+        # No solution within the limit: the greedy plans obey every rule; start from them.
+        best = [_as_arrays(g) for g in greedy]
+        hint = m.proto.solution_hint
+        values = dict(zip(hint.vars, hint.values, strict=True))
+        value, bound = _achieved(problems, best, pair_terms)[0], float(cap)
     else:
-        status = "FEASIBLE"
+        raise ScenarioError(
+            f"joint planning found no plan ({first}); each spacecraft planned alone "
+            "(plan --spacecraft NAME) explains which rule binds; or raise --time-limit"
+        )
+    search: dict[str, float] = {}
+    if windows and first != "OPTIMAL" and value < bound:
+        before = value
+        value, best, passes = _improve_by_windows(m, models, values, value, best, limit / 3)
+        search = {"window_passes": passes, "window_gain": value - before}
+
+    # Then the time, the cells kept.
+    m.add(cells_expr >= round(value))
+    m.clear_hints()
+    for mod, arrays in zip(models, best, strict=True):
+        _hint(mod, _as_result(arrays))
+    m.maximize(TIDY_SCALE * time_expr - tidy)
+    solver = _solver(problems[0], limit / 3)
+    second = solver.status_name(solver.solve(m))
+    if second in ("OPTIMAL", "FEASIBLE"):
+        best = [_extract(mod, solver) for mod in models]
+    statuses = [first, second]
+    status = "OPTIMAL" if statuses == ["OPTIMAL", "OPTIMAL"] else "FEASIBLE"
+    achieved, pairs = _achieved(problems, best, pair_terms)
+    value = max(value, achieved)
     elapsed = time.perf_counter() - t0
     results = [
         PlanResult(
@@ -150,10 +191,20 @@ def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) 
         )
         for b in best
     ]
+    return JointResult(results, status, value, bound, elapsed, pairs, search)
+
+
+def _achieved(
+    problems: list[PlanProblem], plans: list[dict[str, Any]], pair_terms: dict[Any, Any]
+) -> tuple[float, dict[str, dict[str, Any]]]:
+    """The plans' own count of cells, and each pair's space-space figures.
+
+    A search stopped early can leave cells its data fills unclaimed; this counts them all.
+    """
     pairs: dict[str, dict[str, Any]] = {}
     names = [p.timeline.spacecraft.name if p.timeline else str(k) for k, p in enumerate(problems)]
     for (i, j), (_, _, cells) in pair_terms.items():
-        jointly = (results[i].station >= 0) & (results[j].station >= 0)
+        jointly = (plans[i]["station"] >= 0) & (plans[j]["station"] >= 0)
         used = cells[jointly & (cells >= 0)]
         minutes = problems[i].resolution_s / 60
         pairs[f"{names[i]}-{names[j]}"] = {
@@ -161,10 +212,80 @@ def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) 
             "space_space_long_minutes": float((jointly & (cells >= 0)).sum() * minutes),
             "both_observing_minutes": float(jointly.sum() * minutes),
         }
-    return JointResult(results, status, value, bound, elapsed, pairs)
+    ground = sum(
+        score(p, b["station"] >= 0)["weighted_cells"] for p, b in zip(problems, plans, strict=True)
+    )
+    ss = sum(f["space_space_cells"] for f in pairs.values())
+    return float(round(WEIGHT_SCALE * ground + SPACE_SPACE_WEIGHT * ss)), pairs
 
 
 def _as_result(arrays: dict[str, Any]) -> PlanResult:
     return PlanResult(
         status="FEASIBLE", objective=0.0, bound=0.0, solve_time_s=0.0, phases=[], **arrays
     )
+
+
+class _Solution:
+    """A solution by proto index, read like a solver (``value(var)``)."""
+
+    def __init__(self, values: dict[int, int]) -> None:
+        self.values = values
+
+    def value(self, v: Any) -> int:
+        return self.values[v.index]
+
+
+def _bin_variables(mod: _Model) -> list[list[int]]:
+    """Proto indices of a spacecraft's decisions, per bin."""
+    nb = mod.p.n_bins
+    out: list[list[int]] = [[] for _ in range(nb)]
+    for b in range(nb):
+        out[b] += [row[b].index for row in (*mod.att, *mod.scan)]
+        out[b] += [
+            v[b].index for v in (mod.slew, mod.desat, mod.on, mod.slew_starts, mod.desat_starts)
+        ]
+    for (_, _, b), v in mod.link.items():
+        out[b].append(v.index)
+    return out
+
+
+def _improve_by_windows(
+    m: cp_model.CpModel,
+    models: list[_Model],
+    values: dict[int, int],
+    value: float,
+    plans: list[dict[str, Any]],
+    limit_s: float,
+) -> tuple[float, list[dict[str, Any]], int]:
+    """Re-optimise one day at a time, every other decision fixed, from a plan (``values``
+    by proto index, every decision included): a time-window neighbourhood search, which a
+    single deterministic worker does not run by itself. Windows a day long start every half
+    day; each gets an equal share of ``limit_s``. Returns the objective, the plans and the
+    number of windows."""
+    p = models[0].p
+    day = max(1, round(86400.0 / p.resolution_s))
+    starts = list(range(0, max(p.n_bins - day, 0) + 1, day // 2)) or [0]
+    per_bin = [_bin_variables(mod) for mod in models]
+    improved = False
+    for lo in starts:
+        hi = lo + day
+        sub = m.clone()
+        for bins in per_bin:
+            for b, indices in enumerate(bins):
+                if lo <= b < hi:
+                    continue
+                for i in indices:
+                    domain = sub.proto.variables[i].domain
+                    domain[0] = domain[1] = values[i]
+        sub.clear_hints()
+        for i, x in values.items():
+            sub.add_hint(sub.get_int_var_from_proto_index(i), x)
+        window = _solver(p, limit_s / len(starts))
+        st = window.status_name(window.solve(sub))
+        if st in ("OPTIMAL", "FEASIBLE") and window.objective_value > value + 0.5:
+            values = dict(enumerate(window.response_proto.solution))
+            value, improved = window.objective_value, True
+    if improved:
+        found = _Solution(values)
+        plans = [_extract(mod, found) for mod in models]
+    return value, plans, len(starts)

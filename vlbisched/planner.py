@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -530,7 +530,13 @@ def _as_arrays(plan: PlanResult) -> dict[str, Any]:
     }
 
 
-def _extract(model: _Model, solver: cp_model.CpSolver) -> dict[str, Any]:
+class Values(Protocol):
+    """A solution read variable by variable: a solver after a solve, or stored values."""
+
+    def value(self, v: Any, /) -> Any: ...
+
+
+def _extract(model: _Model, solver: Values) -> dict[str, Any]:
     p = model.p
     nb, nr = p.n_bins, len(p.roll_states)
     att = np.array([[solver.value(model.att[r][b]) for b in range(nb)] for r in range(nr)])
