@@ -156,3 +156,21 @@ def test_vex_scans_list_each_station_once_and_keep_every_second() -> None:
         got = IntervalSet.from_data([e[name] for _, _, e in scans if name in e])
         assert got == taking_part[name]
     assert all("SMA" not in e for _, _, e in scans)
+
+
+def test_vex_elements_of_a_tle_orbit_are_its_osculating_ones(bhex) -> None:  # type: ignore[no-untyped-def]
+    from vlbisched.ephemeris import Horizon
+    from vlbisched.exports import _site_elements
+    from vlbisched.scenario import TleOrbit
+
+    from .test_orbit import ISS
+
+    craft = bhex.spacecraft[0].model_copy(
+        update={"orbit": TleOrbit(kind="tle", line1=ISS[0], line2=ISS[1])}
+    )
+    horizon = Horizon(datetime(2014, 1, 21, tzinfo=UTC), 86400.0)
+    geo = Geometry(bhex, bhex.source("M87"), horizon, craft)
+    fields = dict(f.split(" = ") for f in _site_elements(craft, geo))
+    assert fields["orbit_epoch"] == "2014y021d00h00m00s"
+    assert float(fields["inclination"].split()[0]) == pytest.approx(51.65, abs=0.1)
+    assert 6.75e6 < float(fields["semi-major_axis"].split()[0]) < 6.85e6  # ISS: about 6,790 km

@@ -139,3 +139,53 @@ def test_malformed_oem_files(tmp_path: Path) -> None:
     )
     with pytest.raises(OemError, match="REF_FRAME 'ITRF'"):
         read_oem(bad)
+
+
+@pytest.mark.parametrize(
+    "elements",
+    [
+        (39100.0, 0.0, 90.0, 227.06, 0.0, 0.0),  # THEZA-A: circular, polar
+        (26000.0, 0.3, 63.4, 40.0, 270.0, 200.0),  # eccentric, inclined
+        (42164.0, 0.001, 0.0, 0.0, 0.0, 10.0),  # near-equatorial
+    ],
+)
+def test_state_to_elements_inverts_elements_to_state(
+    elements: tuple[float, float, float, float, float, float],
+) -> None:
+    from vlbisched.orbit import elements_to_state, state_to_elements
+
+    a, e, i, raan, argp, mean = elements
+    r, v = elements_to_state(a, e, *np.radians([i, raan, argp, mean]))
+    back = state_to_elements(r[:, 0], v[:, 0])
+    assert back[0] == pytest.approx(a, abs=1 * meter)
+    assert back[1] == pytest.approx(e, abs=1e-9)
+    assert math.degrees(back[2]) == pytest.approx(i, abs=1e-7)
+    # Where the node or the perigee is undefined, only their sums with the anomaly are.
+    lon = math.degrees(back[3] + back[4] + back[5]) % 360
+    assert lon == pytest.approx((raan + argp + mean) % 360, abs=1e-6)
+    if i > 0:
+        assert math.degrees(back[3]) == pytest.approx(raan, abs=1e-7)
+    if e > 0 and i > 0:
+        assert math.degrees(back[4]) == pytest.approx(argp, abs=1e-6)
+
+
+def test_osculating_elements_of_a_tle_orbit_match_its_mean_elements() -> None:
+    """Osculating and SGP4 mean elements differ by the J2 short-period terms: tens of km in
+    a and a few hundredths of a degree in i for a LEO orbit. The TLE's node is in TEME of
+    2014, ours in GCRS: 14 years of precession move it by about 0.2 deg."""
+    from skyfield.api import EarthSatellite
+
+    from vlbisched.ephemeris import timescale
+    from vlbisched.orbit import state_to_elements
+
+    ts = timescale()
+    sat = EarthSatellite(*ISS, ts=ts)
+    start = (sat.epoch.tt - 2451545.0) * DAY
+    orbit = tle_orbit(TleOrbit(kind="tle", line1=ISS[0], line2=ISS[1]), start, start + DAY)
+    r, v = orbit.state(np.array([start]))
+    a, e, i, raan, _, _ = state_to_elements(r[:, 0], v[:, 0])
+    n_rad_s = float(ISS[1][52:63]) * 2 * math.pi / 86400.0
+    assert a == pytest.approx((GM_EARTH / n_rad_s**2) ** (1 / 3), abs=30 * km)
+    assert math.degrees(i) == pytest.approx(float(ISS[1][8:16]), abs=0.1)
+    assert math.degrees(raan) == pytest.approx(float(ISS[1][17:25]), abs=0.3)
+    assert e < 0.01

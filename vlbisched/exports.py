@@ -291,22 +291,36 @@ def vex_scans(
     return out
 
 
-def _site_elements(craft: Any, h: Any) -> list[str]:
-    orbit = craft.orbit
-    if orbit.kind != "kepler":
-        return []
-    from vlbisched.orbit import true_to_mean
+def _site_elements(craft: Any, geo: Geometry) -> list[str]:
+    """The orbit's Keplerian elements: the scenario's own, or for a TLE or OEM orbit the
+    osculating elements at the start of the horizon."""
+    from vlbisched.orbit import state_to_elements, true_to_mean
 
-    mean = math.degrees(true_to_mean(math.radians(orbit.true_anomaly_deg), orbit.eccentricity))
+    orbit, h = craft.orbit, geo.horizon
+    if orbit.kind == "kepler":
+        epoch = h.seconds_since_start(orbit.epoch_utc)
+        a, e = orbit.semi_major_axis_km, orbit.eccentricity
+        i, raan, argp = orbit.inclination_deg, orbit.raan_deg, orbit.arg_perigee_deg
+        mean = math.degrees(true_to_mean(math.radians(orbit.true_anomaly_deg), e))
+    else:
+        epoch = 0.0
+        r, v = geo.orbit.state(np.array([h.start_j2000_s]))
+        a, e, *angles = state_to_elements(r[:, 0], v[:, 0])
+        i, raan, argp, mean = (math.degrees(x) for x in angles)
     return [
-        f"    orbit_epoch = {_vex_time(h, h.seconds_since_start(orbit.epoch_utc))};",
-        f"    semi-major_axis = {orbit.semi_major_axis_km * 1e3:.3f} m;",
-        f"    eccentricity = {orbit.eccentricity:.9f};",
-        f"    inclination = {orbit.inclination_deg:.6f} deg;",
-        f"    ascending_node = {orbit.raan_deg:.6f} deg;",
-        f"    argument_of_perigee = {orbit.arg_perigee_deg:.6f} deg;",
-        f"    mean_anomaly = {mean % 360:.6f} deg;",
+        f"orbit_epoch = {_vex_time(h, epoch)}",
+        f"semi-major_axis = {a * 1e3:.3f} m",
+        f"eccentricity = {e:.9f}",
+        f"inclination = {i:.6f} deg",
+        f"ascending_node = {raan:.6f} deg",
+        f"argument_of_perigee = {argp:.6f} deg",
+        f"mean_anomaly = {mean % 360:.6f} deg",
     ]
+
+
+def _def(name: str, *fields: str) -> list[str]:
+    """A VEX ``def`` block: one statement a field."""
+    return [f"def {name};", *(f"    {f};" for f in fields), "enddef;"]
 
 
 def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) -> Path:
@@ -316,7 +330,8 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
     sc = plans[0].scenario
     crafts = [next(c for c in sc.spacecraft if c.name == s.spacecraft) for s in plans]
     h = plans[0].horizon()
-    geo = _geometry(plans[0])
+    geos = [_geometry(s) for s in plans]
+    geo = geos[0]
     exper = f"{sc.name}_{plans[0].source}_{h.iso(0.0)[:10].replace('-', '')}".lower()
     taken: set[str] = set()
     codes = {c.name: _code(c.name, taken, ends=True) for c in crafts}
@@ -342,48 +357,33 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
         "$STATION;",
     ]
     for name, code in codes.items():
-        lines += [
-            f"def {code};",
-            f"    ref $SITE = {name};",
-            f"    ref $ANTENNA = {name};",
-            "enddef;",
-        ]
+        lines += _def(code, f"ref $SITE = {name}", f"ref $ANTENNA = {name}")
     lines += ["*", "$SITE;"]
-    for craft in crafts:
-        lines += [
-            f"def {craft.name};",
-            "    site_type = earth_orbit;",
-            f"    site_name = {craft.name};",
-            f"    site_ID = {codes[craft.name]};",
-            *_site_elements(craft, h),
-            "enddef;",
-        ]
+    for craft, craft_geo in zip(crafts, geos, strict=True):
+        lines += _def(
+            craft.name,
+            "site_type = earth_orbit",
+            f"site_name = {craft.name}",
+            f"site_ID = {codes[craft.name]}",
+            *_site_elements(craft, craft_geo),
+        )
     for tel in sc.radio_telescopes:
         pos, _ = geo.stations[tel.name]
         x, y, z = (1e3 * pos).tolist()
-        lines += [
-            f"def {tel.name};",
-            "    site_type = fixed;",
-            f"    site_name = {tel.name};",
-            f"    site_ID = {codes[tel.name]};",
-            f"    site_position = {x:.3f} m : {y:.3f} m : {z:.3f} m;",
-            "enddef;",
-        ]
+        lines += _def(
+            tel.name,
+            "site_type = fixed",
+            f"site_name = {tel.name}",
+            f"site_ID = {codes[tel.name]}",
+            f"site_position = {x:.3f} m : {y:.3f} m : {z:.3f} m",
+        )
     lines += ["*", "$ANTENNA;"]
     for craft in crafts:
-        lines += [
-            f"def {craft.name};",
-            f"    antenna_diam = {craft.antenna.diameter_m:g} m;",
-            "    axis_type = x : y;",
-            "enddef;",
-        ]
+        lines += _def(
+            craft.name, f"antenna_diam = {craft.antenna.diameter_m:g} m", "axis_type = x : y"
+        )
     for tel in sc.radio_telescopes:
-        lines += [
-            f"def {tel.name};",
-            f"    antenna_diam = {tel.dish_m:g} m;",
-            "    axis_type = az : el;",
-            "enddef;",
-        ]
+        lines += _def(tel.name, f"antenna_diam = {tel.dish_m:g} m", "axis_type = az : el")
     ra = src.ra_deg / 15
     ra_h, ra_m = int(ra), int((ra % 1) * 60)
     ra_s = ((ra * 60) % 1) * 60

@@ -7,8 +7,9 @@ a space-space (u,v) cell counts if one of its bins has that literal. The objecti
 space-ground cells of every spacecraft and the space-space cells (weight
 ``SPACE_SPACE_WEIGHT``), then, as for one spacecraft, the weighted long-baseline time.
 
-Over more than a day one search stalls far from its bound; half the first phase's share then
-goes to re-optimising day-long windows in turn with every other decision fixed.
+Over more than a day one search over the whole horizon stalls far from its bound (a THEZA
+week: 19 %); both phases then re-optimise day-long windows in turn, from the greedy plans,
+with every other decision fixed.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ from vlbisched.uv import space_space_uv
 __all__ = ["JointResult", "solve_joint", "space_space_cells"]
 
 SPACE_SPACE_WEIGHT = 100  # hundredths, like a telescope of weight 1
+# A window's model is the whole horizon's with most decisions fixed: presolving it costs
+# wall time that deterministic time hardly counts, so its wall-clock cap is looser.
+WINDOW_WALL_FACTOR = 40.0
 
 
 @dataclass
@@ -139,43 +143,52 @@ def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) 
     for mod, g in zip(models, greedy, strict=True):
         _hint(mod, g)
 
-    # First the cells; longer than a day, half their share goes to day-long windows.
-    windows = problems[0].n_bins * problems[0].resolution_s > 86400.0 + 1e-6
-    m.maximize(cells_expr)
-    solver = _solver(problems[0], limit * (1 / 3 if windows else 2 / 3))
-    first = solver.status_name(solver.solve(m))
-    if first in ("OPTIMAL", "FEASIBLE"):
-        best = [_extract(mod, solver) for mod in models]
-        values = dict(enumerate(solver.response_proto.solution))
-        value, bound = solver.objective_value, float(min(solver.best_objective_bound, cap))
-    elif first == "UNKNOWN" and all(map(power_ok, problems, greedy)):
-        # No solution within the limit: the greedy plans obey every rule; start from them.
+    time_obj = TIDY_SCALE * time_expr - tidy
+    search: dict[str, float] = {}
+    if problems[0].n_bins * problems[0].resolution_s > 86400.0 + 1e-6 and all(
+        map(power_ok, problems, greedy)
+    ):
+        # Longer than a day, one search over the whole horizon makes slow progress: both
+        # phases re-optimise day-long windows in turn from the greedy plans instead.
         best = [_as_arrays(g) for g in greedy]
         hint = m.proto.solution_hint
         values = dict(zip(hint.vars, hint.values, strict=True))
-        value, bound = _achieved(problems, best, pair_terms)[0], float(cap)
+        start_value = value = _achieved(problems, best, pair_terms)[0]
+        value, values, passes = _window_search(m, models, values, cells_expr, value, limit * 2 / 3)
+        m.add(cells_expr >= round(value))
+        _, values, _ = _window_search(m, models, values, time_obj, None, limit / 3)
+        found = _Solution(values)
+        best = [_extract(mod, found) for mod in models]
+        bound = float(cap)
+        statuses = ["FEASIBLE", "FEASIBLE"]
+        search = {"window_passes": passes, "window_gain": value - start_value}
     else:
-        raise ScenarioError(
-            f"joint planning found no plan ({first}); each spacecraft planned alone "
-            "(plan --spacecraft NAME) explains which rule binds; or raise --time-limit"
-        )
-    search: dict[str, float] = {}
-    if windows and first != "OPTIMAL" and value < bound:
-        before = value
-        value, best, passes = _improve_by_windows(m, models, values, value, best, limit / 3)
-        search = {"window_passes": passes, "window_gain": value - before}
-
-    # Then the time, the cells kept.
-    m.add(cells_expr >= round(value))
-    m.clear_hints()
-    for mod, arrays in zip(models, best, strict=True):
-        _hint(mod, _as_result(arrays))
-    m.maximize(TIDY_SCALE * time_expr - tidy)
-    solver = _solver(problems[0], limit / 3)
-    second = solver.status_name(solver.solve(m))
-    if second in ("OPTIMAL", "FEASIBLE"):
-        best = [_extract(mod, solver) for mod in models]
-    statuses = [first, second]
+        m.maximize(cells_expr)
+        solver = _solver(problems[0], limit * 2 / 3)
+        first = solver.status_name(solver.solve(m))
+        if first in ("OPTIMAL", "FEASIBLE"):
+            best = [_extract(mod, solver) for mod in models]
+            value, bound = solver.objective_value, float(min(solver.best_objective_bound, cap))
+        elif first == "UNKNOWN" and all(map(power_ok, problems, greedy)):
+            # No solution within the limit: the greedy plans obey every rule and stand.
+            best = [_as_arrays(g) for g in greedy]
+            value, bound = _achieved(problems, best, pair_terms)[0], float(cap)
+        else:
+            raise ScenarioError(
+                f"joint planning found no plan ({first}); each spacecraft planned alone "
+                "(plan --spacecraft NAME) explains which rule binds; or raise --time-limit"
+            )
+        # Then the time, the cells kept.
+        m.add(cells_expr >= round(value))
+        m.clear_hints()
+        for mod, arrays in zip(models, best, strict=True):
+            _hint(mod, _as_result(arrays))
+        m.maximize(time_obj)
+        solver = _solver(problems[0], limit / 3)
+        second = solver.status_name(solver.solve(m))
+        if second in ("OPTIMAL", "FEASIBLE"):
+            best = [_extract(mod, solver) for mod in models]
+        statuses = [first, second]
     status = "OPTIMAL" if statuses == ["OPTIMAL", "OPTIMAL"] else "FEASIBLE"
     achieved, pairs = _achieved(problems, best, pair_terms)
     value = max(value, achieved)
@@ -249,30 +262,29 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
     return out
 
 
-def _improve_by_windows(
+def _window_search(
     m: cp_model.CpModel,
     models: list[_Model],
     values: dict[int, int],
-    value: float,
-    plans: list[dict[str, Any]],
+    expr: Any,
+    value: float | None,
     limit_s: float,
-) -> tuple[float, list[dict[str, Any]], int]:
-    """Re-optimise one day at a time, every other decision fixed, from a plan (``values``
-    by proto index, every decision included): a time-window neighbourhood search, which a
-    single deterministic worker does not run by itself. Windows a day long start every half
-    day; each gets an equal share of ``limit_s``. Returns the objective, the plans and the
-    number of windows."""
+) -> tuple[float, dict[int, int], int]:
+    """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
+    plan (``values`` by proto index, every decision included): a time-window neighbourhood
+    search. Windows a day long start every half day, each with an equal share of
+    ``limit_s`` (deterministic). A window's plan is kept when it improves on ``value`` (any
+    feasible plan when None). Returns the objective, the plan and the number of windows."""
     p = models[0].p
     day = max(1, round(86400.0 / p.resolution_s))
     starts = list(range(0, max(p.n_bins - day, 0) + 1, day // 2)) or [0]
     per_bin = [_bin_variables(mod) for mod in models]
-    improved = False
+    m.maximize(expr)
     for lo in starts:
-        hi = lo + day
         sub = m.clone()
         for bins in per_bin:
             for b, indices in enumerate(bins):
-                if lo <= b < hi:
+                if lo <= b < lo + day:
                     continue
                 for i in indices:
                     domain = sub.proto.variables[i].domain
@@ -280,12 +292,9 @@ def _improve_by_windows(
         sub.clear_hints()
         for i, x in values.items():
             sub.add_hint(sub.get_int_var_from_proto_index(i), x)
-        window = _solver(p, limit_s / len(starts))
+        window = _solver(p, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)
         st = window.status_name(window.solve(sub))
-        if st in ("OPTIMAL", "FEASIBLE") and window.objective_value > value + 0.5:
+        if st in ("OPTIMAL", "FEASIBLE") and (value is None or window.objective_value > value):
             values = dict(enumerate(window.response_proto.solution))
-            value, improved = window.objective_value, True
-    if improved:
-        found = _Solution(values)
-        plans = [_extract(mod, found) for mod in models]
-    return value, plans, len(starts)
+            value = window.objective_value
+    return (value if value is not None else 0.0), values, len(starts)

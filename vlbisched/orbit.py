@@ -70,6 +70,33 @@ def true_to_mean(nu: float, e: float) -> float:
     return ecc - e * math.sin(ecc)
 
 
+def state_to_elements(
+    r_km: npt.ArrayLike, v_km_s: npt.ArrayLike, mu: float = GM_EARTH
+) -> tuple[float, float, float, float, float, float]:
+    """Osculating elements of one state: a (km), e, i, RAAN, argument of perigee and mean
+    anomaly (rad). Circular or equatorial orbits take the node or perigee at the x axis or
+    the node, as usual."""
+    r = np.asarray(r_km, dtype=np.float64)
+    v = np.asarray(v_km_s, dtype=np.float64)
+    rn = float(np.linalg.norm(r))
+    h = np.cross(r, v)
+    node = np.cross([0.0, 0.0, 1.0], h)
+    e_vec = np.cross(v, h) / mu - r / rn
+    e = float(np.linalg.norm(e_vec))
+    a = 1.0 / (2.0 / rn - float(v @ v) / mu)
+    i = math.acos(float(np.clip(h[2] / np.linalg.norm(h), -1.0, 1.0)))
+    n = float(np.linalg.norm(node))
+    # Reference directions where the node or perigee is undefined.
+    ref_node = node / n if n > 1e-12 else np.array([1.0, 0.0, 0.0])
+    raan = math.atan2(ref_node[1], ref_node[0]) % (2 * math.pi)
+    q = np.cross(h / np.linalg.norm(h), ref_node)
+    peri = e_vec / e if e > 1e-12 else ref_node
+    argp = math.atan2(float(peri @ q), float(peri @ ref_node)) % (2 * math.pi)
+    p_dir = np.cross(h / np.linalg.norm(h), peri)
+    nu = math.atan2(float(r @ p_dir), float(r @ peri))
+    return a, e, i, raan, argp, true_to_mean(nu, e) % (2 * math.pi)
+
+
 def elements_to_state(
     a_km: float,
     e: float,

@@ -362,14 +362,14 @@ class _Model:
 TIDY_SCALE = 4096
 
 
-def _solver(p: PlanProblem, time_limit_s: float) -> cp_model.CpSolver:
+def _solver(p: PlanProblem, time_limit_s: float, wall_factor: float = 5.0) -> cp_model.CpSolver:
     settings = p.settings
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = settings.workers
     solver.parameters.random_seed = settings.seed
     # A deterministic limit keeps results reproducible; the wall-clock one is a safety net.
     solver.parameters.max_deterministic_time = time_limit_s
-    solver.parameters.max_time_in_seconds = 5 * time_limit_s
+    solver.parameters.max_time_in_seconds = wall_factor * time_limit_s
     # One worker is deterministic as it is; several need interleaved search to be.
     solver.parameters.interleave_search = settings.workers > 1
     return solver
