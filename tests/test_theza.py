@@ -232,3 +232,17 @@ def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
     assert joint.objective <= joint.bound
     for p, r in zip(problems, joint.results, strict=True):
         assert validate(from_plan(p, r)) == []
+
+
+def test_multi_day_plan_of_one_spacecraft_searches_day_windows_deterministically(
+    tmp_path: Path,
+) -> None:
+    args = ["plan", str(THEZA), "--source", "M87", "--date", "2025-01-01", "--days", "2"]
+    args += ["--spacecraft", "THEZA-A", "--time-limit", "2"]
+    runs = []
+    for k in range(2):
+        assert main([*args, "--out", str(tmp_path / str(k))]) == 0
+        runs.append(json.loads((tmp_path / str(k) / "schedule.json").read_text()))
+    assert all(ph["search"] == "3 day windows" for ph in runs[0]["solver"]["phases"])
+    assert runs[0]["activities"] == runs[1]["activities"]
+    assert runs[0]["solver"]["objective"] <= runs[0]["solver"]["bound"]

@@ -27,13 +27,17 @@ from vlbisched.greedy import greedy_plan
 from vlbisched.planner import (
     TIDY_SCALE,
     PlanResult,
+    Solution,
     _as_arrays,
     _extract,
     _hint,
     _Model,
     _solver,
     cell_upper_bound,
+    hint_values,
+    longer_than_a_day,
     power_ok,
+    window_search,
 )
 from vlbisched.problem import WEIGHT_SCALE, PlanProblem, score, uv_cells
 from vlbisched.scenario import ScenarioError
@@ -42,9 +46,6 @@ from vlbisched.uv import space_space_uv
 __all__ = ["JointResult", "solve_joint", "space_space_cells"]
 
 SPACE_SPACE_WEIGHT = 100  # hundredths, like a telescope of weight 1
-# A window's model is the whole horizon's with most decisions fixed: presolving it costs
-# wall time that deterministic time hardly counts, so its wall-clock cap is looser.
-WINDOW_WALL_FACTOR = 40.0
 
 
 @dataclass
@@ -145,19 +146,16 @@ def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) 
 
     time_obj = TIDY_SCALE * time_expr - tidy
     search: dict[str, float] = {}
-    if problems[0].n_bins * problems[0].resolution_s > 86400.0 + 1e-6 and all(
-        map(power_ok, problems, greedy)
-    ):
+    if longer_than_a_day(problems[0]) and all(map(power_ok, problems, greedy)):
         # Longer than a day, one search over the whole horizon makes slow progress: both
         # phases re-optimise day-long windows in turn from the greedy plans instead.
         best = [_as_arrays(g) for g in greedy]
-        hint = m.proto.solution_hint
-        values = dict(zip(hint.vars, hint.values, strict=True))
+        values = hint_values(m)
         start_value = value = _achieved(problems, best, pair_terms)[0]
-        value, values, passes = _window_search(m, models, values, cells_expr, value, limit * 2 / 3)
+        value, values, passes = window_search(m, models, values, cells_expr, value, limit * 2 / 3)
         m.add(cells_expr >= round(value))
-        _, values, _ = _window_search(m, models, values, time_obj, None, limit / 3)
-        found = _Solution(values)
+        _, values, _ = window_search(m, models, values, time_obj, None, limit / 3)
+        found = Solution(values)
         best = [_extract(mod, found) for mod in models]
         bound = float(cap)
         statuses = ["FEASIBLE", "FEASIBLE"]
@@ -236,65 +234,3 @@ def _as_result(arrays: dict[str, Any]) -> PlanResult:
     return PlanResult(
         status="FEASIBLE", objective=0.0, bound=0.0, solve_time_s=0.0, phases=[], **arrays
     )
-
-
-class _Solution:
-    """A solution by proto index, read like a solver (``value(var)``)."""
-
-    def __init__(self, values: dict[int, int]) -> None:
-        self.values = values
-
-    def value(self, v: Any) -> int:
-        return self.values[v.index]
-
-
-def _bin_variables(mod: _Model) -> list[list[int]]:
-    """Proto indices of a spacecraft's decisions, per bin."""
-    nb = mod.p.n_bins
-    out: list[list[int]] = [[] for _ in range(nb)]
-    for b in range(nb):
-        out[b] += [row[b].index for row in (*mod.att, *mod.scan)]
-        out[b] += [
-            v[b].index for v in (mod.slew, mod.desat, mod.on, mod.slew_starts, mod.desat_starts)
-        ]
-    for (_, _, b), v in mod.link.items():
-        out[b].append(v.index)
-    return out
-
-
-def _window_search(
-    m: cp_model.CpModel,
-    models: list[_Model],
-    values: dict[int, int],
-    expr: Any,
-    value: float | None,
-    limit_s: float,
-) -> tuple[float, dict[int, int], int]:
-    """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
-    plan (``values`` by proto index, every decision included): a time-window neighbourhood
-    search. Windows a day long start every half day, each with an equal share of
-    ``limit_s`` (deterministic). A window's plan is kept when it improves on ``value`` (any
-    feasible plan when None). Returns the objective, the plan and the number of windows."""
-    p = models[0].p
-    day = max(1, round(86400.0 / p.resolution_s))
-    starts = list(range(0, max(p.n_bins - day, 0) + 1, day // 2)) or [0]
-    per_bin = [_bin_variables(mod) for mod in models]
-    m.maximize(expr)
-    for lo in starts:
-        sub = m.clone()
-        for bins in per_bin:
-            for b, indices in enumerate(bins):
-                if lo <= b < lo + day:
-                    continue
-                for i in indices:
-                    domain = sub.proto.variables[i].domain
-                    domain[0] = domain[1] = values[i]
-        sub.clear_hints()
-        for i, x in values.items():
-            sub.add_hint(sub.get_int_var_from_proto_index(i), x)
-        window = _solver(p, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)
-        st = window.status_name(window.solve(sub))
-        if st in ("OPTIMAL", "FEASIBLE") and (value is None or window.objective_value > value):
-            values = dict(enumerate(window.response_proto.solution))
-            value = window.objective_value
-    return (value if value is not None else 0.0), values, len(starts)

@@ -360,6 +360,9 @@ class _Model:
 
 # The time objective is scaled so that it always outweighs the tidiness penalty.
 TIDY_SCALE = 4096
+# A day window's model is the whole horizon's with most decisions fixed: presolving it
+# costs wall time that deterministic time hardly counts, so its wall-clock cap is looser.
+WINDOW_WALL_FACTOR = 40.0
 
 
 def _solver(p: PlanProblem, time_limit_s: float, wall_factor: float = 5.0) -> cp_model.CpSolver:
@@ -408,8 +411,11 @@ def solve(
 
     phases: list[dict[str, Any]] = []
     best: dict[str, Any] | None = None
+    cells_phase = settings.objective == "cells"
+    windows = hint is not None and longer_than_a_day(p) and power_ok(p, hint)
+    window_values = hint_values(m) if windows else {}
     for k, (label, expr) in enumerate(objectives):
-        if k == 0 and settings.objective == "cells" and hint is not None:
+        if k == 0 and cells_phase and hint is not None:
             # Every reachable cell at its best weight bounds the objective; a hint that
             # reaches it is optimal, and the search would only re-prove it.
             value = score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE
@@ -427,9 +433,31 @@ def solve(
                 m.add(expr >= cap)
                 best = _as_arrays(hint)
                 continue
-        m.maximize(expr)
         # Fixed shares of the limit (not what is left), so that a run is reproducible.
         share = limit if len(objectives) == 1 else limit * (1 / 3 if k else 2 / 3)
+        if windows:
+            # Longer than a day, one search over the horizon makes slow progress (and its
+            # wall-clock cap would bind): re-optimise day-long windows in turn instead.
+            t1 = time.perf_counter()
+            start = None  # any plan a window finds: each starts from the current one
+            if k == 0 and cells_phase and hint is not None:
+                start = float(score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE)
+            value, window_values, n = window_search(m, [model], window_values, expr, start, share)
+            phases.append(
+                {
+                    "objective": label,
+                    "status": "OPTIMAL" if k == 0 and cells_phase and value >= cap else "FEASIBLE",
+                    "value": value,
+                    "bound": float(cap) if k == 0 and cells_phase else None,
+                    "solve_time_s": round(time.perf_counter() - t1, 3),
+                    "search": f"{n} day windows",
+                }
+            )
+            best = _extract(model, Solution(window_values))
+            if k + 1 < len(objectives):
+                m.add(expr >= round(value))
+            continue
+        m.maximize(expr)
         solver = _solver(p, share)
         status = solver.status_name(solver.solve(m))
         ok = status in ("OPTIMAL", "FEASIBLE")
@@ -616,6 +644,78 @@ def _hint(model: _Model, plan: PlanResult) -> None:
             m.add_hint(model.drain[b], max(-net, 0))
         for b, v in enumerate(model.soc):
             m.add_hint(v, int(soc[b]))
+
+
+class Solution:
+    """A solution by proto index, read like a solver (``value(var)``)."""
+
+    def __init__(self, values: dict[int, int]) -> None:
+        self.values = values
+
+    def value(self, v: Any) -> int:
+        return self.values[v.index]
+
+
+def _bin_variables(mod: _Model) -> list[list[int]]:
+    """Proto indices of a spacecraft's decisions, per bin."""
+    nb = mod.p.n_bins
+    out: list[list[int]] = [[] for _ in range(nb)]
+    for b in range(nb):
+        out[b] += [row[b].index for row in (*mod.att, *mod.scan)]
+        out[b] += [
+            v[b].index for v in (mod.slew, mod.desat, mod.on, mod.slew_starts, mod.desat_starts)
+        ]
+    for (_, _, b), v in mod.link.items():
+        out[b].append(v.index)
+    return out
+
+
+def window_search(
+    m: cp_model.CpModel,
+    models: list[_Model],
+    values: dict[int, int],
+    expr: Any,
+    value: float | None,
+    limit_s: float,
+) -> tuple[float, dict[int, int], int]:
+    """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
+    plan (``values`` by proto index, every decision included): a time-window neighbourhood
+    search. Windows a day long start every half day, each with an equal share of
+    ``limit_s`` (deterministic). A window's plan is kept when it improves on ``value`` (any
+    feasible plan when None). Returns the objective, the plan and the number of windows."""
+    p = models[0].p
+    day = max(1, round(86400.0 / p.resolution_s))
+    starts = list(range(0, max(p.n_bins - day, 0) + 1, day // 2)) or [0]
+    per_bin = [_bin_variables(mod) for mod in models]
+    m.maximize(expr)
+    for lo in starts:
+        sub = m.clone()
+        for bins in per_bin:
+            for b, indices in enumerate(bins):
+                if lo <= b < lo + day:
+                    continue
+                for i in indices:
+                    domain = sub.proto.variables[i].domain
+                    domain[0] = domain[1] = values[i]
+        sub.clear_hints()
+        for i, x in values.items():
+            sub.add_hint(sub.get_int_var_from_proto_index(i), x)
+        window = _solver(p, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)
+        st = window.status_name(window.solve(sub))
+        if st in ("OPTIMAL", "FEASIBLE") and (value is None or window.objective_value > value):
+            values = dict(enumerate(window.response_proto.solution))
+            value = window.objective_value
+    return (value if value is not None else 0.0), values, len(starts)
+
+
+def longer_than_a_day(p: PlanProblem) -> bool:
+    return p.n_bins * p.resolution_s > 86400.0 + 1e-6
+
+
+def hint_values(m: cp_model.CpModel) -> dict[int, int]:
+    """The model's hint, by proto index."""
+    hint = m.proto.solution_hint
+    return dict(zip(hint.vars, hint.values, strict=True))
 
 
 def _all_vars(m: cp_model.CpModel) -> list[cp_model.IntVar]:
