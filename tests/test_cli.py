@@ -55,6 +55,7 @@ def test_windows_json_out_and_plots(capsys: pytest.CaptureFixture[str], tmp_path
     assert all(0 <= v <= 100 for v in loss.values())
     table = pd.read_csv(out_dir / "windows.csv")
     assert list(table.columns) == [
+        "spacecraft",
         "constraint",
         "family",
         "role",

@@ -61,6 +61,21 @@ def test_space_space_baselines_span_the_analytic_range() -> None:
     assert 10 < glambda.min() and glambda.max() < 201  # the brief's 20-200 Glambda regime
 
 
+def test_windows_of_each_spacecraft(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["windows", str(THEZA), "--source", "M87", "--start", "2025-01-01", "--days", "0.5"]
+    assert main([*args, "--json", "--out", str(tmp_path), "--plot"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [s["spacecraft"] for s in doc["spacecraft"]] == ["THEZA-A", "THEZA-B"]
+    table = pd.read_csv(tmp_path / "windows.csv")
+    assert set(table.spacecraft) == {"THEZA-A", "THEZA-B"}
+    for name in ("THEZA-A", "THEZA-B"):
+        assert (tmp_path / f"timeline-{name}.png").is_file()
+        assert (tmp_path / f"uv-{name}.png").is_file()
+    # The two orbits differ, so do their windows.
+    a, b = (table[table.spacecraft == n] for n in ("THEZA-A", "THEZA-B"))
+    assert list(a.start_utc) != list(b.start_utc)
+
+
 def test_one_theza_spacecraft_plans_alone(tmp_path: Path) -> None:
     code = main(
         [

@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("windows", help="windows of every constraint, combined, and (u,v) loss")
     _common(w)
     w.add_argument("--source", required=True, help="source name, e.g. M87")
-    w.add_argument("--spacecraft", default=None, help="which spacecraft (default: the first)")
+    w.add_argument("--spacecraft", default=None, help="one spacecraft (default: each in turn)")
     w.add_argument("--start", required=True, help="UTC start, e.g. 2025-01-01")
     w.add_argument("--days", type=positive("--days"), default=1.0, help="length in days")
     w.add_argument(
@@ -289,47 +289,69 @@ def _craft(scenario: Scenario, name: str | None) -> Any:
 
 
 def cmd_windows(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from vlbisched.ephemeris import Horizon, SolarSystem
     from vlbisched.summary import windows_summary, windows_text
+    from vlbisched.timeline import compute_timeline
+    from vlbisched.uv import loss_percent, uv_points
 
     scenario = _load(args)
     source = scenario.source(args.source)
     start = parse_utc(args.start, "--start")
-    from vlbisched.timeline import compute_timeline
-    from vlbisched.uv import loss_percent, uv_points
-
-    craft = _craft(scenario, args.spacecraft)
-    tl = compute_timeline(scenario, source, start, args.days, step_s=args.step, spacecraft=craft)
-    points = uv_points(tl)
-    loss = loss_percent(points)
-    table = tl.table()
-    summary = windows_summary(tl, table, loss)
-
+    crafts = [_craft(scenario, args.spacecraft)] if args.spacecraft else scenario.spacecraft
+    system = SolarSystem(Horizon(start, args.days * 86400.0))
+    several = len(crafts) > 1
     out_dir = args.out
     if args.plot and out_dir is None:
         out_dir = Path(f"windows-{scenario.name}-{source.name}-{start:%Y%m%d}")
     written: list[Path] = []
-    if out_dir is not None:
+    summaries, texts, tables = [], [], []
+    for craft in crafts:
+        tl = compute_timeline(
+            scenario,
+            source,
+            start,
+            args.days,
+            step_s=args.step,
+            spacecraft=craft,
+            solar_system=system,
+        )
+        points = uv_points(tl)
+        loss = loss_percent(points)
+        table = tl.table()
+        summaries.append(windows_summary(tl, table, loss))
+        texts.append(windows_text(tl, table, loss))
+        tables.append(table.assign(spacecraft=craft.name))
+        if args.plot:
+            from vlbisched.plots import plot_timeline, plot_uv, save_figure
+
+            suffix = f"-{craft.name}" if several else ""
+            written.append(save_figure(plot_timeline(tl), out_dir / f"timeline{suffix}.png"))
+            title = (
+                f"{scenario.name}: {craft.name}, {source.name}, {start:%Y-%m-%d}, {args.days:g} d"
+            )
+            written.append(save_figure(plot_uv(points, title=title), out_dir / f"uv{suffix}.png"))
+    if args.out is not None:
         from vlbisched.io import write_csv, write_parquet
 
+        table = pd.concat(tables, ignore_index=True)
+        table = table[["spacecraft", *[c for c in table.columns if c != "spacecraft"]]]
         frame = table.assign(
             start_utc=table.start_utc.dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ").str[:-4] + "Z",
             end_utc=table.end_utc.dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ").str[:-4] + "Z",
         )
-        if args.out is not None:
-            written.append(write_csv(out_dir / "windows.csv", frame))
-            written.append(write_parquet(out_dir / "windows.parquet", table))
-    if args.plot:
-        from vlbisched.plots import plot_timeline, plot_uv, save_figure
-
-        written.append(save_figure(plot_timeline(tl), out_dir / "timeline.png"))
-        title = f"{scenario.name}: {source.name}, {start:%Y-%m-%d}, {args.days:g} d"
-        written.append(save_figure(plot_uv(points, title=title), out_dir / "uv.png"))
+        written.append(write_csv(args.out / "windows.csv", frame))
+        written.append(write_parquet(args.out / "windows.parquet", table))
 
     if args.json:
-        summary["files"] = [str(p) for p in written]
-        print(json.dumps(summary, indent=2))
+        files = [str(p) for p in written]
+        doc = {"spacecraft": summaries, "files": files} if several else summaries[0]
+        if not several:
+            doc["files"] = files
+        print(json.dumps(doc, indent=2))
     else:
-        print(windows_text(tl, table, loss))
+        print("\n\n".join(texts))
         for p in written:
             print(f"wrote {p}")
     return 0
