@@ -138,3 +138,26 @@ def test_validate_command_reports_violations(
     (tmp_path / "bad.json").write_text("{")
     assert main(["validate", str(tmp_path / "bad.json")]) == 2
     assert "not valid JSON" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"spacecraft": "BHEX-2"}, "unknown spacecraft 'BHEX-2'"),
+        ({"source": "Vega"}, "unknown source 'Vega'"),
+        ({"resolution_s": None}, "missing resolution_s"),
+    ],
+)
+def test_a_schedule_file_that_does_not_fit_its_scenario_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: dict, message: str
+) -> None:
+    data = json.loads(REFERENCE.read_text())
+    for key, value in change.items():
+        if value is None:
+            del data[key]
+        else:
+            data[key] = value
+    bad = tmp_path / "schedule.json"
+    bad.write_text(json.dumps(data))
+    assert main(["validate", str(bad)]) == 2
+    assert message in capsys.readouterr().err

@@ -124,6 +124,10 @@ def test_joint_plan_counts_space_space_only_where_both_observe(
     assert main(["validate", str(tampered)]) == 1
     assert main(["export", str(tampered), "--vex", "--out", str(tmp_path / "x")]) == 2
     assert not (tmp_path / "x").exists()
+    # A joint plan is replanned as a whole or not at all: the command says so.
+    now = ["--now", "2025-01-01T08:00", "--out", str(tmp_path / "r")]
+    assert main(["replan", str(theza_joint_day), *now]) == 2
+    assert not (tmp_path / "r").exists()
 
 
 def test_joint_uv_space_space_points_only_where_both_take_data(theza_joint_day: Path) -> None:

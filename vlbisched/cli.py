@@ -281,11 +281,10 @@ def _craft(scenario: Scenario, name: str | None) -> Any:
     """The spacecraft named by --spacecraft; the first when none is named."""
     if name is None:
         return scenario.spacecraft[0]
-    for c in scenario.spacecraft:
-        if c.name.lower() == name.lower():
-            return c
-    names = ", ".join(c.name for c in scenario.spacecraft)
-    raise UsageError(f"--spacecraft {name!r}: unknown; this scenario has {names}")
+    try:
+        return scenario.craft(name)
+    except ScenarioError as exc:
+        raise UsageError(f"--spacecraft {name!r}: {exc}") from None
 
 
 def cmd_windows(args: argparse.Namespace) -> int:
@@ -668,6 +667,12 @@ def cmd_replan(args: argparse.Namespace) -> int:
     from vlbisched.summary import schedule_text
     from vlbisched.validate import validate
 
+    if args.schedule.is_dir() and (args.schedule / "joint.json").is_file():
+        raise UsageError(
+            f"{args.schedule} is a joint plan; replan works on one spacecraft's schedule "
+            f"(e.g. {args.schedule / 'NAME'}), which leaves the others and joint.json as "
+            "they are: to keep the space-space samples, plan the pair again from --now"
+        )
     schedule = load_schedule(args.schedule)
     h = schedule.horizon()
     span = (h.start_utc, h.end_utc)

@@ -34,7 +34,7 @@ __all__ = ["export_oem", "export_station_tables", "export_vex", "station_tables"
 
 def _geometry(schedule: Schedule) -> Geometry:
     sc = schedule.scenario
-    craft = next(c for c in sc.spacecraft if c.name == schedule.spacecraft)
+    craft = sc.craft(schedule.spacecraft)
     return Geometry(sc, sc.source(schedule.source), schedule.horizon(), craft)
 
 
@@ -328,7 +328,7 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
     telescopes fixed sites, every scan with the stations taking part."""
     plans = _plans(schedules)
     sc = plans[0].scenario
-    crafts = [next(c for c in sc.spacecraft if c.name == s.spacecraft) for s in plans]
+    crafts = [sc.craft(s.spacecraft) for s in plans]
     h = plans[0].horizon()
     geos = [_geometry(s) for s in plans]
     geo = geos[0]

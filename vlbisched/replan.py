@@ -129,7 +129,7 @@ def replan(
         return schedule, [], log
 
     scenario = with_events(schedule.scenario, relevant)
-    craft = next(c for c in scenario.spacecraft if c.name == schedule.spacecraft)
+    craft = scenario.craft(schedule.spacecraft)
     state = _state_at(schedule, kept, t_replan)
     start = h.start_utc + timedelta(seconds=t_replan)
     tl = compute_timeline(
@@ -195,7 +195,7 @@ def _budget_left(p: PlanProblem, kept: list[Activity], h: Any, t0: float) -> Non
 
 
 def _blackouts(schedule: Schedule, scenario: Any, events: list[Any], h: Any) -> list[Activity]:
-    craft = next(c for c in scenario.spacecraft if c.name == schedule.spacecraft)
+    craft = scenario.craft(schedule.spacecraft)
     spans = [(b.start_utc, b.end_utc, b.label) for b in craft.operations.blackouts]
     spans += blackout_spans(events)
     out = []
@@ -209,7 +209,7 @@ def _blackouts(schedule: Schedule, scenario: Any, events: list[Any], h: Any) -> 
 def _finish(new: Schedule, events: list[Any]) -> None:
     """Metrics and the battery curve of the merged schedule, over its whole horizon."""
     start = parse_iso_utc(new.start_utc)
-    craft = next(c for c in new.scenario.spacecraft if c.name == new.spacecraft)
+    craft = new.scenario.craft(new.spacecraft)
     tl = compute_timeline(
         new.scenario, new.scenario.source(new.source), start, new.days, spacecraft=craft
     )

@@ -101,7 +101,7 @@ def activity_axes(schedule: Schedule, ax: Any) -> Any:
 def _spacecraft_part(schedule: Schedule) -> tuple[Timeline, dict[str, str], str]:
     """One spacecraft's figures (title to PNG) and its activity table."""
     sc = schedule.scenario
-    craft = next(c for c in sc.spacecraft if c.name == schedule.spacecraft)
+    craft = sc.craft(schedule.spacecraft)
     start = parse_iso_utc(schedule.start_utc)
     tl = compute_timeline(sc, sc.source(schedule.source), start, schedule.days, spacecraft=craft)
     n_rows = len(tl.constraints) + 1

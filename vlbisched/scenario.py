@@ -390,6 +390,14 @@ class Scenario(Model):
                 raise ValueError(f"{label} names must be unique; repeated: {', '.join(dupes)}")
         return self
 
+    def craft(self, name: str) -> Spacecraft:
+        """The spacecraft of that name (case aside)."""
+        for c in self.spacecraft:
+            if c.name.lower() == name.lower():
+                return c
+        known = ", ".join(c.name for c in self.spacecraft)
+        raise ScenarioError(f"unknown spacecraft {name!r}; this scenario has: {known}")
+
     def source(self, key: str) -> Source:
         for s in self.sources:
             if s.matches(key):

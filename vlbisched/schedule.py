@@ -166,7 +166,7 @@ class Schedule:
         }
 
     def _floor_wh(self) -> float:
-        craft = next(c for c in self.scenario.spacecraft if c.name == self.spacecraft)
+        craft = self.scenario.craft(self.spacecraft)
         assert craft.power is not None
         return craft.power.battery.min_soc * craft.power.battery.capacity_wh
 
@@ -190,7 +190,16 @@ def load_schedule(path: str | Path) -> Schedule:
         raise ScenarioError(f"{p}: not valid JSON: {exc}") from None
     if data.get("format") != FORMAT:
         raise ScenarioError(f"{p}: not a vlbisched schedule (format {data.get('format')!r})")
+    required = ("scenario", "spacecraft", "source", "start_utc", "days", "resolution_s")
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise ScenarioError(f"{p}: missing {', '.join(missing)}; write it with vlbisched plan")
     scenario = scenario_from_dict(data["scenario"], f"{p} (embedded scenario)")
+    try:
+        scenario.craft(data["spacecraft"])
+        scenario.source(data["source"])
+    except ScenarioError as exc:
+        raise ScenarioError(f"{p}: {exc} (its embedded scenario)") from None
     sched = Schedule(
         scenario=scenario,
         spacecraft=data["spacecraft"],
