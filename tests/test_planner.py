@@ -174,3 +174,17 @@ def test_uv_cells_fold_conjugates() -> None:
     cells = uv_cells(u, v, 20.0, 1.0, 10.0)
     assert cells[0] == cells[1] and cells[2] == cells[3]  # (u,v) and (-u,-v) share a cell
     assert cells[4] == -1  # inside the long-baseline threshold
+
+
+def test_day_windows_cover_the_whole_horizon() -> None:
+    from vlbisched.planner import window_starts
+
+    assert window_starts(576, 288) == [0, 144, 288]  # two days of 300 s bins
+    assert window_starts(374, 288) == [0, 86]  # the last window ends the horizon
+    assert window_starts(100, 288) == [0]
+    for n in range(289, 2000, 37):
+        starts = window_starts(n, 288)
+        covered = np.zeros(n, bool)
+        for lo in starts:
+            covered[lo : lo + 288] = True
+        assert covered.all() and starts[-1] + 288 == n

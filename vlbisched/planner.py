@@ -670,6 +670,15 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
     return out
 
 
+def window_starts(n_bins: int, day: int) -> list[int]:
+    """First bins of day-long windows every half day, the last one ending the horizon."""
+    last = max(n_bins - day, 0)
+    starts = list(range(0, last + 1, max(day // 2, 1)))
+    if starts[-1] != last:
+        starts.append(last)
+    return starts
+
+
 def window_search(
     m: cp_model.CpModel,
     models: list[_Model],
@@ -680,12 +689,13 @@ def window_search(
 ) -> tuple[float, dict[int, int], int]:
     """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
     plan (``values`` by proto index, every decision included): a time-window neighbourhood
-    search. Windows a day long start every half day, each with an equal share of
-    ``limit_s`` (deterministic). A window's plan is kept when it improves on ``value`` (any
-    feasible plan when None). Returns the objective, the plan and the number of windows."""
+    search. Windows a day long start every half day (the last one at the end), each with an
+    equal share of ``limit_s`` (deterministic). A window's plan is kept when it improves on
+    ``value`` (any feasible plan when None). Returns the objective, the plan and the number
+    of windows."""
     p = models[0].p
     day = max(1, round(86400.0 / p.resolution_s))
-    starts = list(range(0, max(p.n_bins - day, 0) + 1, day // 2)) or [0]
+    starts = window_starts(p.n_bins, day)
     per_bin = [_bin_variables(mod) for mod in models]
     m.maximize(expr)
     for lo in starts:
