@@ -35,6 +35,20 @@ def test_two_spacecraft_scenario_and_overrides_by_name() -> None:
     assert tuned.spacecraft[1].terminal.gimbal_deg == 80.0
 
 
+def test_only_telescopes_that_reach_the_frequency_form_baselines() -> None:
+    from vlbisched.timeline import compute_timeline
+    from vlbisched.uv import uv_points
+
+    sc = load_scenario(THEZA)
+    assert [t.name for t in sc.array] == ["ALMA", "APEX"]  # at 690 GHz
+    tl = compute_timeline(sc, sc.source("M87"), DAY0, 0.25, spacecraft=sc.spacecraft[0])
+    assert uv_points(tl).telescopes == ["ALMA", "APEX"]
+    assert not [c.name for c in tl.constraints if c.name in ("ground:SMA", "ground:NOEMA")]
+    # At 345 GHz every one of them observes.
+    low = load_scenario(THEZA, ["mission.frequency_ghz=345"])
+    assert [t.name for t in low.array] == ["ALMA", "APEX", "SMA", "JCMT", "NOEMA"]
+
+
 def test_space_space_baselines_span_the_analytic_range() -> None:
     """Coplanar circular orbits: |b| runs from r_B - r_A to r_A + r_B; on the sky of M87*,
     projected lengths stay within [(r_B - r_A) sin(beta), r_A + r_B], beta the source's angle
@@ -132,7 +146,7 @@ def test_joint_plan_counts_space_space_only_where_both_observe(
 
 def test_joint_uv_space_space_points_only_where_both_take_data(theza_joint_day: Path) -> None:
     from vlbisched.timeline import compute_timeline
-    from vlbisched.uv import joint_uv_layers
+    from vlbisched.uv import joint_uv_layers, uv_points
 
     plans = [load_schedule(theza_joint_day / name) for name in ("THEZA-A", "THEZA-B")]
     sc = plans[0].scenario
@@ -150,8 +164,12 @@ def test_joint_uv_space_space_points_only_where_both_take_data(theza_joint_day: 
     )
     np.testing.assert_allclose(u, ref_u, atol=1e-9)
     np.testing.assert_allclose(v, ref_v, atol=1e-9)
-    for name in ("THEZA-A", "THEZA-B"):
-        assert layers[f"{name}-ground"][0].size >= 1
+    # Space-ground points: where the telescope sees the source and the spacecraft takes data.
+    for plan, tl in zip(plans, tls, strict=True):
+        pts = uv_points(tl)
+        expected = (pts.visible & plan.taking_data(pts.t)[None, :]).sum()
+        assert layers[f"{plan.spacecraft}-ground"][0].size == expected
+    assert sum(layers[f"{n}-ground"][0].size for n in ("THEZA-A", "THEZA-B")) >= 1
     for png in ("uv.png", "THEZA-A/battery.png", "THEZA-B/battery.png"):
         assert (theza_joint_day / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -186,7 +204,9 @@ def test_joint_export_one_vex_with_each_orbiting_site(
     assert "semi-major_axis = 47800000.000 m;" in text
     codes = dict(re.findall(r"def (\w+);\n    ref \$SITE = ([\w-]+);", text))
     seen: dict[str, list[tuple[float, float]]] = {}
-    for start, body in re.findall(r"start = (\S+);(.*?)endscan;", text, flags=re.S):
+    for start, body in re.findall(
+        r"scan No\d+;\n    start = (\S+);(.*?)endscan;", text, flags=re.S
+    ):
         t0 = h.seconds_since_start(datetime.strptime(start, "%Yy%jd%Hh%Mm%Ss").replace(tzinfo=UTC))
         entries = re.findall(r"station = (\w+) : (\d+) sec : (\d+) sec", body)
         names = [codes[c] for c, _, _ in entries]
@@ -202,7 +222,9 @@ def test_joint_export_one_vex_with_each_orbiting_site(
         assert (IntervalSet.from_data(seen[plan.spacecraft]) ^ scans).duration < 1 * one_second
     # Radio telescopes: over what their station tables list (both spacecraft's scans).
     stations = pd.read_csv(out / "stations" / "all_stations.csv")
+    assert set(stations[stations.station_type == "radio"].station) <= {"ALMA", "APEX"}
     assert (stations.station_type == "radio").any()
+    assert "SMA" not in codes.values()  # no 690 GHz receiver: not in the VEX either
     for tel in sc.radio_telescopes:
         rows = stations[(stations.station == tel.name) & (stations.kind == "scan")]
         listed = IntervalSet(

@@ -122,7 +122,7 @@ def build_constraints(scenario: Scenario, craft: Spacecraft) -> list[Constraint]
 
     add("occultation", "occultation", False, occult, description="source clear of the Earth")
 
-    for tel in scenario.radio_telescopes:
+    for tel in scenario.array:
         add(
             f"ground:{tel.name}",
             "ground",

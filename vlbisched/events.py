@@ -212,6 +212,9 @@ def apply_events(p: PlanProblem, events: list[Any]) -> list[str]:
                 continue
             if e.station in p.stations:
                 p.link_ok[:, p.station_index(e.station), span] = False
+            elif e.station not in p.telescopes:
+                log.append(f"{describe(e)}: no effect (not observing at this frequency)")
+                continue
             else:
                 k = p.telescopes.index(e.station)
                 p.visible[k, span] = False

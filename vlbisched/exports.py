@@ -86,7 +86,7 @@ def station_tables(schedules: Schedule | Sequence[Schedule]) -> dict[str, pd.Dat
     scans = IntervalSet.union_all(_scan_set(s) for s in plans)
     geo = geos[plans[0].spacecraft]  # a source's elevation does not depend on the spacecraft
     source = plans[0].source
-    for tel in plans[0].scenario.radio_telescopes:
+    for tel in plans[0].scenario.array:
         rows = []
         for s0, s1 in scans:
             t = np.arange(s0, s1, 10.0)
@@ -335,7 +335,7 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
     exper = f"{sc.name}_{plans[0].source}_{h.iso(0.0)[:10].replace('-', '')}".lower()
     taken: set[str] = set()
     codes = {c.name: _code(c.name, taken, ends=True) for c in crafts}
-    for tel in sc.radio_telescopes:
+    for tel in sc.array:
         codes[tel.name] = _code(tel.name, taken)
     src = sc.source(plans[0].source)
     lines = [
@@ -367,7 +367,7 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
             f"site_ID = {codes[craft.name]}",
             *_site_elements(craft, craft_geo),
         )
-    for tel in sc.radio_telescopes:
+    for tel in sc.array:
         pos, _ = geo.stations[tel.name]
         x, y, z = (1e3 * pos).tolist()
         lines += _def(
@@ -382,7 +382,7 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
         lines += _def(
             craft.name, f"antenna_diam = {craft.antenna.diameter_m:g} m", "axis_type = x : y"
         )
-    for tel in sc.radio_telescopes:
+    for tel in sc.array:
         lines += _def(tel.name, f"antenna_diam = {tel.dish_m:g} m", "axis_type = az : el")
     ra = src.ra_deg / 15
     ra_h, ra_m = int(ra), int((ra % 1) * 60)

@@ -232,7 +232,7 @@ def build_problem(
 
     snap = tl.geometry.at(mids)
     occ_ok = tl.constraint("occultation").margin(snap, 0.0) >= 0
-    tels = sc.radio_telescopes
+    tels = sc.array
     visible = np.zeros((len(tels), n_bins), bool)
     long = np.zeros_like(visible)
     cell = np.full(visible.shape, -1, dtype=np.int64)

@@ -303,6 +303,8 @@ class Station(Model):
 class RadioTelescope(Station):
     dish_m: Annotated[float, Field(gt=0)]
     weight: Annotated[float, Field(ge=0)] = 1.0
+    #: the highest frequency its receivers reach; above it the telescope forms no baseline
+    max_frequency_ghz: Annotated[float, Field(gt=0)] | None = None
 
 
 class OpticalStation(Station):
@@ -389,6 +391,12 @@ class Scenario(Model):
             if dupes:
                 raise ValueError(f"{label} names must be unique; repeated: {', '.join(dupes)}")
         return self
+
+    @property
+    def array(self) -> list[RadioTelescope]:
+        """The radio telescopes that observe at the mission's frequency."""
+        f = self.mission.frequency_ghz
+        return [t for t in self.radio_telescopes if (t.max_frequency_ghz or f) >= f]
 
     def craft(self, name: str) -> Spacecraft:
         """The spacecraft of that name (case aside)."""

@@ -48,6 +48,15 @@ def windows_summary(tl: Timeline, table: pd.DataFrame, loss: dict[str, float]) -
     }
 
 
+def _array_line(sc: Any) -> list[str]:
+    """The telescopes left out at the mission's frequency, when there are any."""
+    left_out = [t for t in sc.radio_telescopes if t not in sc.array]
+    if not left_out:
+        return []
+    names = ", ".join(f"{t.name} (to {t.max_frequency_ghz:g} GHz)" for t in left_out)
+    return [f"at {sc.mission.frequency_ghz:g} GHz no baselines from {names}"]
+
+
 def windows_text(tl: Timeline, table: pd.DataFrame, loss: dict[str, float]) -> str:
     h = tl.horizon
     lines = [
@@ -56,6 +65,7 @@ def windows_text(tl: Timeline, table: pd.DataFrame, loss: dict[str, float]) -> s
         f"roll states {', '.join(f'{r:g}' for r in tl.roll_states)} deg; plan flips "
         f"{tl.roll_plan.switch_times_s.size} times; edges to "
         f"{tl.scenario.timeline.edge_tolerance_s:g} s",
+        *_array_line(tl.scenario),
         "",
         f"{'constraint':<20} {'role':<11} {'roll':>5} {'windows':>7} {'hours':>8} "
         f"{'% time':>7} {'uv loss %':>9}",

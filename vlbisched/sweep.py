@@ -137,8 +137,9 @@ def run_sweep(
         import os
 
         n = workers or min(len(points), os.cpu_count() or 1)
+        # Any free port for the dashboard: a second cluster on the machine must not collide.
         cluster = LocalCluster(
-            n_workers=max(1, n), threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=max(1, n), threads_per_worker=1, processes=True, dashboard_address=":0"
         )
         client = Client(cluster)
     try:

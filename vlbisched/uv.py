@@ -92,7 +92,7 @@ def uv_points(tl: Timeline, roll: RollKey = PLAN) -> UVPoints:
     holds["combined"] = np.logical_and.reduce(
         [holds[n] for n in in_combined] or [np.ones(tl.grid.size, bool)]
     )
-    tels = sc.radio_telescopes
+    tels = sc.array
     u = np.empty((len(tels), tl.grid.size))
     v = np.empty_like(u)
     visible = np.empty(u.shape, bool)
