@@ -7,9 +7,9 @@ a space-space (u,v) cell counts if one of its bins has that literal. The objecti
 space-ground cells of every spacecraft and the space-space cells (weight
 ``SPACE_SPACE_WEIGHT``), then, as for one spacecraft, the weighted long-baseline time.
 
-Over more than a day one search over the whole horizon stalls far from its bound (a THEZA
-week: 19 %); both phases then re-optimise day-long windows in turn, from the greedy plans,
-with every other decision fixed.
+Over more than a day one search over the whole horizon stalls far from its bound; both
+phases then re-optimise day-long windows in turn, from the greedy plans, with every other
+decision fixed.
 """
 
 from __future__ import annotations
