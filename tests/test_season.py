@@ -25,6 +25,16 @@ D1 = datetime(2025, 1, 2, tzinfo=UTC)
 VOLATILE = ["solve_time_s"]
 
 
+def _perth_outage(folder: Path) -> Path:
+    """An events file: Perth out from 09:00 to 12:00 on the first day."""
+    events = folder / "events.toml"
+    events.write_text(
+        '[[events]]\nkind = "station_outage"\nstation = "Perth"\n'
+        "start_utc = 2025-01-01T09:00:00Z\nend_utc = 2025-01-01T12:00:00Z\n"
+    )
+    return events
+
+
 def stable(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns=[c for c in VOLATILE if c in table.columns]).reset_index(drop=True)
 
@@ -70,11 +80,7 @@ def test_joint_season_carries_each_spacecraft_state(tmp_path: Path) -> None:
     assert (tmp_path / "days" / "2025-01-02" / "row.json").stat().st_mtime_ns == first
     pd.testing.assert_frame_equal(again, table)
     # Events belong to one spacecraft: the command asks which.
-    events = tmp_path / "events.toml"
-    events.write_text(
-        '[[events]]\nkind = "station_outage"\nstation = "Perth"\n'
-        "start_utc = 2025-01-01T09:00:00Z\nend_utc = 2025-01-01T12:00:00Z\n"
-    )
+    events = _perth_outage(tmp_path)
     args = ["season", str(THEZA), "--source", "M87", "--from", "2025-01-01", "--to"]
     code = main([*args, "2025-01-01", "--events", str(events), "--out", str(tmp_path / "e")])
     assert code == 2
@@ -105,11 +111,7 @@ def test_season_command_writes_table_and_plots(
     for png in ("losses.png", "uv.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
     # --events replays the events in the days they fall in.
-    events = tmp_path / "events.toml"
-    events.write_text(
-        '[[events]]\nkind = "station_outage"\nstation = "Perth"\n'
-        "start_utc = 2025-01-01T09:00:00Z\nend_utc = 2025-01-01T12:00:00Z\n"
-    )
+    events = _perth_outage(tmp_path)
     one_day = ["season", str(BHEX), "--source", "M87", "--from", "2025-01-01", "--to"]
     out = tmp_path / "with-events"
     assert main([*one_day, "2025-01-01", "--events", str(events), "--out", str(out)]) == 0

@@ -248,20 +248,13 @@ def test_joint_export_one_vex_with_each_orbiting_site(
 def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
     """Over two days the day-window search runs; the reported objective is the plans' own
     count of cells, never above the bound, and both schedules validate."""
-    from vlbisched.joint import SPACE_SPACE_WEIGHT, solve_joint
-    from vlbisched.problem import WEIGHT_SCALE, build_problem, score
+    from vlbisched.joint import SPACE_SPACE_WEIGHT, joint_problems, solve_joint
+    from vlbisched.problem import WEIGHT_SCALE, score
     from vlbisched.schedule import from_plan
-    from vlbisched.timeline import compute_timeline
     from vlbisched.validate import validate
 
     sc = load_scenario(THEZA)
-    system = SolarSystem(Horizon(DAY0, 2 * 86400.0))
-    problems = [
-        build_problem(
-            compute_timeline(sc, sc.source("M87"), DAY0, 2.0, spacecraft=c, solar_system=system)
-        )
-        for c in sc.spacecraft
-    ]
+    problems = joint_problems(sc, sc.source("M87"), DAY0, 2.0)
     joint = solve_joint(problems, 2.0)
     assert joint.search["window_passes"] == 3 and joint.search["window_gain"] >= 0
     ground = sum(

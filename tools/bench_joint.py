@@ -16,11 +16,8 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from vlbisched.ephemeris import Horizon, SolarSystem
-from vlbisched.joint import solve_joint
-from vlbisched.problem import build_problem
+from vlbisched.joint import joint_problems, solve_joint
 from vlbisched.scenario import load_scenario
-from vlbisched.timeline import compute_timeline
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,20 +33,7 @@ def main() -> None:
     builds, solves = [], []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        system = SolarSystem(Horizon(start, args.days * 86400.0))
-        problems = [
-            build_problem(
-                compute_timeline(
-                    scenario,
-                    scenario.source("M87"),
-                    start,
-                    args.days,
-                    spacecraft=craft,
-                    solar_system=system,
-                )
-            )
-            for craft in scenario.spacecraft
-        ]
+        problems = joint_problems(scenario, scenario.source("M87"), start, args.days)
         t1 = time.perf_counter()
         joint = solve_joint(problems, args.time_limit)
         builds.append(t1 - t0)

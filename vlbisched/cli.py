@@ -768,23 +768,13 @@ def _plan_joint(
     start: datetime,
     blackouts: list[tuple[datetime, datetime]],
 ) -> int:
-    from vlbisched.ephemeris import Horizon, SolarSystem
     from vlbisched.io import write_json
-    from vlbisched.joint import solve_joint
-    from vlbisched.problem import build_problem
+    from vlbisched.joint import joint_problems, solve_joint
     from vlbisched.schedule import from_plan
     from vlbisched.summary import schedule_text
-    from vlbisched.timeline import compute_timeline
     from vlbisched.validate import validate
 
-    system = SolarSystem(Horizon(start, args.days * 86400.0))
-    problems = [
-        build_problem(
-            compute_timeline(scenario, source, start, args.days, spacecraft=c, solar_system=system),
-            extra_blackouts=blackouts,
-        )
-        for c in scenario.spacecraft
-    ]
+    problems = joint_problems(scenario, source, start, args.days, extra_blackouts=blackouts)
     joint = solve_joint(problems, args.time_limit)
     out = args.out or Path("schedules") / scenario.name / f"{source.name}-{start:%Y-%m-%d}"
     schedules = [from_plan(p, r) for p, r in zip(problems, joint.results, strict=True)]

@@ -83,34 +83,41 @@ def station_tables(schedules: Schedule | Sequence[Schedule]) -> dict[str, pd.Dat
                 {"spacecraft": schedule.spacecraft, **r} for r in _optical_rows(schedule, geo, st)
             ]
         out[st.name] = _frame(rows, st.name, "optical")
-    scans = IntervalSet.union_all(_scan_set(s) for s in plans)
-    geo = geos[plans[0].spacecraft]  # a source's elevation does not depend on the spacecraft
+    scan_sets = {s.spacecraft: _scan_set(s) for s in plans}
+    geo = geos[plans[0].spacecraft]
     source = plans[0].source
     for tel in plans[0].scenario.array:
         rows = []
-        for s0, s1 in scans:
-            t = np.arange(s0, s1, 10.0)
-            el = geo.at(t).source_elevation_deg(tel.name)
-            up = IntervalSet.from_mask(
-                np.append(t, s1), np.append(el >= tel.min_elevation_deg, False)
+        for a, b, el in _radio_spans(geo, tel, IntervalSet.union_all(scan_sets.values())):
+            with_ = [name for name, scans in scan_sets.items() if scans & IntervalSet.span(a, b)]
+            rows.append(
+                {
+                    "spacecraft": ", ".join(with_),
+                    "kind": "scan",
+                    "start_utc": h.iso(a),
+                    "end_utc": h.iso(b),
+                    "duration_s": round(b - a, 1),
+                    "source": source,
+                    "elevation_min_deg": round(float(el.min()), 2),
+                    "elevation_max_deg": round(float(el.max()), 2),
+                    "detail": f"{source} with {' and '.join(with_)}",
+                }
             )
-            for a, b in up:
-                sel = (t >= a) & (t < b)
-                with_ = [s.spacecraft for s in plans if _scan_set(s) & IntervalSet.span(a, b)]
-                rows.append(
-                    {
-                        "spacecraft": ", ".join(with_),
-                        "kind": "scan",
-                        "start_utc": h.iso(a),
-                        "end_utc": h.iso(b),
-                        "duration_s": round(b - a, 1),
-                        "source": source,
-                        "elevation_min_deg": round(float(el[sel].min()), 2),
-                        "elevation_max_deg": round(float(el[sel].max()), 2),
-                        "detail": f"{source} with {' and '.join(with_)}",
-                    }
-                )
         out[tel.name] = _frame(rows, tel.name, "radio")
+    return out
+
+
+def _radio_spans(
+    geo: Geometry, tel: Any, scans: IntervalSet
+) -> list[tuple[float, float, np.ndarray]]:
+    """Where a telescope records: above its mask while some spacecraft scans, with the
+    elevations sampled there (10 s). A source's elevation does not depend on the spacecraft."""
+    out = []
+    for s0, s1 in scans:
+        t = np.arange(s0, s1, 10.0)
+        el = geo.at(t).source_elevation_deg(tel.name)
+        up = IntervalSet.from_mask(np.append(t, s1), np.append(el >= tel.min_elevation_deg, False))
+        out += [(a, b, el[(t >= a) & (t < b)]) for a, b in up]
     return out
 
 
@@ -418,13 +425,10 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
         "$SCHED;",
     ]
     taking_part = {s.spacecraft: _scan_set(s) for s in plans}
-    for name, table in station_tables(plans).items():
-        if (table.kind == "scan").any():
-            rows = table[table.kind == "scan"]
-            taking_part[name] = IntervalSet(
-                [h.seconds_since_start(parse_iso_utc(x)) for x in rows.start_utc],
-                [h.seconds_since_start(parse_iso_utc(x)) for x in rows.end_utc],
-            )
+    scans_any = IntervalSet.union_all(taking_part.values())
+    for tel in sc.array:
+        spans = _radio_spans(geo, tel, scans_any)
+        taking_part[tel.name] = IntervalSet([a for a, _, _ in spans], [b for _, b, _ in spans])
     scans = vex_scans(taking_part, [s.spacecraft for s in plans])
     for k, (a, _, entries) in enumerate(scans, start=1):
         lines += [

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from datetime import datetime
 from itertools import combinations
 from typing import Any
 
@@ -23,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 from ortools.sat.python import cp_model
 
+from vlbisched.ephemeris import Horizon, SolarSystem
 from vlbisched.greedy import greedy_plan
 from vlbisched.planner import (
     TIDY_SCALE,
@@ -39,11 +41,12 @@ from vlbisched.planner import (
     power_ok,
     window_search,
 )
-from vlbisched.problem import WEIGHT_SCALE, PlanProblem, score, uv_cells
-from vlbisched.scenario import ScenarioError
+from vlbisched.problem import WEIGHT_SCALE, PlanProblem, PlanState, build_problem, score, uv_cells
+from vlbisched.scenario import Scenario, ScenarioError, Source
+from vlbisched.timeline import compute_timeline
 from vlbisched.uv import space_space_uv
 
-__all__ = ["JointResult", "solve_joint", "space_space_cells"]
+__all__ = ["JointResult", "joint_problems", "solve_joint", "space_space_cells"]
 
 SPACE_SPACE_WEIGHT = 100  # hundredths, like a telescope of weight 1
 
@@ -94,6 +97,27 @@ def space_space_cells(pa: PlanProblem, pb: PlanProblem) -> tuple[npt.NDArray[np.
         sc.planner.cell_angle_deg,
     )
     return cells, (u, v)
+
+
+def joint_problems(
+    scenario: Scenario,
+    source: Source,
+    start: datetime,
+    days: float,
+    states: dict[str, PlanState] | None = None,
+    extra_blackouts: list[tuple[datetime, datetime]] | None = None,
+    solar_system: SolarSystem | None = None,
+) -> list[PlanProblem]:
+    """Every spacecraft's problem on one horizon and one Sun and Moon, each from its state."""
+    system = solar_system or SolarSystem(Horizon(start, days * 86400.0))
+    return [
+        build_problem(
+            compute_timeline(scenario, source, start, days, spacecraft=c, solar_system=system),
+            state=(states or {}).get(c.name, PlanState()),
+            extra_blackouts=extra_blackouts,
+        )
+        for c in scenario.spacecraft
+    ]
 
 
 def solve_joint(problems: list[PlanProblem], time_limit_s: float | None = None) -> JointResult:

@@ -414,12 +414,14 @@ def solve(
     cells_phase = settings.objective == "cells"
     windows = hint is not None and longer_than_a_day(p) and power_ok(p, hint)
     window_values = hint_values(m) if windows else {}
+    hint_cells = None
+    if cells_phase and hint is not None:
+        hint_cells = float(score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE)
     for k, (label, expr) in enumerate(objectives):
-        if k == 0 and cells_phase and hint is not None:
+        if k == 0 and hint is not None and hint_cells is not None:
             # Every reachable cell at its best weight bounds the objective; a hint that
             # reaches it is optimal, and the search would only re-prove it.
-            value = score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE
-            if round(value) == cap and power_ok(p, hint):
+            if round(hint_cells) == cap and power_ok(p, hint):
                 phases.append(
                     {
                         "objective": label,
@@ -439,9 +441,8 @@ def solve(
             # Longer than a day, one search over the horizon makes slow progress (and its
             # wall-clock cap would bind): re-optimise day-long windows in turn instead.
             t1 = time.perf_counter()
-            start = None  # any plan a window finds: each starts from the current one
-            if k == 0 and cells_phase and hint is not None:
-                start = float(score(p, hint.station >= 0)["weighted_cells"] * WEIGHT_SCALE)
+            # Later phases keep any plan a window finds: each starts from the current one.
+            start = hint_cells if k == 0 else None
             value, window_values, n = window_search(m, [model], window_values, expr, start, share)
             phases.append(
                 {

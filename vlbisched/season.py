@@ -130,14 +130,9 @@ def plan_joint_day(
 ) -> tuple[dict[str, Any], list[Any], dict[str, Any], dict[str, np.ndarray]]:
     """One day of every spacecraft, planned jointly: joint.json's figures, the schedules,
     the summary row (totals, then per spacecraft and per pair) and the (u,v) samples."""
-    from vlbisched.joint import solve_joint
+    from vlbisched.joint import joint_problems, solve_joint
 
-    problems = []
-    for craft in scenario.spacecraft:
-        tl = compute_timeline(
-            scenario, source, day, 1.0, spacecraft=craft, solar_system=solar_system
-        )
-        problems.append(build_problem(tl, state=states.get(craft.name, PlanState())))
+    problems = joint_problems(scenario, source, day, 1.0, states, solar_system=solar_system)
     joint = solve_joint(problems, time_limit_s)
     schedules = [from_plan(p, r) for p, r in zip(problems, joint.results, strict=True)]
     meta = joint.summary([s.spacecraft for s in schedules])
