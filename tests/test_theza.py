@@ -258,7 +258,7 @@ def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
     result = plan.result
     assert all(ph.get("search") == "3 day windows" for ph in result.phases)
     ground = sum(
-        score(p, d.data)["weighted_cells"] for p, d in zip(plan.problems, result.plans, strict=True)
+        score(p, d)["weighted_cells"] for p, d in zip(plan.problems, result.plans, strict=True)
     )
     (pair,) = result.pairs
     assert result.objective == pytest.approx(ground + pair.space_space_cells)

@@ -186,7 +186,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _command(sub, "plan", "plan scans, slews, desaturations and links (CP-SAT)")
     _common(p)
-    p.add_argument("--source", required=True, help="source name, e.g. M87")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--source", help="source name, e.g. M87")
+    which.add_argument(
+        "--sources",
+        metavar="A,B,...",
+        help="several sources, e.g. M87,SgrA,3C279: the planner picks one bin by bin, "
+        "changing source by an eigen-axis slew (one spacecraft)",
+    )
     p.add_argument(
         "--spacecraft",
         default=None,
@@ -590,20 +597,23 @@ def parse_blackout(text: str) -> tuple[datetime, datetime]:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from vlbisched.outputs.summary import plan_text
-    from vlbisched.pipeline import PlanRequest, plan_horizon
+    from vlbisched.pipeline import PlanRequest, plan_horizon, plan_sources
 
     scenario = _load(args)
-    source = scenario.source(args.source)
+    sources = plan_sources(scenario, args.sources or args.source)
     start = parse_utc(args.start, "--start")
     crafts = (_craft(scenario, args.spacecraft).name,) if args.spacecraft else None
-    folder = f"{source.name}-{start:%Y-%m-%d}"
+    if len(sources) > 1 and crafts is None and len(scenario.spacecraft) > 1:
+        names = ", ".join(c.name for c in scenario.spacecraft)
+        raise UsageError(f"--sources plans one spacecraft; add --spacecraft (one of {names})")
+    folder = f"{'+'.join(s.name for s in sources)}-{start:%Y-%m-%d}"
     if args.spacecraft and len(scenario.spacecraft) > 1:
         folder += f"-{args.spacecraft}"
     out = args.out or Path("plans") / scenario.name / folder
     _check_out_dir(out, "--out")
     request = PlanRequest(
         scenario=scenario,
-        source=source.name,
+        source=",".join(s.name for s in sources),
         start_utc=start,
         days=args.days,
         spacecraft=crafts,

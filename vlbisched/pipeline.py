@@ -109,6 +109,8 @@ class Plan:
     #: the command line that asked for the plan (None from Python), for its provenance
     command: str | None = None
     created_utc: datetime = field(default_factory=lambda: datetime.now(UTC))
+    #: per spacecraft, a timeline per source (``timelines`` holds the first of each)
+    source_timelines: list[list[Timeline]] = field(default_factory=list)
 
     @property
     def valid(self) -> bool | None:
@@ -158,34 +160,45 @@ def plan_horizon(request: PlanRequest, solar_system: SolarSystem | None = None) 
     blackouts = cast(list[tuple[datetime, datetime]], list(request.blackouts))
     # Every blackout, whatever its origin, lives in the scenario the schedules embed.
     scenario = with_blackouts(with_events(request.scenario, list(request.events)), blackouts)
-    source = scenario.source(request.source)
+    sources = plan_sources(scenario, request.source)
     names = request.spacecraft or tuple(c.name for c in scenario.spacecraft)
     crafts = [scenario.craft(n) for n in names]
+    if len(sources) > 1 and len(crafts) > 1:
+        raise ScenarioError(
+            f"several sources ({request.source}) are planned for one spacecraft at a time; "
+            f"give --spacecraft (one of {', '.join(c.name for c in crafts)})"
+        )
     system = solar_system or SolarSystem(Horizon(start, request.days * 86400.0))
 
     cp_sat = request.planner == "cp-sat"
     stages = len(crafts) + 1 + cp_sat + (request.power_cost and cp_sat) + request.validate
     with Progress(stages, "stages", "plan ", enabled=request.progress) as bar:
-        return _plan(request, scenario, source, start, crafts, system, bar)
+        return _plan(request, scenario, sources, start, crafts, system, bar)
 
 
 def _plan(
     request: PlanRequest,
     scenario: Scenario,
-    source: Any,
+    sources: Sequence[Any],
     start: datetime,
     crafts: Sequence[Any],
     system: SolarSystem,
     bar: Progress,
 ) -> Plan:
     timelines, problems, log = [], [], []
+    by_source: list[list[Timeline]] = []
     for craft in crafts:
         bar.note(f"timeline and problem of {craft.name}")
-        tl = compute_timeline(
-            scenario, source, start, request.days, spacecraft=craft, solar_system=system
-        )
+        tls = [
+            compute_timeline(
+                scenario, source, start, request.days, spacecraft=craft, solar_system=system
+            )
+            for source in sources
+        ]
+        tl = tls[0]
+        by_source.append(tls)
         events = [e for e in request.events if applies_to(e, craft.name)]
-        problem = build_problem(tl, request.states.get(craft.name))
+        problem = build_problem(tls, request.states.get(craft.name))
         problem, lines = apply_events(problem, events)
         used = request.used_scan_s.get(craft.name, {})
         if used:
@@ -211,7 +224,7 @@ def _plan(
     schedules = []
     for i, (p, tl) in enumerate(zip(problems, timelines, strict=True)):
         record = solver_record(result, p)
-        s = from_plan(p, tl, result.plans[i], record, result.explanations[i])
+        s = from_plan(p, tl, result.plans[i], record, result.explanations[i], by_source[i])
         schedules.append(s)
     if request.power_cost and request.planner == "cp-sat":
         bar.note("battery cost")
@@ -227,13 +240,31 @@ def _plan(
         result=result,
         schedules=schedules,
         event_log=log,
-        losses_percent=plan_losses(timelines, problems),
+        losses_percent=plan_losses(
+            [t for tls in by_source for t in tls],
+            [p for p, tls in zip(problems, by_source, strict=True) for _ in tls],
+        ),
+        source_timelines=by_source,
     )
     if request.validate:
         bar.note("validation at 1 s")
         plan.violations = validate_plan(plan.manifest(), schedules)
         bar.step(f"{len(plan.violations)} violations")
     return plan
+
+
+def plan_sources(scenario: Scenario, names: str) -> list[Any]:
+    """The sources a request names, comma-separated ("M87,SgrA"), each once."""
+    keys = [n.strip() for n in names.split(",")]
+    if not all(keys):
+        raise ScenarioError(
+            f"sources {names!r}: give source names separated by commas, e.g. M87,SgrA"
+        )
+    found = [scenario.source(k) for k in keys]
+    seen = [s.name for s in found]
+    if len(set(seen)) < len(seen):
+        raise ScenarioError(f"sources {names!r} name one source twice; list each once")
+    return found
 
 
 def _budget_left(p: PlanProblem, h: Horizon, used: Mapping[date, float]) -> dict[int, int]:

@@ -20,6 +20,8 @@ import numpy.typing as npt
 from vlbisched.core.vectors import angle_deg, dot
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     import pandas as pd
 
     from vlbisched.core.geometry import Geometry, Snapshot
@@ -134,6 +136,16 @@ def load_w(loads: Loads, t: FloatArray, activities: list[Activity]) -> FloatArra
     return out
 
 
+def source_at(t: FloatArray, activities: list[Activity], start: str) -> npt.NDArray[np.object_]:
+    """Source pointed at, at times ``t``: a scan's from its start, a slew's from its end."""
+    moves = sorted((a for a in activities if a.kind in ("scan", "slew")), key=lambda a: a.start_s)
+    out = np.full(t.shape, start, dtype=object)
+    for a in moves:
+        if a.source is not None:
+            out[t >= (a.end_s if a.kind == "slew" else a.start_s)] = a.source
+    return out
+
+
 def roll_at(t: FloatArray, activities: list[Activity], start_roll: float | None) -> FloatArray:
     """Roll held at times ``t``: a scan's roll during it and until the next slew ends; NaN
     while slewing (the caller takes the worse of the two states there)."""
@@ -160,20 +172,34 @@ def soc_curve(
     start_roll: float | None = None,
     initial_wh: float | None = None,
     roll_states: list[float] | None = None,
+    *,
+    sources: Mapping[str, Geometry] | None = None,
+    states: list[tuple[str, float]] | None = None,
+    start_source: str | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """Times (s) and state of charge (Wh) over a schedule, integrated at ``step_s``."""
+    """Times (s) and state of charge (Wh) over a schedule, integrated at ``step_s``.
+
+    Several sources: ``sources`` maps each to its geometry and ``states`` lists the
+    (source, roll) attitude states; a state is held as the scans' and slews' sources say."""
     t = np.arange(0.0, duration_s, step_s)
-    snap = geometry.at(t)
     roll = roll_at(t, activities, start_roll)
-    states = roll_states or [0.0]
-    gens = {r: generation_w(snap, r, panel) for r in states}
+    if sources is None or states is None:
+        snap = geometry.at(t)
+        keys = [("", r) for r in (roll_states or [0.0])]
+        gens = {k: generation_w(snap, k[1], panel) for k in keys}
+        on = np.full(t.shape, "", dtype=object)
+    else:
+        snaps = {name: g.at(t) for name, g in sources.items()}
+        keys = list(states)
+        gens = {k: generation_w(snaps[k[0]], k[1], panel) for k in keys}
+        on = source_at(t, activities, start_source or keys[0][0])
     gen = np.full(t.shape, np.inf)
-    for r in states:
-        held = np.isclose(roll, r)
-        gen[held] = gens[r][held]
+    for k in keys:
+        held = np.isclose(roll, k[1]) & (on == k[0])
+        gen[held] = gens[k][held]
     slewing = ~np.isfinite(gen)
     if slewing.any():
-        gen[slewing] = np.min([gens[r][slewing] for r in states], axis=0)
+        gen[slewing] = np.min([gens[k][slewing] for k in keys], axis=0)
     soc = integrate_soc(gen, load_w(power.loads, t, activities), step_s, power.battery, initial_wh)
     return np.append(t, duration_s), soc
 

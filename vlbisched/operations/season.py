@@ -134,7 +134,7 @@ def _day_metrics(plan: Plan) -> dict[str, float | None]:
     us, vs = [], []
     for p, d in zip(plan.problems, plan.result.plans, strict=True):
         assert p.u_glambda is not None and p.v_glambda is not None
-        taken = p.visible & d.data[None, :]
+        taken = p.taken(d)
         us.append(p.u_glambda[taken])
         vs.append(p.v_glambda[taken])
     for c in plan.couplings:
@@ -156,8 +156,8 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
         seen = p.visible & keep[None, :]
         all_u.append(p.u_glambda[seen])
         all_v.append(p.v_glambda[seen])
-        used_u.append(p.u_glambda[seen & d.data[None, :]])
-        used_v.append(p.v_glambda[seen & d.data[None, :]])
+        used_u.append(p.u_glambda[seen & p.taken(d)])
+        used_v.append(p.v_glambda[seen & p.taken(d)])
     for c in plan.couplings:
         pa, pb = plan.problems[c.a], plan.problems[c.b]
         could = pa.link_ok.any(axis=(0, 1)) & pb.link_ok.any(axis=(0, 1)) & keep

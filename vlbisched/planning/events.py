@@ -299,10 +299,11 @@ def apply_events(p: PlanProblem, events: list[Any]) -> tuple[PlanProblem, list[s
                 log.append(f"{describe(e)}: no effect (not observing at this frequency)")
                 continue
             else:
-                k = p.telescopes.index(e.station)
-                visible[k, span] = False
-                long[k, span] = False
-                cell[k, span] = -1
+                # Every row of the telescope: one per source of the plan.
+                for k in [i for i, name in enumerate(p.telescopes) if name == e.station]:
+                    visible[k, span] = False
+                    long[k, span] = False
+                    cell[k, span] = -1
             log.append(f"{describe(e)}: {span.stop - span.start} bins masked")
         elif e.kind in ("safe_mode", "blackout"):
             # Blocked where the problem was built (the scenario's blackouts), so that the

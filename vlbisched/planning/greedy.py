@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from vlbisched.errors import ScenarioError
-from vlbisched.planning.problem import Coupling, PlanProblem, runs
+from vlbisched.planning.problem import Coupling, PlanProblem, runs, score
 from vlbisched.planning.result import Decisions, PlanResult, evaluate, power_ok
 
 __all__ = ["greedy_plan", "greedy_result"]
@@ -57,11 +57,31 @@ def greedy_result(
 
 
 def greedy_plan(p: PlanProblem) -> Decisions:
-    """Longest windows first, under every rule of the CP-SAT model."""
+    """Longest windows first, under every rule of the CP-SAT model. With several sources,
+    the better of that over every source's states and each source's alone (by weighted
+    cells, then weighted long-baseline minutes, a plan the battery carries first)."""
+    if not p.several_sources:
+        return _longest_first(p)
+    plans = [_longest_first(p)]
+    for s in range(len(p.sources)):
+        other = np.asarray(p.state_source) != s
+        alone = replace(
+            p, scan_ok=p.scan_ok & ~other[:, None], link_ok=p.link_ok & ~other[:, None, None]
+        )
+        plans.append(_longest_first(alone))
+
+    def rank(d: Decisions) -> tuple[bool, float, float]:
+        f = score(p, d)
+        return power_ok(p, d), f["weighted_cells"], f["weighted_long_baseline_minutes"]
+
+    return max(plans, key=rank)
+
+
+def _longest_first(p: PlanProblem) -> Decisions:
     nb, nr = p.n_bins, len(p.roll_states)
     scan_roll = np.full(nb, -1, dtype=np.int64)  # roll of the scan holding the bin, or -1
     busy = p.blocked.copy()  # bins no new scan may take (blackouts, slews kept free)
-    fixed_roll = p.roll_index(p.state.roll_deg) if p.state.roll_deg is not None else None
+    fixed_roll = p.initial_state()
 
     candidates = []
     for r in range(nr):
@@ -165,8 +185,7 @@ def _trim_for_slews(
     r: int,
     fixed_roll: int | None,
 ) -> tuple[int, int]:
-    """The longest free part of [a, b), leaving a slew's room to scans of another roll."""
-    d = p.slew_bins
+    """The longest free part of [a, b), leaving a slew's room to scans of another state."""
     free = ~((scan_roll >= 0) | busy)[a:b]
     stretches = runs(free)
     if not stretches:
@@ -177,6 +196,7 @@ def _trim_for_slews(
     prev_roll = int(scan_roll[prev[-1]]) if prev.size else fixed_roll
     prev_end = int(prev[-1]) + 1 if prev.size else 0
     if prev_roll is not None and prev_roll != r:
+        d = p.slew_between(prev_roll, r)
         a = max(a, prev_end + d)
         while a < b and busy[a - d : a].any():
             a += 1
@@ -184,6 +204,7 @@ def _trim_for_slews(
     if nxt.size:
         next_start = b + int(nxt[0])
         if int(scan_roll[next_start]) != r:
+            d = p.slew_between(r, int(scan_roll[next_start]))
             b = min(b, next_start - d)
             while b > a and busy[b : b + d].any():
                 b -= 1
@@ -197,7 +218,7 @@ def _slews(p: PlanProblem, scan_roll: np.ndarray, fixed_roll: int | None) -> np.
     for a, _ in runs(scan_roll >= 0):
         r = int(scan_roll[a])
         if prev is not None and r != prev:
-            slew[a - p.slew_bins : a] = True
+            slew[a - p.slew_between(prev, r) : a] = True
         prev = r
     return slew
 

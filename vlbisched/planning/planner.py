@@ -98,9 +98,15 @@ class _Model:
         for b in range(nb):
             m.add(self.pointing[b] == self.on[b])
         by_bin: dict[int, list[cp_model.IntVar]] = {b: [] for b in range(nb)}
-        for (_, _, b), v in self.link.items():
+        by_source: list[dict[int, list[cp_model.IntVar]]] = [
+            {b: [] for b in range(nb)} for _ in p.sources
+        ]
+        for (r, _, b), v in self.link.items():
             by_bin[b].append(v)
+            by_source[p.state_source[r]][b].append(v)
         self.data_lits = by_bin
+        #: per source, the data literals of each bin (a telescope row counts only these)
+        self.source_data = by_source
 
     # --- families ---------------------------------------------------------------------------
     def add_windows(self) -> None:
@@ -112,13 +118,25 @@ class _Model:
 
     def add_attitude_and_slews(self) -> None:
         p, m = self.p, self.m
-        nr, nb, d = len(p.roll_states), p.n_bins, p.slew_bins
+        nr, nb = len(p.roll_states), p.n_bins
         lits = self.lits("slews")
         for b in range(nb):
             m.add_exactly_one([*(self.att[r][b] for r in range(nr)), self.slew[b]])
             for r in range(nr):
                 m.add_implication(self.scan[r][b], self.att[r][b])
         starts = [m.new_bool_var(f"slew_start_b{b}") for b in range(nb)]
+        self.last: list[list[cp_model.IntVar]] = []
+        self.slew_run: list[cp_model.IntVar] = []
+        if p.uniform_slews:
+            self._uniform_slews(starts, lits)
+        else:
+            self._timed_slews(starts, lits)
+        self._slew_rules(starts, lits)
+
+    def _uniform_slews(self, starts: list[cp_model.IntVar], lits: list[cp_model.IntVar]) -> None:
+        """Every change of state takes ``slew_bins``: each slew bin belongs to one start."""
+        p, m = self.p, self.m
+        nr, nb, d = len(p.roll_states), p.n_bins, p.slew_bins
         for b in range(nb):
             # Every slew bin belongs to exactly one slew started in the last d bins.
             window = [starts[b - i] for i in range(d) if b - i >= 0]
@@ -137,6 +155,67 @@ class _Model:
                         m.add_bool_or(
                             [self.att[r][b - 1].Not(), starts[b].Not(), self.att[r][b + d].Not()]
                         ).only_enforce_if(lits)
+        r0 = p.initial_state()
+        if r0 is not None:
+            init = self.lits("initial_state")
+            for r2 in range(nr):
+                if r2 != r0:
+                    m.add(self.att[r2][0] == 0).only_enforce_if(init)
+
+    def _timed_slews(self, starts: list[cp_model.IntVar], lits: list[cp_model.IntVar]) -> None:
+        """Slews timed per pair of states (``slew_matrix``): ``last[r][b]`` holds when r is
+        the state held at b or, while slewing, the one the slew left; ``slew_run[b]`` counts
+        the slew bins up to b. Entering state j after a slew from i needs a run of exactly
+        ``slew_matrix[i, j]`` bins, and the diagonal's 0 forbids a slew back to the same
+        state: one linear constraint per (state, bin)."""
+        p, m = self.p, self.m
+        nr, nb = len(p.roll_states), p.n_bins
+        dmax = int(p.slew_matrix.max()) if p.slew_matrix is not None else p.slew_bins
+        last = [[m.new_bool_var(f"last_r{r}_b{b}") for b in range(nb)] for r in range(nr)]
+        run = [m.new_int_var(0, dmax, f"slew_run_b{b}") for b in range(nb)]
+        r0 = p.initial_state()
+        for b in range(nb):
+            if b == 0:
+                m.add(starts[0] == self.slew[0])
+                m.add(run[0] == self.slew[0])
+            else:
+                m.add_implication(starts[b], self.slew[b])
+                m.add_implication(starts[b], self.slew[b - 1].Not())
+                m.add_bool_or([self.slew[b].Not(), self.slew[b - 1], starts[b]])
+                m.add(run[b] == run[b - 1] + 1).only_enforce_if(self.slew[b])
+            m.add(run[b] == 0).only_enforce_if(self.slew[b].Not())
+            for r in range(nr):
+                held, was = self.att[r][b], last[r][b]
+                m.add_implication(held, was)
+                if b == 0:
+                    if r == r0:
+                        m.add_implication(self.slew[0], was)
+                        m.add_bool_or([was.Not(), held, self.slew[0]])
+                    else:
+                        m.add_implication(was, held)
+                    continue
+                # No change of state without a slew.
+                m.add_bool_or([held.Not(), self.att[r][b - 1], self.slew[b - 1]]).only_enforce_if(
+                    lits
+                )
+                m.add_bool_or([self.slew[b].Not(), last[r][b - 1].Not(), was])
+                m.add_bool_or([was.Not(), held, self.slew[b]])
+                m.add_bool_or([was.Not(), held, last[r][b - 1]])
+                # Entering r at b after a slew: the slew lasted what its pair of states needs.
+                need = sum(int(p.slew_between(i, r)) * last[i][b - 1] for i in range(nr))
+                m.add(run[b - 1] == need).only_enforce_if([held, self.slew[b - 1], *lits])
+        if r0 is None:
+            m.add(self.slew[0] == 0)  # nothing to slew from
+        else:
+            init = self.lits("initial_state")
+            for r2 in range(nr):
+                if r2 != r0:
+                    m.add(self.att[r2][0] == 0).only_enforce_if([*init, self.slew[0].Not()])
+        self.last, self.slew_run = last, run
+
+    def _slew_rules(self, starts: list[cp_model.IntVar], lits: list[cp_model.IntVar]) -> None:
+        p, m = self.p, self.m
+        nb = p.n_bins
         # Slews as late as possible: a slew ends just before a scan, a desaturation or a
         # blackout. Any plan can be shifted to this form, and it removes idle symmetry.
         for b in range(nb):
@@ -161,12 +240,6 @@ class _Model:
                 m.add_bool_or([scanned[b].Not(), self.on[b], scanned[b - 1]])
                 m.add_implication(starts[b], scanned[b - 1]).only_enforce_if(lits)
         self.scanned = scanned
-        if p.state.roll_deg is not None:
-            r0 = p.roll_index(p.state.roll_deg)
-            init = self.lits("initial_state")
-            for r2 in range(nr):
-                if r2 != r0:
-                    m.add(self.att[r2][0] == 0).only_enforce_if(init)
         self.slew_starts = starts
 
     def add_scans(self) -> None:
@@ -358,9 +431,10 @@ class _Model:
         per_cell: dict[int, list[cp_model.IntVar]] = {}
         for k in range(len(p.telescopes)):
             cells = p.cell[k]
+            lits = self.source_data[int(np.asarray(p.row_source)[k])]
             for c in np.unique(cells[cells >= 0]).tolist():
                 bins = np.flatnonzero(cells == c).tolist()
-                data = [v for b in bins for v in self.data_lits[b]]
+                data = [v for b in bins for v in lits[b]]
                 if not data:
                     continue
                 y = m.new_bool_var(f"cell_c{c}_t{k}")
@@ -374,8 +448,12 @@ class _Model:
 
     def time_expr(self) -> Any:
         p = self.p
-        w = (p.long * p.weights[:, None]).sum(axis=0)  # weighted long baselines per bin
-        return sum(int(w[b]) * v for b, lits in self.data_lits.items() for v in lits if w[b])
+        terms = []
+        for s, by_bin in enumerate(self.source_data):
+            rows = p.row_source == s
+            w = (p.long[rows] * p.weights[rows, None]).sum(axis=0)  # weighted long baselines
+            terms += [int(w[b]) * v for b, lits in by_bin.items() for v in lits if w[b]]
+        return sum(terms)
 
     def tidy_expr(self) -> Any:
         """The tie-break among plans of equal long-baseline data: +1 per data bin with any
@@ -384,8 +462,10 @@ class _Model:
         and per desaturation. Between -3 and +1 per bin, so ``tidy_scale`` of 4 per bin
         keeps it below one unit of long-baseline data."""
         p = self.p
-        valid = np.asarray(p.visible.any(axis=0), bool)
-        data = [v for b, lits in self.data_lits.items() if valid[b] for v in lits]
+        data = []
+        for s, by_bin in enumerate(self.source_data):
+            valid = np.asarray(p.visible[p.row_source == s].any(axis=0), bool)
+            data += [v for b, lits in by_bin.items() if valid[b] for v in lits]
         return (
             sum(data)
             - 2 * sum(self.gap_bins.values())
@@ -706,9 +786,11 @@ def tidy_scale(problems: Sequence[PlanProblem]) -> int:
 def cell_upper_bound(p: PlanProblem) -> int:
     """Sum over cells of the best weight (hundredths) of a telescope that some bin a legal
     scan can take data in gives it (:func:`legal_scan_bins`)."""
-    linkable = legal_scan_bins(p).any(axis=0)
+    legal = legal_scan_bins(p)
+    state_source = np.asarray(p.state_source)
     best: dict[int, int] = {}
     for k in range(len(p.telescopes)):
+        linkable = legal[state_source == np.asarray(p.row_source)[k]].any(axis=0)
         for c in np.unique(p.cell[k][p.long[k] & linkable]).tolist():
             best[c] = max(best.get(c, 0), int(p.weights[k]))
     return sum(best.values())
@@ -748,17 +830,18 @@ def _hint(model: _Model, plan: Decisions) -> None:
         m.add_hint(model.desat[b], bool(plan.desat[b]))
     for (r, s, b), v in model.link.items():
         m.add_hint(v, bool(plan.station[b] == s and plan.roll[b] == r))
-    data = plan.station >= 0
+    taken = p.taken(plan)
     best: dict[int, int] = {}
     for k in range(len(p.telescopes)):
-        for c in np.unique(p.cell[k][p.long[k] & data]).tolist():
+        for c in np.unique(p.cell[k][p.long[k] & taken[k]]).tolist():
             if c not in best or p.weights[k] > p.weights[best[c]]:
                 best[c] = k
     for (c, k), y in model.cells.items():
         m.add_hint(y, best.get(c) == k)
     desat_first: set[int] = set()
+    slew_length = p.slew_bins if p.uniform_slews else p.n_bins  # timed: one slew per run
     for flags, starts, length in (
-        (plan.slew, model.slew_starts, p.slew_bins),
+        (plan.slew, model.slew_starts, slew_length),
         (plan.desat, model.desat_starts, p.desat_bins),
     ):
         first = set()
@@ -767,6 +850,8 @@ def _hint(model: _Model, plan: Decisions) -> None:
             if flags[b]:
                 first.add(b)
                 b += length
+                while length == p.n_bins and b < p.n_bins and flags[b]:
+                    b += 1
             else:
                 b += 1
         for b, v in enumerate(starts):
@@ -784,6 +869,15 @@ def _hint(model: _Model, plan: Decisions) -> None:
     for b in range(p.n_bins):
         since_slew = bool(plan.scan[b]) or (since_slew and not plan.slew[b])
         m.add_hint(model.scanned[b], since_slew)
+    if model.last:
+        held = p.initial_state()
+        run = 0
+        for b in range(p.n_bins):
+            held = int(plan.roll[b]) if plan.roll[b] >= 0 else held
+            run = run + 1 if plan.slew[b] else 0
+            m.add_hint(model.slew_run[b], run)
+            for r in range(len(p.roll_states)):
+                m.add_hint(model.last[r][b], held == r)
     total = 0
     for b, v in enumerate(model.desat_count):
         m.add_hint(v, total)
@@ -839,6 +933,8 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
         ]
         if b in mod.gap_bins:
             out[b].append(mod.gap_bins[b].index)
+        if mod.last:
+            out[b] += [row[b].index for row in mod.last] + [mod.slew_run[b].index]
     for (_, _, b), v in mod.link.items():
         out[b].append(v.index)
     return out
@@ -939,7 +1035,7 @@ def explain(p: PlanProblem, time_limit_s: float = 10.0) -> list[str]:
     core = [names[i] for i in solver.sufficient_assumptions_for_infeasibility() if i in names]
     lines = [f"{k}: {FAMILY_WORDS[k]}" for k in core if k != "want_scan"]
     longest = p.longest_scan_window_min()
-    facts = ", ".join(f"{m:.0f} min at roll {r:g}" for r, m in longest.items())
+    facts = ", ".join(f"{m:.0f} min at {label}" for label, m in longest.items())
     minimum = p.min_scan_bins * p.resolution_s / 60
     lines.append(f"longest scan window: {facts}; minimum scan {minimum:g} min")
     return ["no scan can be planned; these rules conflict:", *lines]
@@ -951,8 +1047,8 @@ def power_cost(
     """What the battery costs: the same horizon planned with an unlimited battery, compared."""
     free = replace(p, energy=None)
     unlimited = solve(free, time_limit_s=time_limit_s, hints=[greedy_plan(free)])
-    with_battery = score(p, plan.data)
-    without = score(free, unlimited.plans[0].data)
+    with_battery = score(p, plan)
+    without = score(free, unlimited.plans[0])
     return {
         "power_limited": True,
         "unlimited_battery_weighted_cells": without["weighted_cells"],

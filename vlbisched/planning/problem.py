@@ -14,7 +14,7 @@ space-space (u,v) cell of each bin, which counts only where both take data.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from types import MappingProxyType
@@ -59,6 +59,8 @@ class PlanState:
     """What the spacecraft carries into the horizon (from the previous plan)."""
 
     roll_deg: float | None = None  # None: free
+    #: the source the spacecraft points at with ``roll_deg`` (None: the plan's first source)
+    source: str | None = None
     since_desat_s: float = 0.0  # time since the last desaturation started
     link_station: str | None = None  # station carrying the link at the start, if any
     soc_wh: float | None = None  # battery charge; None: the scenario's initial_soc
@@ -142,6 +144,14 @@ class PlanProblem:
     spacecraft: str = "spacecraft"
     source: str = ""
     horizon: Horizon | None = None
+    #: several sources in one plan: their names, each attitude state's source (an index into
+    #: ``sources``) and each telescope row's. Empty: one source, ``source``.
+    sources: tuple[str, ...] = ()
+    state_source: tuple[int, ...] = ()
+    row_source: IntArray | None = None
+    #: slew time in bins from attitude state i to j, (states, states); None: ``slew_bins``
+    #: between any two different states
+    slew_matrix: IntArray | None = None
 
     def terminals_at(self, station: int) -> int:
         return self.terminals[station] if self.terminals else 1
@@ -155,6 +165,17 @@ class PlanProblem:
         set_(self, "stations", tuple(self.stations))
         set_(self, "telescopes", tuple(self.telescopes))
         set_(self, "terminals", tuple(int(t) for t in self.terminals))
+        if not self.sources:
+            set_(self, "sources", (self.source,))
+        set_(self, "sources", tuple(self.sources))
+        set_(self, "state_source", tuple(int(i) for i in self.state_source))
+        if not self.state_source:
+            set_(self, "state_source", (0,) * len(self.roll_states))
+        if self.row_source is None:
+            set_(self, "row_source", np.zeros(len(self.telescopes), dtype=np.int64))
+        if self.slew_matrix is None:
+            n = len(self.roll_states)
+            set_(self, "slew_matrix", self.slew_bins * (1 - np.eye(n, dtype=np.int64)))
         set_(self, "empty_reasons", tuple(self.empty_reasons))
         set_(self, "forced_desat_bins", tuple(sorted(int(b) for b in self.forced_desat_bins)))
         set_(self, "budget_by_day", MappingProxyType(dict(self.budget_by_day)))
@@ -172,7 +193,13 @@ class PlanProblem:
             "visible": (self.visible, (nt, nb)),
             "long": (self.long, (nt, nb)),
             "cell": (self.cell, (nt, nb)),
+            "row_source": (np.asarray(self.row_source), (nt,)),
+            "slew_matrix": (np.asarray(self.slew_matrix), (nr, nr)),
         }
+        if len(self.state_source) != nr:
+            raise ValueError(
+                f"plan data state_source has {len(self.state_source)} states, not {nr}"
+            )
         for name, (arr, shape) in shapes.items():
             if arr.shape != shape:
                 raise ValueError(f"plan data {name} has shape {arr.shape}, expected {shape}")
@@ -195,14 +222,62 @@ class PlanProblem:
     def bin_start_s(self) -> FloatArray:
         return self.resolution_s * np.arange(self.n_bins, dtype=np.float64)
 
-    def roll_index(self, roll_deg: float) -> int:
+    @property
+    def several_sources(self) -> bool:
+        return len(self.sources) > 1
+
+    def state_label(self, i: int) -> str:
+        roll = f"roll {self.roll_states[i]:g}"
+        return f"{self.sources[self.state_source[i]]} {roll}" if self.several_sources else roll
+
+    def roll_index(self, roll_deg: float, source: str | None = None) -> int:
+        """The attitude state of ``roll_deg`` on ``source`` (default the first source)."""
+        src = 0
+        if source is not None:
+            names = [n.lower() for n in self.sources]
+            if source.lower() not in names:
+                raise ScenarioError(
+                    f"state source {source!r} is not one of the plan's sources "
+                    f"{', '.join(self.sources)}"
+                )
+            src = names.index(source.lower())
         for i, r in enumerate(self.roll_states):
-            if abs((r - roll_deg + 180) % 360 - 180) < 1e-6:
+            if self.state_source[i] == src and abs((r - roll_deg + 180) % 360 - 180) < 1e-6:
                 return i
+        rolls = [r for i, r in enumerate(self.roll_states) if self.state_source[i] == src]
         raise ScenarioError(
             f"roll {roll_deg:g} deg is not one of the roll states "
-            f"{', '.join(f'{r:g}' for r in self.roll_states)}; add it to attitude.roll_states_deg"
+            f"{', '.join(f'{r:g}' for r in rolls)}; add it to attitude.roll_states_deg"
         )
+
+    def initial_state(self) -> int | None:
+        """The attitude state carried in, if any."""
+        st = self.state
+        return None if st.roll_deg is None else self.roll_index(st.roll_deg, st.source)
+
+    def slew_between(self, i: int, j: int) -> int:
+        """Bins of the slew from attitude state i to j."""
+        assert self.slew_matrix is not None
+        return int(self.slew_matrix[i, j])
+
+    @property
+    def uniform_slews(self) -> bool:
+        """Every change of attitude state takes ``slew_bins`` (one source, two rolls)."""
+        assert self.slew_matrix is not None
+        off = ~np.eye(len(self.roll_states), dtype=bool)
+        return bool(np.all(self.slew_matrix[off] == self.slew_bins))
+
+    def taken(self, plan: Any) -> BoolArray:
+        """(rows, bins): telescope rows a plan's data bins give baselines on (the row's
+        source is the one observed in the bin)."""
+        data = np.asarray(plan.station, np.int64) >= 0
+        roll = np.asarray(plan.roll, np.int64)
+        if not self.several_sources:
+            return self.visible & data[None, :]
+        src = np.where(roll >= 0, np.asarray(self.state_source, np.int64)[np.maximum(roll, 0)], -1)
+        assert self.row_source is not None
+        on = data[None, :] & (src[None, :] == self.row_source[:, None])
+        return self.visible & on
 
     def station_index(self, name: str) -> int:
         for i, s in enumerate(self.stations):
@@ -210,12 +285,14 @@ class PlanProblem:
                 return i
         raise ScenarioError(f"unknown optical station {name!r}; known: {', '.join(self.stations)}")
 
-    def longest_scan_window_min(self) -> dict[float, float]:
-        """Longest run of allowed scan bins per roll state, minutes."""
+    def longest_scan_window_min(self) -> dict[str, float]:
+        """Longest run of allowed scan bins per attitude state (by label), minutes."""
         out = {}
-        for i, r in enumerate(self.roll_states):
+        for i in range(len(self.roll_states)):
             runs = IntervalSet.from_mask(np.arange(self.n_bins + 1), np.append(self.scan_ok[i], 0))
-            out[r] = float(runs.durations.max(initial=0.0)) * self.resolution_s / 60
+            out[self.state_label(i)] = (
+                float(runs.durations.max(initial=0.0)) * self.resolution_s / 60
+            )
         return out
 
 
@@ -266,22 +343,124 @@ def blackout_set(tl: Timeline, extra: list[tuple[datetime, datetime]] | None = N
 
 
 def build_problem(
-    tl: Timeline,
+    tl: Timeline | Sequence[Timeline],
     state: PlanState | None = None,
     extra_blackouts: list[tuple[datetime, datetime]] | None = None,
 ) -> PlanProblem:
-    """Bins, allowed activities and (u,v) samples for planning over ``tl``'s horizon."""
-    sc, craft = tl.scenario, tl.spacecraft
+    """Bins, allowed activities and (u,v) samples for planning over a timeline's horizon.
+
+    Several timelines (one spacecraft, one per source, one horizon) make a plan of several
+    sources: an attitude state per (source, roll), a telescope row per (source, telescope)
+    with cells of its own, and slews between states timed by their eigen-axis angle.
+    """
+    tls = [tl] if isinstance(tl, Timeline) else list(tl)
+    first = tls[0]
+    if any(t.horizon != first.horizon or t.spacecraft.name != first.spacecraft.name for t in tls):
+        raise ValueError("the timelines of one problem need one spacecraft and one horizon")
+    sc, craft = first.scenario, first.spacecraft
     ops, settings = craft.operations, sc.planner
     res = settings.resolution_s
-    n_bins = math.floor(tl.horizon.duration_s / res + 1e-9)
+    n_bins = math.floor(first.horizon.duration_s / res + 1e-9)
     if n_bins < 1:
         raise ScenarioError(f"the horizon is shorter than planner.resolution_s = {res:g} s")
     edges = res * np.arange(n_bins + 1, dtype=np.float64)
-    mids = edges[:-1] + 0.5 * res
     st = state or PlanState()
+    blackouts = blackout_set(first, extra_blackouts or [])
+    blocks = [_source_block(t, st, blackouts, edges) for t in tls]
+    # Cells of each source are their own: offset past the previous sources' cells.
+    offset, cells = 0, []
+    for b in blocks:
+        cells.append(np.where(b.cell >= 0, b.cell + offset, -1))
+        offset += int(b.cell.max(initial=-1)) + 1
+    cell = np.concatenate(cells)
+    states = [(i, r) for i, b in enumerate(blocks) for r in b.rolls]
 
-    blackouts = blackout_set(tl, extra_blackouts or [])
+    slew_s = 180.0 / ops.slew_rate_deg_s + ops.slew_settle_s
+    slew_bins = max(1, math.ceil(slew_s / res - 1e-9))
+    matrix = slew_matrix_bins(tls, states, res)
+    energy, soc0 = None, None
+    if craft.power is not None:
+        bat = craft.power.battery
+        soc0 = st.soc_wh if st.soc_wh is not None else bat.capacity_wh * bat.initial_soc
+        gen = np.concatenate([bin_generation_w(t, edges) for t in tls])
+        energy = EnergyUnits.build(gen, craft.power.loads, bat, soc0, res)
+    exits = [b.last_exit for b in blocks if b.last_exit is not None]
+    reasons = [tuple(empty_reasons(t)) for t in tls]
+    if len(tls) > 1:
+        # A day is empty by a constraint only when it empties every source.
+        all_empty = all(reasons)
+        reasons = [
+            tuple(f"{t.source.name}: {r}" for t, rs in zip(tls, reasons, strict=True) for r in rs)
+        ]
+        reasons = reasons if all_empty else [()]
+    weights = np.array([round(t.weight * WEIGHT_SCALE) for t in sc.array], dtype=np.int64)
+    return PlanProblem(
+        settings=SolverSettings.of(settings),
+        resolution_s=res,
+        n_bins=n_bins,
+        roll_states=tuple(r for _, r in states),
+        stations=tuple(o.name for o in sc.optical_stations),
+        telescopes=tuple(name for b in blocks for name in b.telescopes),
+        weights=np.tile(weights, len(blocks)),
+        scan_ok=np.concatenate([b.scan_ok for b in blocks]),
+        link_ok=np.concatenate([b.link_ok for b in blocks]),
+        blocked=touched_bins(blackouts, edges),
+        day=first.horizon.utc_day(edges[:-1]),
+        visible=np.concatenate([b.visible for b in blocks]),
+        long=np.concatenate([b.long for b in blocks]),
+        cell=cell,
+        n_cells=offset,
+        min_scan_bins=max(1, math.ceil(ops.min_scan_min * 60 / res - 1e-9)),
+        max_scan_bins=max(1, math.floor(ops.max_scan_min * 60 / res + 1e-9)),
+        budget_bins=math.floor(ops.daily_budget_h * 3600 / res + 1e-9),
+        slew_bins=slew_bins,
+        desat_bins=max(1, math.ceil(ops.desat_duration_min * 60 / res - 1e-9)),
+        desat_max_bins=math.floor(ops.desat_max_interval_h * 3600 / res + 1e-9),
+        handover_bins=math.ceil(ops.handover_gap_s / res - 1e-9),
+        state=st,
+        blackouts=blackouts,
+        thermal_guard=blocks[0].guard,
+        # The latest exit over the sources: the thermal state carried on errs on the safe side.
+        last_earth_exit_s=max(exits) if exits else None,
+        u_glambda=np.concatenate([b.u for b in blocks]),
+        v_glambda=np.concatenate([b.v for b in blocks]),
+        energy=energy,
+        soc0_wh=soc0,
+        terminals=tuple(o.terminals for o in sc.optical_stations),
+        empty_reasons=reasons[0],
+        spacecraft=craft.name,
+        source=",".join(t.source.name for t in tls),
+        horizon=first.horizon,
+        sources=tuple(t.source.name for t in tls),
+        state_source=tuple(i for i, _ in states),
+        row_source=np.repeat(np.arange(len(blocks)), [len(b.telescopes) for b in blocks]),
+        slew_matrix=matrix,
+    )
+
+
+@dataclass(frozen=True)
+class _SourceBlock:
+    """What one source adds to a problem: its attitude states' windows and its rows."""
+
+    rolls: list[float]
+    scan_ok: BoolArray
+    link_ok: BoolArray
+    guard: IntervalSet
+    last_exit: float | None
+    telescopes: list[str]
+    visible: BoolArray
+    long: BoolArray
+    cell: IntArray
+    u: FloatArray
+    v: FloatArray
+
+
+def _source_block(
+    tl: Timeline, st: PlanState, blackouts: IntervalSet, edges: FloatArray
+) -> _SourceBlock:
+    sc, ops, settings = tl.scenario, tl.spacecraft.operations, tl.scenario.planner
+    res = edges[1] - edges[0]
+    mids = edges[:-1] + 0.5 * res
     exits = earth_exits(tl)
     # An exit before the horizon: carried in, or found from the geometry (a day planned on
     # its own does not start cold either); the later one counts.
@@ -296,8 +475,9 @@ def build_problem(
     not_blocked = blackouts.complement(*tl.span)
 
     stations = [o.name for o in sc.optical_stations]
-    scan_ok = np.zeros((len(tl.roll_states), n_bins), bool)
-    link_ok = np.zeros((len(tl.roll_states), len(stations), n_bins), bool)
+    nb = edges.size - 1
+    scan_ok = np.zeros((len(tl.roll_states), nb), bool)
+    link_ok = np.zeros((len(tl.roll_states), len(stations), nb), bool)
     for i, r in enumerate(tl.roll_states):
         allowed = (tl.combined(r) - guard) & not_blocked
         scan_ok[i] = covered_bins(allowed, edges)
@@ -307,8 +487,7 @@ def build_problem(
     # The one (u,v) sampling of planning: every telescope at every bin's midpoint.
     points = uv_points(tl, mids)
     threshold = sc.mission.long_baseline_glambda
-    visible = points.visible
-    long = visible & (points.radius_glambda >= threshold)
+    long = points.visible & (points.radius_glambda >= threshold)
     cells = uv_cells(
         points.u_glambda,
         points.v_glambda,
@@ -316,51 +495,51 @@ def build_problem(
         settings.cell_radial_glambda,
         settings.cell_angle_deg,
     )
-    cell = np.where(long, cells, -1)
-
-    slew_s = 180.0 / ops.slew_rate_deg_s + ops.slew_settle_s
-    energy, soc0 = None, None
-    if craft.power is not None:
-        bat = craft.power.battery
-        soc0 = st.soc_wh if st.soc_wh is not None else bat.capacity_wh * bat.initial_soc
-        energy = EnergyUnits.build(bin_generation_w(tl, edges), craft.power.loads, bat, soc0, res)
-    return PlanProblem(
-        settings=SolverSettings.of(settings),
-        resolution_s=res,
-        n_bins=n_bins,
-        roll_states=tuple(tl.roll_states),
-        stations=tuple(stations),
-        telescopes=tuple(points.telescopes),
-        weights=np.array([round(t.weight * WEIGHT_SCALE) for t in sc.array], dtype=np.int64),
+    return _SourceBlock(
+        rolls=list(tl.roll_states),
         scan_ok=scan_ok,
         link_ok=link_ok,
-        blocked=touched_bins(blackouts, edges),
-        day=tl.horizon.utc_day(edges[:-1]),
-        visible=visible,
+        guard=guard,
+        last_exit=float(exits[-1]) if exits.size else None,
+        telescopes=list(points.telescopes),
+        visible=points.visible,
         long=long,
-        cell=cell,
-        n_cells=int(cell.max(initial=-1)) + 1,
-        min_scan_bins=max(1, math.ceil(ops.min_scan_min * 60 / res - 1e-9)),
-        max_scan_bins=max(1, math.floor(ops.max_scan_min * 60 / res + 1e-9)),
-        budget_bins=math.floor(ops.daily_budget_h * 3600 / res + 1e-9),
-        slew_bins=max(1, math.ceil(slew_s / res - 1e-9)),
-        desat_bins=max(1, math.ceil(ops.desat_duration_min * 60 / res - 1e-9)),
-        desat_max_bins=math.floor(ops.desat_max_interval_h * 3600 / res + 1e-9),
-        handover_bins=math.ceil(ops.handover_gap_s / res - 1e-9),
-        state=st,
-        blackouts=blackouts,
-        thermal_guard=guard,
-        last_earth_exit_s=float(exits[-1]) if exits.size else None,
-        u_glambda=points.u_glambda,
-        v_glambda=points.v_glambda,
-        energy=energy,
-        soc0_wh=soc0,
-        terminals=tuple(o.terminals for o in sc.optical_stations),
-        empty_reasons=tuple(empty_reasons(tl)),
-        spacecraft=craft.name,
-        source=tl.source.name,
-        horizon=tl.horizon,
+        cell=np.where(long, cells, -1),
+        u=points.u_glambda,
+        v=points.v_glambda,
     )
+
+
+def eigen_angle_deg(a: FloatArray, b: FloatArray) -> float:
+    """Rotation angle between two inertial-to-body matrices (the eigen-axis slew)."""
+    c = (np.trace(a @ b.T) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def slew_matrix_bins(
+    tls: Sequence[Timeline], states: Sequence[tuple[int, float]], res_s: float
+) -> IntArray:
+    """Bins of the slew between every two attitude states (source index, roll): the
+    eigen-axis angle over ``slew_rate_deg_s`` plus ``slew_settle_s``, rounded up. The
+    attitude of a (source, roll) is fixed in inertial space, so one angle holds all day."""
+    from vlbisched.core.attitude import Pointing, source_vector
+
+    ops = tls[0].spacecraft.operations
+    mats = []
+    for i, roll in states:
+        src = tls[i].source
+        axis = np.asarray(tls[i].spacecraft.attitude_for(src).reference_axis, np.float64)
+        axis = axis / np.linalg.norm(axis)
+        pointing = Pointing(source_vector(src.ra_deg, src.dec_deg), np.radians([roll]), axis)
+        mats.append(pointing.matrix()[0])
+    n = len(states)
+    out = np.zeros((n, n), dtype=np.int64)
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                s = eigen_angle_deg(mats[i], mats[j]) / ops.slew_rate_deg_s + ops.slew_settle_s
+                out[i, j] = max(1, math.ceil(s / res_s - 1e-9))
+    return out
 
 
 def empty_reasons(tl: Timeline) -> list[str]:
@@ -588,11 +767,10 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
     return out
 
 
-def score(problem: PlanProblem, data_bins: np.ndarray) -> dict[str, Any]:
-    """Objective figures of a set of data bins (boolean per bin), whatever the planner."""
-    data = np.asarray(data_bins, bool)
-    seen = problem.visible & data[None, :]
-    long = problem.long & data[None, :]
+def score(problem: PlanProblem, plan: Any) -> dict[str, Any]:
+    """Objective figures of a plan's data bins (a :class:`Decisions`), whatever the planner."""
+    seen = problem.taken(plan)
+    long = problem.long & seen
     best: dict[int, int] = {}
     for k in range(len(problem.telescopes)):
         for c in np.unique(problem.cell[k][long[k]]).tolist():

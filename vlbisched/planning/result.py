@@ -115,7 +115,7 @@ def evaluate(
                 both_observing_minutes=float(jointly.sum() * minutes),
             )
         )
-    figures = [score(p, d.data) for p, d in zip(problems, plans, strict=True)]
+    figures = [score(p, d) for p, d in zip(problems, plans, strict=True)]
     weight = SPACE_SPACE_WEIGHT / WEIGHT_SCALE
     if settings.objective == "cells":
         value = sum(f["weighted_cells"] for f in figures)

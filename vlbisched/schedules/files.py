@@ -58,6 +58,7 @@ class StateRecord(Record):
     """What a spacecraft carries into or out of a horizon."""
 
     roll_deg: float | None = None
+    source: str | None = None
     since_desat_s: Annotated[float, Field(ge=0)] = 0.0
     link_station: str | None = None
     soc_wh: Annotated[float, Field(ge=0)] | None = None
@@ -77,6 +78,7 @@ class ActivityRecord(Record):
     from_station: str | None = None
     from_roll_deg: float | None = None
     label: str | None = None
+    from_source: str | None = None
     soc_start_wh: float | None = None
     soc_end_wh: float | None = None
 

@@ -12,6 +12,7 @@ no data), ``slew`` (a roll change), ``desaturation`` and ``blackout``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, get_args
@@ -62,6 +63,8 @@ class Activity:
     from_station: str | None = None
     from_roll_deg: float | None = None
     label: str | None = None
+    #: a slew between two sources: the one it leaves (``source`` is the one it reaches)
+    from_source: str | None = None
 
     @property
     def duration_s(self) -> float:
@@ -87,6 +90,11 @@ class Schedule:
     #: after a replan with a new orbit: activities before this time were planned on the old
     #: orbit and are not re-checked against the new one
     geometry_valid_from_s: float = 0.0
+
+    @property
+    def sources(self) -> list[str]:
+        """The plan's sources (``source`` names them, comma-separated, when several)."""
+        return self.source.split(",")
 
     def of_kind(self, kind: str) -> list[Activity]:
         return [a for a in self.activities if a.kind == kind]
@@ -125,6 +133,7 @@ class Schedule:
                     "from_station": a.from_station,
                     "from_roll_deg": a.from_roll_deg,
                     "label": a.label,
+                    "from_source": a.from_source,
                     **soc,
                 }
             )
@@ -198,7 +207,8 @@ def schedule_from_file(f: ScheduleFile, origin: str) -> Schedule:
     scenario = scenario_from_dict(f.scenario, f"{origin} (embedded scenario)")
     try:
         scenario.craft(f.spacecraft)
-        scenario.source(f.source)
+        for name in f.source.split(","):
+            scenario.source(name)
     except ScenarioError as exc:
         raise ScheduleFileError(f"{origin}: {exc} (its embedded scenario)") from None
     try:
@@ -236,6 +246,7 @@ def schedule_from_file(f: ScheduleFile, origin: str) -> Schedule:
                 from_station=rec.from_station,
                 from_roll_deg=rec.from_roll_deg,
                 label=rec.label,
+                from_source=rec.from_source,
             )
         )
     return sched
@@ -323,15 +334,23 @@ def from_plan(
     plan: Decisions,
     solver: SolverRecord,
     explanation: list[str],
+    timelines: Sequence[Any] | None = None,
 ) -> Schedule:
-    """Turn one spacecraft's per-bin decisions into activities."""
+    """Turn one spacecraft's per-bin decisions into activities (``timelines``: one per
+    source of a plan of several, ``timeline`` their first)."""
     tl = timeline
+    tls = list(timelines) if timelines is not None else [tl]
     res = problem.resolution_s
     acts: list[Activity] = []
     rolls = problem.roll_states
+
+    def source_of(state: int) -> str:
+        return problem.sources[problem.state_source[state]]
+
     for a, b in runs(plan.scan):
         r = rolls[int(plan.roll[a])]
-        acts.append(Activity("scan", a * res, b * res, roll_deg=r, source=tl.source.name))
+        src = source_of(int(plan.roll[a]))
+        acts.append(Activity("scan", a * res, b * res, roll_deg=r, source=src))
         prev_station: int | None = None
         prev_end = a
         for s, e in _stationruns(plan.station[a:b]):
@@ -354,22 +373,28 @@ def from_plan(
                     (a + e) * res,
                     roll_deg=r,
                     station=problem.stations[st],
-                    source=tl.source.name,
+                    source=src,
                 )
             )
             prev_station, prev_end = st, a + e
+    start_state = problem.initial_state()
+    # A timed slew is one run; uniform slews may be written back to back (older plans).
+    length = problem.slew_bins if problem.uniform_slews else problem.n_bins
     for a, b in runs(plan.slew):
-        for k in range(a, b, problem.slew_bins):
-            before = int(plan.roll[k - 1]) if k > 0 and plan.roll[k - 1] >= 0 else None
-            after_bin = min(k + problem.slew_bins, problem.n_bins - 1)
-            after = int(plan.roll[after_bin]) if plan.roll[after_bin] >= 0 else None
+        for k in range(a, b, length):
+            end = min(k + length, b)
+            before = int(plan.roll[k - 1]) if k > 0 and plan.roll[k - 1] >= 0 else start_state
+            after = int(plan.roll[end]) if end < problem.n_bins and plan.roll[end] >= 0 else None
+            several = problem.several_sources
             acts.append(
                 Activity(
                     "slew",
                     k * res,
-                    min(k + problem.slew_bins, b) * res,
+                    end * res,
                     roll_deg=rolls[after] if after is not None else None,
                     from_roll_deg=rolls[before] if before is not None else None,
+                    source=source_of(after) if several and after is not None else None,
+                    from_source=source_of(before) if several and before is not None else None,
                 )
             )
     for a, b in runs(plan.desat):
@@ -384,6 +409,7 @@ def from_plan(
     if craft.power is not None:
         from vlbisched.core.power import soc_curve
 
+        several = problem.several_sources
         soc = soc_curve(
             tl.geometry,
             acts,
@@ -394,11 +420,14 @@ def from_plan(
             start_roll=problem.state.roll_deg,
             initial_wh=problem.soc0_wh,
             roll_states=list(problem.roll_states),
+            sources={t.source.name: t.geometry for t in tls} if several else None,
+            states=[(source_of(i), r) for i, r in enumerate(rolls)] if several else None,
+            start_source=problem.state.source,
         )
     return Schedule(
         scenario=tl.scenario,
         spacecraft=tl.spacecraft.name,
-        source=tl.source.name,
+        source=",".join(problem.sources),
         start_utc=tl.horizon.iso(0.0),
         days=tl.horizon.duration_s / 86400.0,
         resolution_s=res,
@@ -426,9 +455,9 @@ def plan_metrics(
     metrics of the space-ground points it takes (mid-bin samples; image field of view
     ``fov_uas`` for the filling fraction), and activity counts."""
     res = problem.resolution_s
-    metrics: dict[str, Any] = score(problem, plan.data)
+    metrics: dict[str, Any] = score(problem, plan)
     if problem.u_glambda is not None and problem.v_glambda is not None:
-        taken = problem.visible & np.asarray(plan.data, bool)[None, :]
+        taken = problem.taken(plan)
         metrics.update(field_metrics(problem.u_glambda[taken], problem.v_glambda[taken], fov_uas))
     if soc is not None:
         metrics["min_soc_wh"] = round(float(soc[1].min()), 2)
@@ -476,8 +505,10 @@ def _state_out(
     if problem.n_bins and result.station[-1] >= 0:
         link = problem.stations[int(result.station[-1])]
     exit_s = problem.last_earth_exit_s
+    held = problem.sources[problem.state_source[last_roll]] if last_roll is not None else None
     return PlanState(
         roll_deg=problem.roll_states[last_roll] if last_roll is not None else None,
+        source=held if problem.several_sources else None,
         since_desat_s=float(since),
         link_station=link,
         soc_wh=round(float(soc[1][-1]), 3) if soc is not None else None,

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from vlbisched.core.geometry import Geometry
-from vlbisched.errors import OrbitDataError
+from vlbisched.errors import OrbitDataError, ScenarioError
 from vlbisched.schedules.files import PlanManifest
 from vlbisched.schedules.independent import SkyGrid, attitude, check_times, sky_grid
 from vlbisched.schedules.independent import spacecraft_rules as window_rules
@@ -47,7 +47,7 @@ RULES = {
     "spacecraft": "the schedule's spacecraft is in its embedded scenario",
     "steering": "resolution_s, geometry_valid_from_utc and state_in agree with the scenario",
     "horizon": "every activity lies inside the horizon, its end after its start",
-    "source": "every scan and link observes the schedule's source",
+    "source": "every scan, link and slew names one of the schedule's sources",
     "roll": "scans, links and slews use the scenario's roll states only",
     "geometry": "every spacecraft rule holds every second of every scan, at its roll",
     "link": "data needs a link: links inside scans, one at a time, stations that see it",
@@ -106,24 +106,26 @@ def _same_roll(a: float, b: float) -> bool:
     return abs((a - b + 180.0) % 360.0 - 180.0) <= ROLL_TOLERANCE_DEG
 
 
-def _eigen_angle_deg(ra: float, dec: float, a: float, b: float, axis: Any) -> float:
-    """The single-axis rotation angle between the attitudes at rolls ``a`` and ``b``."""
-    m = attitude(ra, dec, [a, b], axis)
-    rel = m[1] @ m[0].T
+def _eigen_angle_deg(frm: Any, a: float, to: Any, b: float, axis: Any) -> float:
+    """The single-axis rotation angle between pointing at source ``frm`` at roll ``a`` and
+    at source ``to`` at roll ``b``."""
+    m0 = attitude(frm.ra_deg, frm.dec_deg, [a], axis)[0]
+    m1 = attitude(to.ra_deg, to.dec_deg, [b], axis)[0]
+    rel = m1 @ m0.T
     return float(np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 #: array power at 1 s per roll state, by what it depends on (the last few)
-_GENERATION: OrderedDict[tuple[Any, ...], dict[float, np.ndarray]] = OrderedDict()
+_GENERATION: OrderedDict[tuple[Any, ...], dict[tuple[str, float], np.ndarray]] = OrderedDict()
 
 
 def _soc(
-    schedule: Schedule, start_roll: float | None, states: list[float]
+    schedule: Schedule, start: tuple[str, float] | None, states: list[tuple[str, float]]
 ) -> tuple[np.ndarray, np.ndarray]:
     """The battery over the schedule, integrated at 1 s from the activities; the array's
     output per roll state is kept for the next schedule of the same orbit, panel and
     horizon."""
-    from vlbisched.core.power import generation_w, integrate_soc, load_w, roll_at
+    from vlbisched.core.power import generation_w, integrate_soc, load_w, roll_at, source_at
 
     sc = schedule.scenario
     craft = sc.craft(schedule.spacecraft)
@@ -141,16 +143,17 @@ def _soc(
     )
     gens = _GENERATION.get(key)
     if gens is None or not set(states) <= set(gens):
-        snap = Geometry(sc, sc.source(schedule.source), h, craft).at(t)
-        gens = {r: generation_w(snap, r, craft.solar_panel) for r in states}
+        snaps = {n: Geometry(sc, sc.source(n), h, craft).at(t) for n in schedule.sources}
+        gens = {(n, r): generation_w(snaps[n], r, craft.solar_panel) for n, r in states}
         _GENERATION[key] = gens
         while len(_GENERATION) > 2:
             _GENERATION.popitem(last=False)
-    roll = roll_at(t, schedule.activities, start_roll)
+    roll = roll_at(t, schedule.activities, start[1] if start else None)
+    on = source_at(t, schedule.activities, start[0] if start else schedule.sources[0])
     gen = np.full(t.shape, np.inf)
-    for r in states:
-        held = np.isclose(roll, r)
-        gen[held] = gens[r][held]
+    for n, r in states:
+        held = np.isclose(roll, r) & (on == n)
+        gen[held] = gens[(n, r)][held]
     slewing = ~np.isfinite(gen)
     if slewing.any():  # while slewing (or at a roll of no state), the worse of the states
         gen[slewing] = np.min([gens[r][slewing] for r in states], axis=0)
@@ -173,8 +176,20 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
     ops = craft.operations
     horizon = schedule.horizon()
     duration = horizon.duration_s
-    source = sc.source(schedule.source)
-    states = [float(r) for r in craft.attitude_for(source).roll_states_deg]
+    try:
+        sources = {n: sc.source(n) for n in schedule.sources}
+    except ScenarioError as exc:
+        return [Violation("source", 0.0, f"{exc} (the schedule's source field)")]
+    primary = schedule.sources[0]
+    rolls_of = {
+        n: [float(r) for r in craft.attitude_for(x).roll_states_deg] for n, x in sources.items()
+    }
+
+    def src_of(a: Activity | None, name: str | None = None) -> str:
+        """The source an activity points at (a known one: the rest is reported)."""
+        key = name if a is None else a.source
+        return key if key in sources else primary
+
     rules = window_rules(sc, craft.name)
     # Only scans (and the links and guard times they bring) are checked against geometry: a
     # schedule without scans needs no sky.
@@ -184,19 +199,17 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
         raise ValueError("sky does not cover the schedule's horizon; use schedule_sky(schedule)")
     epoch = horizon.start_utc
 
-    def rules_at(t: np.ndarray, roll: float) -> dict[str, np.ndarray]:
+    def rules_at(t: np.ndarray, roll: float, src: str) -> dict[str, np.ndarray]:
         assert grid is not None
-        return check_times(
-            sc, craft.name, source.name, epoch, t, roll, sky=grid.at(t), ground=False
-        )
+        return check_times(sc, craft.name, src, epoch, t, roll, sky=grid.at(t), ground=False)
 
-    def holds(t: np.ndarray, roll: float) -> dict[str, np.ndarray]:
+    def holds(t: np.ndarray, roll: float, src: str) -> dict[str, np.ndarray]:
         """Every rule at ``t``: the grid's epochs and the others apart (no copies)."""
         assert grid is not None
         on = grid.on_grid(t)
         if on.all() or not on.any():
-            return rules_at(t, roll)
-        a, b = rules_at(t[on], roll), rules_at(t[~on], roll)
+            return rules_at(t, roll, src)
+        a, b = rules_at(t[on], roll, src), rules_at(t[~on], roll, src)
         out = {}
         for name, held in a.items():
             both = np.empty(t.shape, dtype=bool)
@@ -264,13 +277,18 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
         )
         since_desat = gap  # the worst the scenario allows
     start_roll = state.roll_deg
-    if start_roll is not None and not _in_states(start_roll, states):
+    start_src = src_of(None, state.source)
+    if state.source is not None and state.source not in sources:
+        report("steering", 0.0, f"state_in.source = {state.source!r} is not a schedule source")
+    if start_roll is not None and not _in_states(start_roll, rolls_of[start_src]):
         report(
             "steering",
             0.0,
-            f"state_in.roll_deg = {start_roll:g} is not one of the scenario's roll states {states}",
+            f"state_in.roll_deg = {start_roll:g} is not one of the scenario's roll states "
+            f"{rolls_of[start_src]}",
         )
         start_roll = None
+    start_state = (start_src, start_roll) if start_roll is not None else None
     optical = {o.name for o in sc.optical_stations}
     if state.link_station is not None and state.link_station not in optical:
         report(
@@ -302,22 +320,29 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
             and -EPS_S <= a.start_s <= a.end_s <= duration + EPS_S
         ):
             report("horizon", a.start_s, f"{a.kind} lies outside the schedule's horizon")
+    several = len(sources) > 1
     for a in [*scans, *links]:
-        if a.source != source.name:
+        if a.source not in sources:
             report(
                 "source",
                 a.start_s,
-                f"{a.kind} observes {a.source!r}, the schedule observes {source.name!r}",
+                f"{a.kind} observes {a.source!r}, the schedule observes {schedule.source!r}",
             )
-    for a in [*scans, *slews]:
-        for name in ("roll_deg", "from_roll_deg"):
+    for a in slews:
+        for name in ("source", "from_source"):
             value = getattr(a, name)
-            if value is not None and not _in_states(value, states):
+            if (value is not None or several) and value not in sources:
+                report("source", a.start_s, f"slew {name} = {value!r} is not a schedule source")
+    for a in [*scans, *slews]:
+        for name, src in (("roll_deg", a.source), ("from_roll_deg", a.from_source)):
+            value = getattr(a, name)
+            allowed = rolls_of[src_of(None, src)]
+            if value is not None and not _in_states(value, allowed):
                 report(
                     "roll",
                     a.start_s,
                     f"{a.kind} {name} = {value:g} is not one of the scenario's roll states "
-                    f"{states}",
+                    f"{allowed}",
                 )
 
     # --- every scan second against every spacecraft rule, at the scan's roll, and every
@@ -347,7 +372,7 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
         ]
         samples = {id(lk): _seconds(lk) for lk in hosted}
         t_all = np.unique(np.concatenate([t, *samples.values()]))
-        ok = holds(t_all, float(s.roll_deg))
+        ok = holds(t_all, float(s.roll_deg), src_of(s))
         mine = np.searchsorted(t_all, t)
         for name in rules:
             bad = np.flatnonzero(~ok[name][mine])
@@ -401,7 +426,7 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
             tg = tg[tg >= (grid.lo_s if grid is not None else 0.0) - EPS_S]
             if not tg.size:
                 continue
-            earth_in = ~holds(tg, 0.0)["antenna_earth"]
+            earth_in = ~holds(tg, 0.0, src_of(s))["antenna_earth"]
             if earth_in.any():
                 last = float(tg[np.flatnonzero(earth_in)[-1]])
                 where = " (before the horizon)" if last < 0 else ""
@@ -524,81 +549,87 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
                 continue  # reported above
             report("overlap", s2, f"{k2} overlaps {k1} by {min(e1, e2) - s2:.0f} s")
 
-    # --- slews: between two different roll states, as long as rate and settling need ----
+    # --- slews: between two different attitude states (source, roll), long enough -------
+    def as_state(src: str | None, roll: float | None) -> tuple[str, float] | None:
+        return None if roll is None else (src_of(None, src), roll)
+
+    def same(x: tuple[str, float], y: tuple[str, float]) -> bool:
+        return x[0] == y[0] and _same_roll(x[1], y[1])
+
+    def named(x: tuple[str, float]) -> str:
+        return f"{x[0]} roll {x[1]:g}" if several else f"roll {x[1]:g}"
+
+    axis = craft.attitude.reference_axis
+
+    def angle(x: tuple[str, float], y: tuple[str, float]) -> float:
+        return _eigen_angle_deg(sources[x[0]], x[1], sources[y[0]], y[1], axis)
+
     manoeuvres: list[list[Activity]] = []
     for sl in slews:
         if manoeuvres and sl.start_s <= manoeuvres[-1][-1].end_s + EPS_S:
             manoeuvres[-1].append(sl)
         else:
             manoeuvres.append([sl])
-    pairs = [
-        _eigen_angle_deg(source.ra_deg, source.dec_deg, a, b, craft.attitude.reference_axis)
-        for a, b in itertools.combinations(states, 2)
-    ]
-    worst = max(pairs, default=0.0)
-    ends_at: list[float | None] = []  # the roll each manoeuvre ends at, when known
+    every = [(n, r) for n, rolls in rolls_of.items() for r in rolls]
+    worst = max((angle(x, y) for x, y in itertools.combinations(every, 2)), default=0.0)
+    ends_at: list[tuple[str, float] | None] = []  # the state each manoeuvre ends at, if known
     for i, m in enumerate(manoeuvres):
         t0, t1 = m[0].start_s, m[-1].end_s
-        before = [s for s in scans if s.end_s <= t0 + EPS_S]
-        after = [s for s in scans if s.start_s >= t1 - EPS_S]
-        held = before[-1].roll_deg if before else start_roll
+        before = [x for x in scans if x.end_s <= t0 + EPS_S]
+        after = [x for x in scans if x.start_s >= t1 - EPS_S]
+        held = as_state(before[-1].source, before[-1].roll_deg) if before else start_state
         if i and (not before or manoeuvres[i - 1][-1].end_s >= before[-1].end_s - EPS_S):
             held = ends_at[-1]  # the previous manoeuvre came after the last scan
-        ahead = after[0].roll_deg if after else None
+        ahead = as_state(after[0].source, after[0].roll_deg) if after else None
         if i + 1 < len(manoeuvres) and (
             not after or manoeuvres[i + 1][0].start_s <= after[0].start_s + EPS_S
         ):
             ahead = None  # another manoeuvre comes before the next scan
-        frm = m[0].from_roll_deg if m[0].from_roll_deg is not None else held
-        to = m[-1].roll_deg if m[-1].roll_deg is not None else ahead
+        says_from = as_state(m[0].from_source or (held[0] if held else None), m[0].from_roll_deg)
+        says_to = as_state(m[-1].source or (ahead[0] if ahead else None), m[-1].roll_deg)
+        frm = says_from if says_from is not None else held
+        to = says_to if says_to is not None else ahead
         ends_at.append(to)
-        if (
-            m[0].from_roll_deg is not None
-            and held is not None
-            and not _same_roll(m[0].from_roll_deg, held)
-        ):
-            report("slew", t0, f"slew from roll {m[0].from_roll_deg:g} but the roll is {held:g}")
-        if (
-            m[-1].roll_deg is not None
-            and ahead is not None
-            and not _same_roll(m[-1].roll_deg, ahead)
-        ):
-            report("slew", t0, f"slew to roll {m[-1].roll_deg:g} but the next scan is at {ahead:g}")
-        if frm is not None and to is not None:
-            if _same_roll(frm, to):
-                report("slew", t0, f"slew from roll {frm:g} to the same roll")
-                continue
-            angle = _eigen_angle_deg(
-                source.ra_deg, source.dec_deg, frm, to, craft.attitude.reference_axis
+        if says_from is not None and held is not None and not same(says_from, held):
+            report(
+                "slew", t0, f"slew from {named(says_from)} but the spacecraft holds {named(held)}"
             )
+        if says_to is not None and ahead is not None and not same(says_to, ahead):
+            report("slew", t0, f"slew to {named(says_to)} but the next scan is at {named(ahead)}")
+        if frm is not None and to is not None:
+            if same(frm, to):
+                report("slew", t0, f"slew from {named(frm)} to the same state")
+                continue
+            turn = angle(frm, to)
         else:
-            angle = worst
-        need = angle / ops.slew_rate_deg_s + ops.slew_settle_s
+            turn = worst
+        need = turn / ops.slew_rate_deg_s + ops.slew_settle_s
         if t1 - t0 < need - EPS_S:
             report(
                 "slew",
                 t0,
-                f"slew of {t1 - t0:.0f} s where {need:.0f} s is needed: {angle:.1f} deg at "
+                f"slew of {t1 - t0:.0f} s where {need:.0f} s is needed: {turn:.1f} deg at "
                 f"slew_rate_deg_s = {ops.slew_rate_deg_s:g} plus slew_settle_s = "
                 f"{ops.slew_settle_s:g}",
             )
     for a, b in itertools.pairwise(scans):
-        if a.roll_deg is None or b.roll_deg is None or _same_roll(a.roll_deg, b.roll_deg):
+        sa, sb = as_state(a.source, a.roll_deg), as_state(b.source, b.roll_deg)
+        if sa is None or sb is None or same(sa, sb):
             continue
-        if not [s for s in slews if s.start_s >= a.end_s - EPS_S and s.end_s <= b.start_s + EPS_S]:
+        if not [x for x in slews if x.start_s >= a.end_s - EPS_S and x.end_s <= b.start_s + EPS_S]:
             report(
                 "slew",
                 b.start_s,
-                f"roll changes {a.roll_deg:g} -> {b.roll_deg:g} deg between scans without a slew",
+                f"attitude changes {named(sa)} -> {named(sb)} between scans without a slew",
             )
-    if scans and start_roll is not None:
-        first = scans[0]
-        if first.roll_deg is not None and not _same_roll(first.roll_deg, start_roll):
-            if not [s for s in slews if s.end_s <= first.start_s + EPS_S]:
+    if scans and start_state is not None:
+        first = as_state(scans[0].source, scans[0].roll_deg)
+        if first is not None and not same(first, start_state):
+            if not [x for x in slews if x.end_s <= scans[0].start_s + EPS_S]:
                 report(
                     "slew",
-                    first.start_s,
-                    "first scan's roll differs from the roll carried in, with no slew before it",
+                    scans[0].start_s,
+                    "first scan's attitude differs from the one carried in, with no slew before it",
                 )
 
     # --- desaturations: spacing from start to start, the state carried in included -------
@@ -656,7 +687,8 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
     # --- the battery, integrated again at 1 s ---------------------------------------------
     if craft.power is not None:
         floor = craft.power.battery.min_soc * craft.power.battery.capacity_wh
-        t, soc = _soc(schedule, start_roll, states)
+        every = [(n, r) for n, rolls in rolls_of.items() for r in rolls]
+        t, soc = _soc(schedule, start_state, every)
         low = np.flatnonzero(soc < floor - SOC_TOLERANCE_WH)
         if low.size:
             report(
