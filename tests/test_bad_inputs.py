@@ -567,6 +567,53 @@ CASES: list[tuple[str, Build, list[str]]] = [
         ["--days must be a number, got 'two'", "--help"],
     ),
     ("plan-days-1e9", args(*PLAN, "--days", "1e9"), ["--days 1e9", "at most"]),
+    (
+        "plan-sources-unknown",
+        args("plan", BHEX, "--sources", "M87,Vega", "--date", "2025-01-01"),
+        ["unknown source 'Vega'", "M87, SgrA"],
+    ),
+    (
+        "plan-sources-twice",
+        args("plan", BHEX, "--sources", "M87,m87", "--date", "2025-01-01"),
+        ["name one source twice", "list each once"],
+    ),
+    (
+        "plan-sources-empty-name",
+        args("plan", BHEX, "--sources", "M87,,SgrA", "--date", "2025-01-01"),
+        ["separated by commas", "M87,SgrA"],
+    ),
+    (
+        "plan-source-and-sources",
+        args("plan", BHEX, "--source", "M87", "--sources", "M87,SgrA", "--date", "2025-01-01"),
+        ["not allowed with argument"],
+    ),
+    (
+        "plan-sources-joint",
+        args("plan", THEZA, "--sources", "SgrA,M87", "--date", "2025-01-01"),
+        ["--sources plans one spacecraft", "--spacecraft"],
+    ),
+    (
+        "source-name-comma",
+        scenario_text(with_key("sources", "name", '"M87,A"')),
+        ["without commas"],
+    ),
+    (
+        "source-hours-order",
+        scenario_text(
+            with_key(
+                "sources",
+                "max_hours_per_day",
+                "1.0",
+                text=with_key("sources", "min_hours_per_day", "2.0"),
+            )
+        ),
+        ["min_hours_per_day = 2 exceeds max_hours_per_day = 1"],
+    ),
+    (
+        "source-role",
+        scenario_text(with_key("sources", "role", '"anchor"')),
+        ["role", "fringe_finder"],
+    ),
     ("plan-days-inf", args(*PLAN, "--days", "inf"), ["--days must be a finite number"]),
     (
         "days-past-de421",

@@ -62,7 +62,7 @@ def test_a_source_change_waits_for_its_slew() -> None:
     r = solve(two_sources(range(12), range(12, NB)))
     assert_optimal(r, 22.0)
     d = r.plans[0]
-    (lo, hi), = runs(d.slew)
+    ((lo, hi),) = runs(d.slew)
     assert hi - lo == 2
     # From roll 180 of A (carried in) to B the slew takes 4 bins.
     r = solve(two_sources(range(0), range(NB), state=PlanState(roll_deg=180.0, source="A")))
@@ -99,3 +99,62 @@ def test_eigen_angles_of_rolls_and_sources() -> None:
     assert eigen_angle_deg(at(10, 0, 0), at(10, 0, 180)) == pytest.approx(180.0, abs=1e-6)
     assert eigen_angle_deg(at(10, 0, 0), at(40, 0, 0)) == pytest.approx(30.0, abs=1e-9)
     assert eigen_angle_deg(at(10, 0, 0), at(10, 0, 90)) == pytest.approx(90.0, abs=1e-9)
+
+
+def _source_bins(d, source: int) -> np.ndarray:  # type: ignore[no-untyped-def]
+    state_source = np.array([0, 0, 1])
+    return np.flatnonzero(d.scan & (state_source[np.maximum(d.roll, 0)] == source))
+
+
+def test_a_source_keeps_its_maximum_per_day() -> None:
+    # A at most 4 bins a day: 4 of A's cells and all 12 of B's.
+    p = two_sources(range(10), range(12, NB), source_max_bins=(4, -1))
+    r = solve(p)
+    assert_optimal(r, 16.0)
+    assert _source_bins(r.plans[0], 0).size == 4
+    g = greedy_result([p]).plans[0]
+    assert _source_bins(g, 0).size <= 4
+
+
+def test_a_source_gets_its_minimum_per_day() -> None:
+    # Budget 14 bins; B's baselines weigh 3. Alone, B takes its 12 bins and A 2 (38); with
+    # a 6-bin minimum for A: A 6 bins, a 2-bin slew, B 8 bins (6 + 24 = 30).
+    weights = np.array([100, 300])
+    free = solve(two_sources(range(10), range(12, NB), budget_bins=14, weights=weights))
+    assert free.objective == 38.0
+    p = two_sources(
+        range(10), range(12, NB), budget_bins=14, weights=weights, source_min_bins=(6, 0)
+    )
+    r = solve(p)
+    assert_optimal(r, 30.0)
+    assert _source_bins(r.plans[0], 0).size == 6
+    g = greedy_result([p]).plans[0]
+    assert _source_bins(g, 0).size >= 6
+
+
+def test_target_data_needs_a_recent_calibrator() -> None:
+    # B is a calibrator (bins 0-3), A a target (6-23); target data at most 5 bins after the
+    # last calibrator bin: B 0-3, slew 4-5, A 6-8. 4 + 3 = 7 cells (A alone would give 18).
+    p = two_sources(
+        range(6, NB), range(4), source_roles=("target", "calibrator"), calibrator_bins=5
+    )
+    r = solve(p)
+    assert_optimal(r, 7.0)
+    assert _source_bins(r.plans[0], 0).max() == 8
+    g = greedy_result([p]).plans[0]
+    assert _source_bins(g, 0).size == 0 or _source_bins(g, 0).max() <= 8
+
+
+def test_the_day_opens_on_a_fringe_finder() -> None:
+    # A (target) all day, B a fringe finder at bins 10-13: nothing of A before B; B 10-13,
+    # slew 14-15, A 16-23: 12 cells (A alone would give 24).
+    p = two_sources(
+        range(NB), range(10, 14), source_roles=("target", "fringe_finder"), fringe_first=True
+    )
+    r = solve(p)
+    assert_optimal(r, 12.0)
+    d = r.plans[0]
+    assert np.flatnonzero(d.scan)[0] == 10 and _source_bins(d, 1).tolist() == [10, 11, 12, 13]
+    g = greedy_result([p]).plans[0]
+    first = np.flatnonzero(g.scan)
+    assert first.size == 0 or first[0] in _source_bins(g, 1)

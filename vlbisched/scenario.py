@@ -510,6 +510,34 @@ class Source(Model):
     flux_index: Annotated[float, Field(ge=0, le=4)] = 0.0
     #: this source's own roll states (its attitude strategy), in place of the spacecraft's
     roll_states_deg: Annotated[list[float], Field(min_length=1)] | None = None
+    #: in a plan of several sources: its priority (multiplies its baselines' weights), and
+    #: optional scan hours per UTC day it must get at least and may get at most
+    weight: Annotated[float, Field(ge=0)] = 1.0
+    min_hours_per_day: Annotated[float, Field(ge=0, le=24)] | None = None
+    max_hours_per_day: Annotated[float, Field(ge=0, le=24)] | None = None
+    #: target, calibrator or fringe finder (planner.calibrator_every_h and
+    #: planner.fringe_finder_first say what the roles demand)
+    role: Literal["target", "calibrator", "fringe_finder"] = "target"
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, v: str) -> str:
+        if "," in v or not v.strip():
+            raise ValueError(
+                f"source name {v!r}: give a non-empty name without commas (plans of several "
+                "sources list them comma-separated)"
+            )
+        return v
+
+    @model_validator(mode="after")
+    def _hours_in_order(self) -> Self:
+        lo, hi = self.min_hours_per_day, self.max_hours_per_day
+        if lo is not None and hi is not None and lo > hi:
+            raise ValueError(
+                f"min_hours_per_day = {lo:g} exceeds max_hours_per_day = {hi:g}; "
+                "lower the minimum or raise the maximum"
+            )
+        return self
 
     @field_validator("roll_states_deg")
     @classmethod
@@ -598,6 +626,11 @@ class PlannerSettings(Model):
     time_limit_s: Annotated[float, Field(gt=0)] = 30.0
     workers: Annotated[int, Field(ge=1, le=64)] = 1
     seed: int = 1
+    #: in a plan with calibrators: no target data more than this many hours after the
+    #: last calibrator scan bin (None: no such rule)
+    calibrator_every_h: Annotated[float, Field(gt=0, le=24)] | None = None
+    #: in a plan with a fringe finder: each UTC day's first scan is on a fringe finder
+    fringe_finder_first: bool = True
 
 
 class Scenario(Model):

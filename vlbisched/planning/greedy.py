@@ -18,7 +18,14 @@ import numpy as np
 
 from vlbisched.errors import ScenarioError
 from vlbisched.planning.problem import Coupling, PlanProblem, runs, score
-from vlbisched.planning.result import Decisions, PlanResult, evaluate, power_ok
+from vlbisched.planning.result import (
+    Decisions,
+    PlanResult,
+    evaluate,
+    minimums_met,
+    power_ok,
+    source_rules_ok,
+)
 
 __all__ = ["greedy_plan", "greedy_result"]
 
@@ -70,9 +77,10 @@ def greedy_plan(p: PlanProblem) -> Decisions:
         )
         plans.append(_longest_first(alone))
 
-    def rank(d: Decisions) -> tuple[bool, float, float]:
+    def rank(d: Decisions) -> tuple[bool, bool, float, float]:
         f = score(p, d)
-        return power_ok(p, d), f["weighted_cells"], f["weighted_long_baseline_minutes"]
+        ok = power_ok(p, d) and source_rules_ok(p, d)
+        return ok, minimums_met(p, d), f["weighted_cells"], f["weighted_long_baseline_minutes"]
 
     return max(plans, key=rank)
 
@@ -89,26 +97,45 @@ def _longest_first(p: PlanProblem) -> Decisions:
         for a, b in runs(linkable):
             candidates.append((b - a, a, b, r))
     candidates.sort(key=lambda c: (-c[0], c[1], c[3]))
-    used_per_day = {int(d): 0 for d in np.unique(p.day)}
+    days = [int(d) for d in np.unique(p.day)]
+    used_per_day = {d: 0 for d in days}
+    n_src = len(p.sources)
+    by_source = {(s, d): 0 for s in range(n_src) for d in days}
 
-    for _, a, b, r in candidates:
-        a, b = _trim_for_slews(p, scan_roll, busy, a, b, r, fixed_roll)
-        if b - a < p.min_scan_bins:
-            continue
-        b = min(b, a + p.max_scan_bins)
-        # Respect the daily budget bin by bin.
-        keep = a
-        for k in range(a, b):
-            day = int(p.day[k])
-            if used_per_day[day] >= p.budget_for(day):
-                break
-            used_per_day[day] += 1
-            keep = k + 1
-        if keep - a < p.min_scan_bins:
-            for k in range(a, keep):
-                used_per_day[int(p.day[k])] -= 1
-            continue
-        scan_roll[a:keep] = r
+    def cap(s: int, day: int, first_pass: bool) -> int:
+        hi = p.max_bins(s)
+        hi = hi if hi >= 0 else p.n_bins
+        return min(hi, p.min_bins(s)) if first_pass else hi
+
+    # Sources with a minimum per day first, up to it; then every source, up to its maximum.
+    passes = [True, False] if any(p.min_bins(s) > 0 for s in range(n_src)) else [False]
+    for first_pass in passes:
+        for _, a, b, r in candidates:
+            src = p.state_source[r]
+            if first_pass and p.min_bins(src) == 0:
+                continue
+            a, b = _trim_for_slews(p, scan_roll, busy, a, b, r, fixed_roll)
+            if b - a < p.min_scan_bins:
+                continue
+            b = min(b, a + p.max_scan_bins)
+            # Respect the daily budget (and the source's share) bin by bin.
+            keep = a
+            for k in range(a, b):
+                day = int(p.day[k])
+                if used_per_day[day] >= p.budget_for(day):
+                    break
+                if by_source[(src, day)] >= cap(src, day, first_pass):
+                    break
+                used_per_day[day] += 1
+                by_source[(src, day)] += 1
+                keep = k + 1
+            if keep - a < p.min_scan_bins:
+                for k in range(a, keep):
+                    used_per_day[int(p.day[k])] -= 1
+                    by_source[(src, int(p.day[k]))] -= 1
+                continue
+            scan_roll[a:keep] = r
+    _obey_roles(p, scan_roll)
 
     slew = _slews(p, scan_roll, fixed_roll)
     desat = _desats(p, scan_roll, slew)
@@ -122,8 +149,42 @@ def _longest_first(p: PlanProblem) -> Decisions:
             if np.array_equal(settled, slew):
                 break
             slew = settled
+    # Trimming for data and the battery can cut a calibrator or fringe-finder scan: the
+    # roles again, until nothing changes (scans only shrink, so this ends).
+    while _obey_roles(p, scan_roll):
+        station[scan_roll < 0] = -1
+        slew = _data_only(p, scan_roll, station, desat, fixed_roll)
     roll = _roll_track(p, scan_roll, slew, fixed_roll)
     return Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
+
+
+def _obey_roles(p: PlanProblem, scan_roll: np.ndarray) -> bool:
+    """Cut scans the roles forbid: on each UTC day, scans before its first fringe-finder
+    scan; target scans beyond ``calibrator_bins`` after the last calibrator bin (cut where
+    the rule ends, dropped when shorter than the minimum). Returns whether any changed."""
+    if not (p.calibrator_bins or p.fringe_first):
+        return False
+    before = scan_roll.copy()
+    src = np.where(scan_roll >= 0, np.asarray(p.state_source)[np.maximum(scan_roll, 0)], -1)
+    role = np.array([p.role(int(x)) if x >= 0 else "" for x in src])
+    if p.fringe_first:
+        for day in np.unique(p.day).tolist():
+            on = np.flatnonzero((scan_roll >= 0) & (p.day == day))
+            ff = on[role[on] == "fringe_finder"]
+            stop = int(ff[0]) if ff.size else (int(on[-1]) + 1 if on.size else 0)
+            ahead = on[(on < stop) & (role[on] != "fringe_finder")]
+            scan_roll[ahead] = -1
+    if p.calibrator_bins:
+        last_cal = -(10**9)
+        for b in range(p.n_bins):
+            if scan_roll[b] < 0:
+                continue
+            if role[b] == "calibrator":
+                last_cal = b
+            elif role[b] == "target" and b - last_cal > p.calibrator_bins:
+                scan_roll[b] = -1
+    _drop_short(p, scan_roll)
+    return not np.array_equal(before, scan_roll)
 
 
 def _settle_slews(

@@ -44,7 +44,13 @@ from vlbisched.planning.problem import (
     legal_scan_bins,
     score,
 )
-from vlbisched.planning.result import Decisions, PlanResult, evaluate, power_ok
+from vlbisched.planning.result import (
+    Decisions,
+    PlanResult,
+    evaluate,
+    power_ok,
+    source_rules_ok,
+)
 
 __all__ = ["cell_upper_bound", "explain", "power_cost", "solve", "tidy_scale"]
 
@@ -58,6 +64,8 @@ FAMILY_WORDS = {
     "blackouts": "nothing may overlap a blackout",
     "initial_state": "the state carried in (roll, time since the last desaturation)",
     "power": "the battery stays at or above battery.min_soc (array, loads and capacity)",
+    "sources": "each source's min/max_hours_per_day and the roles (planner.calibrator_every_h, "
+    "planner.fringe_finder_first)",
     "want_scan": "at least one scan",
 }
 
@@ -422,6 +430,74 @@ class _Model:
         self.add_desats()
         self.add_blackouts()
         self.add_power()
+        self.add_source_rules()
+
+    def add_source_rules(self) -> None:
+        """Per source: scan bins per UTC day within its minimum (as far as its legal scans
+        reach) and maximum; target data within ``calibrator_bins`` after a calibrator scan
+        bin; each day's first scan on a fringe finder."""
+        p, m = self.p, self.m
+        #: prefix counts of scan bins of a role, for hints: (role, counts)
+        self.role_counts: list[tuple[str, list[cp_model.IntVar]]] = []
+        if not p.has_source_rules:
+            return
+        lits = self.lits("sources")
+        nb, nr = p.n_bins, len(p.roll_states)
+        of = [[r for r in range(nr) if p.state_source[r] == s] for s in range(len(p.sources))]
+        on = [[sum(self.scan[r][b] for r in rs) for b in range(nb)] for rs in of]
+        legal = legal_scan_bins(p)
+        for s, rs in enumerate(of):
+            hi, lo = p.max_bins(s), p.min_bins(s)
+            for day in np.unique(p.day).tolist():
+                bins = np.flatnonzero(p.day == day).tolist()
+                total = sum(on[s][b] for b in bins)
+                if hi >= 0:
+                    m.add(total <= hi).only_enforce_if(lits)
+                reach = int(legal[rs][:, bins].any(axis=0).sum()) if rs else 0
+                need = min(lo, reach, p.budget_for(day))
+                if need > 0:
+                    m.add(total >= need).only_enforce_if(lits)
+
+        def prefix(expr: list[Any], name: str) -> list[cp_model.IntVar]:
+            count = [m.new_int_var(0, nb, f"{name}_b{b}") for b in range(nb + 1)]
+            m.add(count[0] == 0)
+            for b in range(nb):
+                m.add(count[b + 1] == count[b] + expr[b])
+            return count
+
+        roles = [p.role(s) for s in range(len(p.sources))]
+        if p.calibrator_bins > 0:
+            cal = prefix(
+                [
+                    sum(on[s][b] for s, x in enumerate(roles) if x == "calibrator")
+                    for b in range(nb)
+                ],
+                "calibrator_count",
+            )
+            self.role_counts.append(("calibrator", cal))
+            n = p.calibrator_bins
+            for b in range(nb):
+                target = [
+                    v for s, x in enumerate(roles) if x == "target" for v in self.source_data[s][b]
+                ]
+                if target:
+                    m.add(cal[b] - cal[max(0, b - n)] >= sum(target)).only_enforce_if(lits)
+        if p.fringe_first:
+            ff = prefix(
+                [
+                    sum(on[s][b] for s, x in enumerate(roles) if x == "fringe_finder")
+                    for b in range(nb)
+                ],
+                "fringe_count",
+            )
+            self.role_counts.append(("fringe_finder", ff))
+            for day in np.unique(p.day).tolist():
+                bins = np.flatnonzero(p.day == day).tolist()
+                first = bins[0]
+                for b in bins:
+                    other = [on[s][b] for s, x in enumerate(roles) if x != "fringe_finder"]
+                    m.add(ff[b] - ff[first] >= sum(other)).only_enforce_if(lits)
+        self.source_on = on
 
     # --- objective ---------------------------------------------------------------------------
     def cell_terms(self) -> list[tuple[int, cp_model.IntVar]]:
@@ -629,7 +705,9 @@ def solve(
             scale * time_expr + tidy,
         )
     )
-    hint_ok = hints is not None and all(map(power_ok, problems, hints))
+    hint_ok = hints is not None and all(
+        power_ok(p, h) and source_rules_ok(p, h) for p, h in zip(problems, hints, strict=True)
+    )
     if hints is not None:
         for mod, h in zip(models, hints, strict=True):
             _hint(mod, h)
@@ -869,6 +947,12 @@ def _hint(model: _Model, plan: Decisions) -> None:
     for b in range(p.n_bins):
         since_slew = bool(plan.scan[b]) or (since_slew and not plan.slew[b])
         m.add_hint(model.scanned[b], since_slew)
+    roll_source = np.asarray(p.state_source)[np.maximum(plan.roll, 0)]
+    for role, counts in model.role_counts:
+        roles = np.array([p.role(int(x)) == role for x in roll_source])
+        prefix = np.concatenate(([0], np.cumsum(plan.scan & roles)))
+        for b, v in enumerate(counts):
+            m.add_hint(v, int(prefix[b]))
     if model.last:
         held = p.initial_state()
         run = 0

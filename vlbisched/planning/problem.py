@@ -152,6 +152,32 @@ class PlanProblem:
     #: slew time in bins from attitude state i to j, (states, states); None: ``slew_bins``
     #: between any two different states
     slew_matrix: IntArray | None = None
+    #: per source: role ("target", "calibrator", "fringe_finder"), and scan bins per UTC
+    #: day at least (0: no minimum) and at most (-1: no maximum). Empty: targets, free.
+    source_roles: tuple[str, ...] = ()
+    source_min_bins: tuple[int, ...] = ()
+    source_max_bins: tuple[int, ...] = ()
+    #: target data needs a calibrator scan bin in the last ``calibrator_bins`` (0: no rule;
+    #: set only when a calibrator is among the sources)
+    calibrator_bins: int = 0
+    #: each UTC day's first scan is on a fringe finder (set only when one is among them)
+    fringe_first: bool = False
+
+    def role(self, source: int) -> str:
+        return self.source_roles[source] if self.source_roles else "target"
+
+    def min_bins(self, source: int) -> int:
+        return self.source_min_bins[source] if self.source_min_bins else 0
+
+    def max_bins(self, source: int) -> int:
+        return self.source_max_bins[source] if self.source_max_bins else -1
+
+    @property
+    def has_source_rules(self) -> bool:
+        limits = any(
+            self.min_bins(s) > 0 or self.max_bins(s) >= 0 for s in range(len(self.sources))
+        )
+        return limits or self.calibrator_bins > 0 or self.fringe_first
 
     def terminals_at(self, station: int) -> int:
         return self.terminals[station] if self.terminals else 1
@@ -393,7 +419,15 @@ def build_problem(
             tuple(f"{t.source.name}: {r}" for t, rs in zip(tls, reasons, strict=True) for r in rs)
         ]
         reasons = reasons if all_empty else [()]
-    weights = np.array([round(t.weight * WEIGHT_SCALE) for t in sc.array], dtype=np.int64)
+    # A source's weight scales its baselines' (its priority in a plan of several).
+    weights = np.concatenate(
+        [
+            np.array([round(t.weight * x.source.weight * WEIGHT_SCALE) for t in sc.array], np.int64)
+            for x in tls
+        ]
+    )
+    roles = tuple(x.source.role for x in tls)
+    per_day = [(x.source.min_hours_per_day, x.source.max_hours_per_day) for x in tls]
     return PlanProblem(
         settings=SolverSettings.of(settings),
         resolution_s=res,
@@ -401,7 +435,7 @@ def build_problem(
         roll_states=tuple(r for _, r in states),
         stations=tuple(o.name for o in sc.optical_stations),
         telescopes=tuple(name for b in blocks for name in b.telescopes),
-        weights=np.tile(weights, len(blocks)),
+        weights=weights,
         scan_ok=np.concatenate([b.scan_ok for b in blocks]),
         link_ok=np.concatenate([b.link_ok for b in blocks]),
         blocked=touched_bins(blackouts, edges),
@@ -435,6 +469,19 @@ def build_problem(
         state_source=tuple(i for i, _ in states),
         row_source=np.repeat(np.arange(len(blocks)), [len(b.telescopes) for b in blocks]),
         slew_matrix=matrix,
+        source_roles=roles,
+        source_min_bins=tuple(
+            0 if lo is None else math.ceil(lo * 3600 / res - 1e-9) for lo, _ in per_day
+        ),
+        source_max_bins=tuple(
+            -1 if hi is None else math.floor(hi * 3600 / res + 1e-9) for _, hi in per_day
+        ),
+        calibrator_bins=(
+            math.floor(settings.calibrator_every_h * 3600 / res + 1e-9)
+            if settings.calibrator_every_h is not None and "calibrator" in roles
+            else 0
+        ),
+        fringe_first=settings.fringe_finder_first and "fringe_finder" in roles,
     )
 
 

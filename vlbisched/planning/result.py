@@ -20,10 +20,19 @@ from vlbisched.planning.problem import (
     WEIGHT_SCALE,
     Coupling,
     PlanProblem,
+    legal_scan_bins,
     score,
 )
 
-__all__ = ["Decisions", "PairFigures", "PlanResult", "evaluate", "power_ok"]
+__all__ = [
+    "Decisions",
+    "PairFigures",
+    "PlanResult",
+    "evaluate",
+    "minimums_met",
+    "power_ok",
+    "source_rules_ok",
+]
 
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
@@ -132,3 +141,48 @@ def power_ok(p: PlanProblem, plan: Decisions) -> bool:
         return True
     soc = p.energy.simulate(plan.roll, plan.scan, plan.data, plan.slew, plan.desat)
     return bool(soc.min() >= p.energy.floor)
+
+
+def source_rules_ok(p: PlanProblem, plan: Decisions) -> bool:
+    """Whether a plan keeps each source's maximum per day and the roles' rules (the
+    minimum per day is the planner's aim as far as windows allow, not checked here)."""
+    if not p.has_source_rules:
+        return True
+    src = np.where(plan.roll >= 0, np.asarray(p.state_source)[np.maximum(plan.roll, 0)], -1)
+    scan = np.asarray(plan.scan, bool)
+    for s in range(len(p.sources)):
+        hi = p.max_bins(s)
+        if hi >= 0:
+            for day in np.unique(p.day).tolist():
+                if int((scan & (src == s) & (p.day == day)).sum()) > hi:
+                    return False
+    role = np.array([p.role(int(x)) if x >= 0 else "" for x in src])
+    if p.calibrator_bins > 0:
+        cal = np.concatenate(([0], np.cumsum(scan & (role == "calibrator"))))
+        for b in np.flatnonzero(plan.data & (role == "target")).tolist():
+            if cal[b] - cal[max(0, b - p.calibrator_bins)] < 1:
+                return False
+    if p.fringe_first:
+        for day in np.unique(p.day).tolist():
+            on = np.flatnonzero(scan & (p.day == day))
+            if on.size and role[on[0]] != "fringe_finder":
+                return False
+    return True
+
+
+def minimums_met(p: PlanProblem, plan: Decisions) -> bool:
+    """Whether each source gets its minimum scan bins per UTC day, as far as the bins a
+    legal scan can reach and the day's budget allow (what the CP-SAT model demands)."""
+    if not any(p.min_bins(s) > 0 for s in range(len(p.sources))):
+        return True
+    legal = legal_scan_bins(p)
+    state_source = np.asarray(p.state_source)
+    src = np.where(plan.roll >= 0, state_source[np.maximum(plan.roll, 0)], -1)
+    for s in range(len(p.sources)):
+        for day in np.unique(p.day).tolist():
+            on_day = p.day == day
+            reach = int(legal[state_source == s][:, on_day].any(axis=0).sum())
+            need = min(p.min_bins(s), reach, p.budget_for(day))
+            if int((plan.scan & (src == s) & on_day).sum()) < need:
+                return False
+    return True

@@ -60,6 +60,7 @@ RULES = {
     "scan_length": "scans last between min_scan_min and max_scan_min",
     "budget": "at most daily_budget_h of scans per UTC calendar day",
     "power": "the battery stays at or above min_soc",
+    "sources": "each source's max_hours_per_day; calibrators and fringe finders as the roles ask",
     "plan": "the plan folder lists the spacecraft it holds",
     "space_space": "the manifest's space-space figures match the schedules",
 }
@@ -683,6 +684,60 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
                 f"{date.fromordinal(horizon.start_utc.date().toordinal() + day)}; "
                 f"daily_budget_h = {ops.daily_budget_h:g}",
             )
+
+    # --- sources: hours per UTC day, and the roles (only with a calibrator or fringe finder
+    # among the schedule's sources) ------------------------------------------------------
+    for name, source in sources.items():
+        if source.max_hours_per_day is None:
+            continue
+        used_h: dict[int, float] = {}
+        for x in scans:
+            if src_of(x) != name:
+                continue
+            t = np.arange(x.start_s, x.end_s, STEP_S)
+            for day, n in zip(*np.unique(horizon.utc_day(t), return_counts=True), strict=True):
+                used_h[int(day)] = used_h.get(int(day), 0.0) + n * STEP_S / 3600
+        for day, h_used in sorted(used_h.items()):
+            if h_used > source.max_hours_per_day + STEP_S / 3600:
+                report(
+                    "sources",
+                    0.0,
+                    f"{h_used:.2f} h of {name} scans on UTC day {day}; its max_hours_per_day = "
+                    f"{source.max_hours_per_day:g}",
+                )
+    roles = {n: x.role for n, x in sources.items()}
+    every_h = sc.planner.calibrator_every_h
+    if every_h is not None and "calibrator" in roles.values():
+        cal_ends = sorted(x.end_s for x in scans if roles[src_of(x)] == "calibrator")
+        cal_starts = sorted(x.start_s for x in scans if roles[src_of(x)] == "calibrator")
+        for lk in links:
+            if roles[src_of(lk)] != "target":
+                continue
+            # The last calibrator scan that began before this data ends: data must end
+            # within calibrator_every_h of that scan's end.
+            ended = [e for s0, e in zip(cal_starts, cal_ends, strict=True) if s0 < lk.end_s]
+            late = lk.end_s - (max(ended) if ended else -math.inf)
+            if late > every_h * 3600 + EPS_S:
+                report(
+                    "sources",
+                    lk.start_s,
+                    f"target data via {lk.station} until {horizon.iso(lk.end_s)}, "
+                    f"{late / 3600:.2f} h after the last calibrator scan; "
+                    f"planner.calibrator_every_h = {every_h:g}",
+                )
+    if sc.planner.fringe_finder_first and "fringe_finder" in roles.values():
+        first_of_day: dict[int, Activity] = {}
+        for x in scans:
+            for day in np.unique(horizon.utc_day(np.array([x.start_s, x.end_s - EPS_S]))):
+                first_of_day.setdefault(int(day), x)
+        for day, x in sorted(first_of_day.items()):
+            if roles[src_of(x)] != "fringe_finder":
+                report(
+                    "sources",
+                    x.start_s,
+                    f"the first scan of UTC day {day} observes {src_of(x)}, not a fringe finder "
+                    "(planner.fringe_finder_first)",
+                )
 
     # --- the battery, integrated again at 1 s ---------------------------------------------
     if craft.power is not None:
