@@ -160,6 +160,28 @@ def handover_split(s: Schedule, gap_s: float, other: str | None = None) -> Sched
 
 # --- the corpus -------------------------------------------------------------------------
 CASES: dict[str, tuple[str, Callable[[Schedule], Schedule]]] = {
+    # several sources: each scan one of them, source changes timed, the roles
+    "scan_of_another_source": (
+        "source",
+        lambda s: swap(
+            with_sources(s, "M87,3C279"), of(s, "scan"), replace(of(s, "scan"), source="SgrA")
+        ),
+    ),
+    "source_change_too_fast": ("slew", lambda s: source_change(s, 300.0)),
+    "source_over_its_hours": (
+        "sources",
+        lambda s: with_sources(s, "M87,3C279", M87={"max_hours_per_day": 1.0}),
+    ),
+    "day_not_opened_by_a_fringe_finder": (
+        "sources",
+        lambda s: with_sources(s, "M87,3C279", **{"3C279": {"role": "fringe_finder"}}),
+    ),
+    "target_without_a_calibrator": (
+        "sources",
+        lambda s: with_sources(
+            s, "M87,3C279", {"calibrator_every_h": 2.0}, **{"3C279": {"role": "calibrator"}}
+        ),
+    ),
     # data needs a link
     "no_link_at_all": ("link", lambda s: drop(s, "link")),
     "duplicate_link": ("link", lambda s: add(s, of(s, "link"))),
@@ -298,6 +320,31 @@ def _same_roll_slew(s: Schedule) -> Schedule:
     return add(s, Activity("slew", t0 + minute, t0 + minute + 660, roll_deg=r, from_roll_deg=r))
 
 
+def with_sources(
+    s: Schedule, names: str, planner: dict[str, Any] | None = None, **per: Any
+) -> Schedule:
+    """The schedule as a plan of the sources ``names`` ("M87,3C279"), with fields of each
+    (``per[name] = {...}``) and of the planner changed."""
+    sources = [x.model_copy(update=per.get(x.name, {})) for x in s.scenario.sources]
+    update: dict[str, Any] = {"sources": sources}
+    if planner:
+        update["planner"] = s.scenario.planner.model_copy(update=planner)
+    return replace(s, source=names, scenario=s.scenario.model_copy(update=update))
+
+
+def source_change(s: Schedule, seconds: float) -> Schedule:
+    """A slew in the idle gap from M87 to 3C279 at roll 0 and back, each ``seconds`` long."""
+    t0, t1 = gap_after_first_scan(s)
+    r = roll_before(s, t0)
+    go = Activity("slew", t0 + minute, t0 + minute + seconds, roll_deg=0.0, from_roll_deg=r)
+    go = replace(go, source="3C279", from_source="M87")
+    b0 = go.end_s + 2 * minute
+    back = Activity("slew", b0, b0 + seconds, roll_deg=r, from_roll_deg=0.0)
+    back = replace(back, source="M87", from_source="3C279")
+    assert back.end_s < t1
+    return add(with_sources(s, "M87,3C279"), go, back)
+
+
 def _small_battery(s: Schedule) -> Schedule:
     craft = s.scenario.craft(s.spacecraft)
     assert craft.power is not None
@@ -316,6 +363,11 @@ def test_schedules_within_the_rules_pass(base: Schedule) -> None:
     links, so a proper handover has no control here: the planner's own handovers, in the
     replan tests, are.)"""
     assert validate(slew_pair(base, 660.0)) == []
+    # Another source in the plan, a timed change of source to it and back, and roles that
+    # the schedule obeys (no fringe finder, a calibrator rule without a calibrator).
+    assert validate(with_sources(base, "M87,3C279")) == []
+    assert validate(source_change(base, 660.0)) == []
+    assert validate(with_sources(base, "M87,3C279", {"calibrator_every_h": 2.0})) == []
     lo, hi = gap_after_first_scan(base)
     assert validate(scenario_blackout(base, lo + minute, hi - minute)) == []
     assert validate(replace(base, state_in=PlanState(since_desat_s=1 * minute))) == []

@@ -332,7 +332,7 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
     for a in slews:
         for name in ("source", "from_source"):
             value = getattr(a, name)
-            if (value is not None or several) and value not in sources:
+            if value is not None and value not in sources:
                 report("source", a.start_s, f"slew {name} = {value!r} is not a schedule source")
     for a in [*scans, *slews]:
         for name, src in (("roll_deg", a.source), ("from_roll_deg", a.from_source)):
