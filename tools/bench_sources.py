@@ -79,11 +79,12 @@ def main() -> None:
             f"valid {r['valid']}"
         )
     best_alone = max(r["scan_h"] for _, r in rows[:-1])
+    best_value = max(r["plan"].result.objective for _, r in rows[:-1])
     joint = rows[-1][1]
+    ratio = joint["plan"].result.objective / max(best_value, 1e-9)
     print(
         f"  several sources: {joint['scan_h']:.2f} h of scans against {best_alone:.2f} h for the "
-        f"best single source; objective ratio to the best single source "
-        f"{joint['plan'].result.objective / max(max(r['plan'].result.objective for _, r in rows[:-1]), 1e-9):.3f}"
+        f"best single source; objective ratio to the best single source {ratio:.3f}"
     )
 
 
