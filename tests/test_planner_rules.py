@@ -8,7 +8,7 @@ from ortools.sat.python import cp_model
 from tests.test_planner import NB, arrays, assert_optimal, put_cells, tiny
 from vlbisched.planning.greedy import greedy_result
 from vlbisched.planning.planner import _Model, cell_upper_bound, solve
-from vlbisched.planning.problem import IntervalSet, legal_scan_bins, thermal_guard
+from vlbisched.planning.problem import IntervalSet, legal_scan_bins, runs, thermal_guard
 from vlbisched.schedules.files import StateRecord
 
 
@@ -179,3 +179,44 @@ def test_a_joint_plan_is_never_below_its_hint() -> None:
         r = solve(ps, [pair], time_limit_s=limit, hints=g.plans)
         assert r.objective >= g.objective
     assert_optimal(r, 20.0)
+
+
+def _drained(nb: int = NB) -> object:
+    """One roll, the Sun behind the array all day: pointing at the source, the battery
+    drains 10 units a bin from 100 to a floor of 50, so not even idling lasts the horizon."""
+    from vlbisched.planning.problem import EnergyUnits
+
+    e = EnergyUnits(
+        gen=np.zeros((1, nb), dtype=np.int64),
+        bus=10,
+        observing=0,
+        link=0,
+        slew=0,
+        desat=0,
+        cap=1000,
+        floor=50,
+        soc0=100,
+        eff_in=1000,
+        eff_out=1000,
+        max_in=1000,
+    )
+    return tiny(arrays(), energy=e, soc0_wh=1.0)
+
+
+def test_a_charge_attitude_keeps_the_battery_up() -> None:
+    from vlbisched.planning.problem import add_charge_states
+    from vlbisched.planning.result import power_ok
+
+    p = _drained()
+    assert solve(p).status == "INFEASIBLE"
+    # Turning the array to the Sun takes 2 bins each way and gives 30 a bin there.
+    charged = add_charge_states(p, np.array([2]), np.full(NB, 30, dtype=np.int64))
+    assert charged.charge_states == [1] and charged.slew_between(0, 1) == 2
+    r = solve(charged)
+    assert r.feasible
+    d = r.plans[0]
+    assert power_ok(charged, d)
+    at_sun = d.roll == 1
+    assert at_sun.any() and d.roll[-1] == 0  # it charges, and ends pointing again
+    slews = [b - a for a, b in runs(d.slew)]
+    assert slews and all(n == 2 for n in slews) and len(slews) % 2 == 0

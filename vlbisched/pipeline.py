@@ -33,8 +33,9 @@ from vlbisched.planning.problem import (
     PlanState,
     build_coupling,
     build_problem,
+    with_charge_states,
 )
-from vlbisched.planning.result import PlanResult
+from vlbisched.planning.result import PlanResult, power_ok
 from vlbisched.progress import Progress
 from vlbisched.scenario import Scenario
 from vlbisched.schedules.files import (
@@ -218,6 +219,16 @@ def _plan(
     if request.planner == "greedy":
         result = greedy
     else:
+        # Where pointing at the sources cannot keep the battery up, CP-SAT may also turn
+        # the array to the Sun between scans.
+        problems = [
+            with_charge_states(p, tls)
+            if c.power is not None
+            and c.power.charge_attitude == "when_needed"
+            and not power_ok(p, g)
+            else p
+            for p, tls, c, g in zip(problems, by_source, crafts, greedy.plans, strict=True)
+        ]
         bar.note("CP-SAT")
         result = solve(problems, couplings, request.time_limit_s, hints=greedy.plans)
         bar.step(f"CP-SAT {result.status} {result.objective:g} {result.objective_unit}")

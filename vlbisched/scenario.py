@@ -389,6 +389,10 @@ class Power(Model):
 
     loads: Loads = Loads()
     battery: Battery
+    #: ``when_needed``: when pointing at the sources cannot keep the battery above its
+    #: floor, the planner may turn the array to the Sun between scans (a slew out and back
+    #: to the same attitude); ``never``: it always points at a source
+    charge_attitude: Literal["when_needed", "never"] = "when_needed"
 
 
 class Blackout(UtcSpan):

@@ -35,6 +35,7 @@ __all__ = [
     "lit_fraction",
     "load_w",
     "soc_curve",
+    "sun_generation_w",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -91,6 +92,16 @@ def generation_w(snap: Snapshot, roll: float | FloatArray, panel: SolarPanel) ->
     flux = SOLAR_CONSTANT_W_M2 * (AU_KM / dist) ** 2
     cos_i = np.maximum(np.cos(np.radians(incidence_deg(snap, roll, panel))), 0.0)
     return flux * panel.area_m2 * panel.efficiency * panel.degradation * cos_i * lit
+
+
+def sun_generation_w(snap: Snapshot, panel: SolarPanel) -> FloatArray:
+    """Array power with the panel turned to face the Sun (the charge attitude), W."""
+    sun = snap.sun
+    sep = angle_deg(sun.direction, snap.earth.direction)
+    lit = lit_fraction(sun.radius_deg, snap.earth.radius_deg, sep)
+    sun_km = snap.geometry.sun_km(snap.t) - snap.r_sc
+    flux = SOLAR_CONSTANT_W_M2 * (AU_KM / np.sqrt(dot(sun_km, sun_km))) ** 2
+    return flux * panel.area_m2 * panel.efficiency * panel.degradation * lit
 
 
 def integrate_soc(
@@ -200,6 +211,12 @@ def soc_curve(
     slewing = ~np.isfinite(gen)
     if slewing.any():
         gen[slewing] = np.min([gens[k][slewing] for k in keys], axis=0)
+    charging = np.zeros(t.shape, bool)
+    for a in activities:
+        if a.kind == "charge":
+            charging |= (t >= a.start_s) & (t < a.end_s)
+    if charging.any():
+        gen[charging] = sun_generation_w(geometry.at(t[charging]), panel)
     soc = integrate_soc(gen, load_w(power.loads, t, activities), step_s, power.battery, initial_wh)
     return np.append(t, duration_s), soc
 

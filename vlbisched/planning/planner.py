@@ -224,18 +224,27 @@ class _Model:
     def _slew_rules(self, starts: list[cp_model.IntVar], lits: list[cp_model.IntVar]) -> None:
         p, m = self.p, self.m
         nb = p.n_bins
-        # Slews as late as possible: a slew ends just before a scan, a desaturation or a
-        # blackout. Any plan can be shifted to this form, and it removes idle symmetry.
+        # At a charge state (the array to the Sun): as good as a scan for the slew rules,
+        # since a charge is a slew out and back.
+        charging: list[Any] = [0] * nb
+        if p.charge_home:
+            for b in range(nb):
+                c = m.new_bool_var(f"charging_b{b}")
+                m.add(c == sum(self.att[r][b] for r in p.charge_states))
+                charging[b] = c
+            # A horizon starts and ends pointing (the state carried on is a pointing).
+            m.add(charging[0] == 0)
+            m.add(charging[nb - 1] == 0)
+        self.charging = charging
+        # Slews as late as possible: a slew ends just before a scan, a desaturation, a
+        # charge or a blackout. Any plan can be shifted to this form, and it removes idle
+        # symmetry.
         for b in range(nb):
             if b + 1 < nb and not p.blocked[b + 1]:
-                m.add_bool_or(
-                    [
-                        self.slew[b].Not(),
-                        self.slew[b + 1],
-                        self.on[b + 1],
-                        self.desat[b + 1],
-                    ]
-                )
+                after = [self.slew[b + 1], self.on[b + 1], self.desat[b + 1]]
+                if p.charge_home:
+                    after.append(charging[b + 1])
+                m.add_bool_or([self.slew[b].Not(), *after])
             elif b + 1 >= nb:
                 m.add(self.slew[b] == 0)
         # No back-to-back slews: a slew joins two rolls a scan uses, so between two slews
@@ -245,7 +254,10 @@ class _Model:
         for b in range(nb):
             m.add_implication(scanned[b], self.slew[b].Not())
             if b >= 1:
-                m.add_bool_or([scanned[b].Not(), self.on[b], scanned[b - 1]])
+                since = [self.on[b], scanned[b - 1]]
+                if p.charge_home:
+                    since.append(charging[b])
+                m.add_bool_or([scanned[b].Not(), *since])
                 m.add_implication(starts[b], scanned[b - 1]).only_enforce_if(lits)
         self.scanned = scanned
         self.slew_starts = starts
@@ -943,9 +955,13 @@ def _hint(model: _Model, plan: Decisions) -> None:
         m.add_hint(v, bool(plan.scan[b] and plan.station[b] < 0))
     for b, v in enumerate(model.scan_count):
         m.add_hint(v, int(plan.scan[:b].sum()))
+    charge = np.array([r >= 0 and p.is_charge(int(r)) for r in plan.roll], bool)
+    if p.charge_home:
+        for b, v in enumerate(model.charging):
+            m.add_hint(v, bool(charge[b]))
     since_slew = True
     for b in range(p.n_bins):
-        since_slew = bool(plan.scan[b]) or (since_slew and not plan.slew[b])
+        since_slew = bool(plan.scan[b] or charge[b]) or (since_slew and not plan.slew[b])
         m.add_hint(model.scanned[b], since_slew)
     roll_source = np.asarray(p.state_source)[np.maximum(plan.roll, 0)]
     for role, counts in model.role_counts:
@@ -1019,6 +1035,8 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
             out[b].append(mod.gap_bins[b].index)
         if mod.last:
             out[b] += [row[b].index for row in mod.last] + [mod.slew_run[b].index]
+        if mod.p.charge_home:
+            out[b].append(mod.charging[b].index)
     for (_, _, b), v in mod.link.items():
         out[b].append(v.index)
     return out

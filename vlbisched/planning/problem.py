@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
@@ -162,6 +162,16 @@ class PlanProblem:
     calibrator_bins: int = 0
     #: each UTC day's first scan is on a fringe finder (set only when one is among them)
     fringe_first: bool = False
+    #: per attitude state: -1, or for a charge state (the array turned to the Sun) the
+    #: state it is reached from and returns to. Empty: no charge states.
+    charge_home: tuple[int, ...] = ()
+
+    def is_charge(self, state: int) -> bool:
+        return bool(self.charge_home) and self.charge_home[state] >= 0
+
+    @property
+    def charge_states(self) -> list[int]:
+        return [i for i, h in enumerate(self.charge_home) if h >= 0]
 
     def role(self, source: int) -> str:
         return self.source_roles[source] if self.source_roles else "target"
@@ -253,6 +263,8 @@ class PlanProblem:
         return len(self.sources) > 1
 
     def state_label(self, i: int) -> str:
+        if self.is_charge(i):
+            return f"sun-pointing from {self.state_label(self.charge_home[i])}"
         roll = f"roll {self.roll_states[i]:g}"
         return f"{self.sources[self.state_source[i]]} {roll}" if self.several_sources else roll
 
@@ -268,6 +280,8 @@ class PlanProblem:
                 )
             src = names.index(source.lower())
         for i, r in enumerate(self.roll_states):
+            if self.is_charge(i):
+                continue
             if self.state_source[i] == src and abs((r - roll_deg + 180) % 360 - 180) < 1e-6:
                 return i
         rolls = [r for i, r in enumerate(self.roll_states) if self.state_source[i] == src]
@@ -554,6 +568,57 @@ def _source_block(
         cell=np.where(long, cells, -1),
         u=points.u_glambda,
         v=points.v_glambda,
+    )
+
+
+def with_charge_states(p: PlanProblem, tls: Sequence[Timeline]) -> PlanProblem:
+    """The problem with a charge state per attitude state: the array turned to the Sun by
+    the shortest rotation from that state (its incidence angle, the worst over the horizon
+    timing the slew), reached from it and left back to it only, no scan there, and the
+    array's full output. A plan may not end in one (the state carried on is a pointing)."""
+    from vlbisched.core.power import incidence_deg, sun_generation_w
+
+    if p.energy is None or p.charge_home:
+        return p
+    nr, nb, res = len(p.roll_states), p.n_bins, p.resolution_s
+    edges = res * np.arange(nb + 1, dtype=np.float64)
+    craft = tls[0].spacecraft
+    ops, panel = craft.operations, craft.solar_panel
+    width = edges[1] - edges[0]
+    sub = (edges[:-1, None] + width * np.linspace(0.0, 1.0, 7)[None, :]).ravel()
+    snaps = [t.geometry.at(sub) for t in tls]
+    turn = np.zeros(nr, dtype=np.int64)
+    for i in range(nr):
+        snap = snaps[p.state_source[i]]
+        worst = float(incidence_deg(snap, p.roll_states[i], panel).max(initial=0.0))
+        turn[i] = max(1, math.ceil((worst / ops.slew_rate_deg_s + ops.slew_settle_s) / res - 1e-9))
+    sun_w = sun_generation_w(snaps[0], panel).reshape(-1, 7).min(axis=1)
+    # In the battery's integer units, rounded down like every generation row.
+    charge_gen = np.floor(sun_w * res / 3600.0 * 100 + 1e-9).astype(np.int64)
+    return add_charge_states(p, turn, charge_gen)
+
+
+def add_charge_states(p: PlanProblem, turn_bins: IntArray, charge_gen: IntArray) -> PlanProblem:
+    """A charge state after each attitude state: ``turn_bins[i]`` to reach it from state i
+    and back, ``charge_gen`` (bins,) the array's output there in the battery's units."""
+    assert p.slew_matrix is not None and p.energy is not None
+    nr = len(p.roll_states)
+    matrix = np.full((2 * nr, 2 * nr), -1, dtype=np.int64)
+    matrix[:nr, :nr] = p.slew_matrix
+    for i in range(nr):
+        matrix[i, nr + i] = matrix[nr + i, i] = int(turn_bins[i])
+        matrix[nr + i, nr + i] = 0
+    gen = np.concatenate([p.energy.gen, np.tile(charge_gen, (nr, 1))])
+    gen.flags.writeable = False
+    return replace(
+        p,
+        roll_states=(*p.roll_states, *p.roll_states),
+        scan_ok=np.concatenate([p.scan_ok, np.zeros_like(p.scan_ok)]),
+        link_ok=np.concatenate([p.link_ok, np.zeros_like(p.link_ok)]),
+        state_source=(*p.state_source, *p.state_source),
+        slew_matrix=matrix,
+        energy=replace(p.energy, gen=gen),
+        charge_home=(*([-1] * nr), *range(nr)),
     )
 
 

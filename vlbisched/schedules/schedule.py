@@ -7,7 +7,10 @@ manifest, :class:`~vlbisched.schedules.files.PlanManifest`) and a folder per spa
 
 Activity kinds: ``scan`` (pointing at the source in one roll state), ``link`` (one optical
 station carries the real-time downlink), ``handover`` (re-acquisition between two stations,
-no data), ``slew`` (a roll change), ``desaturation`` and ``blackout``.
+no data), ``slew`` (a change of roll or source, or to and from the charge attitude: its
+label says so), ``desaturation``, ``blackout`` and ``charge`` (the array turned to the Sun
+from the attitude it names, the battery's way out when pointing at the sources cannot keep
+it charged).
 """
 
 from __future__ import annotations
@@ -347,6 +350,11 @@ def from_plan(
     def source_of(state: int) -> str:
         return problem.sources[problem.state_source[state]]
 
+    def home(state: int | None) -> int | None:
+        return (
+            problem.charge_home[state] if state is not None and problem.is_charge(state) else state
+        )
+
     for a, b in runs(plan.scan):
         r = rolls[int(plan.roll[a])]
         src = source_of(int(plan.roll[a]))
@@ -386,6 +394,12 @@ def from_plan(
             before = int(plan.roll[k - 1]) if k > 0 and plan.roll[k - 1] >= 0 else start_state
             after = int(plan.roll[end]) if end < problem.n_bins and plan.roll[end] >= 0 else None
             several = problem.several_sources
+            label = None
+            if before is not None and problem.is_charge(before):
+                label = "from sun-pointing"
+            elif after is not None and problem.is_charge(after):
+                label = "to sun-pointing"
+            named = several or label is not None
             acts.append(
                 Activity(
                     "slew",
@@ -393,8 +407,24 @@ def from_plan(
                     end * res,
                     roll_deg=rolls[after] if after is not None else None,
                     from_roll_deg=rolls[before] if before is not None else None,
-                    source=source_of(after) if several and after is not None else None,
-                    from_source=source_of(before) if several and before is not None else None,
+                    source=source_of(after) if named and after is not None else None,
+                    from_source=source_of(before) if named and before is not None else None,
+                    label=label,
+                )
+            )
+    if problem.charge_home:
+        charging = np.array([r >= 0 and problem.is_charge(int(r)) for r in plan.roll], bool)
+        for a, b in runs(charging):
+            h = home(int(plan.roll[a]))
+            assert h is not None
+            acts.append(
+                Activity(
+                    "charge",
+                    a * res,
+                    b * res,
+                    roll_deg=rolls[h],
+                    source=source_of(h),
+                    label="sun-pointing",
                 )
             )
     for a, b in runs(plan.desat):

@@ -52,9 +52,11 @@ RULES = {
     "geometry": "every spacecraft rule holds every second of every scan, at its roll",
     "link": "data needs a link: links inside scans, one at a time, stations that see it",
     "handover": "a change of station waits handover_gap_s, inside the scan",
-    "overlap": "no two of scan, slew and desaturation at once",
+    "overlap": "no two of scan, slew and desaturation at once, nor a scan or slew in a charge",
     "blackout": "nothing but the bus inside the embedded scenario's blackouts",
     "slew": "roll changes by a slew between two different states, long enough",
+    "charge": "a charge (array to the Sun) is framed by slews from and back to one state, "
+    "each as long as the turn to the Sun needs",
     "thermal": "no scan within thermal_recovery_min of the Earth leaving the antenna cone",
     "desat": "a desaturation of desat_duration_min at least every desat_max_interval_h",
     "scan_length": "scans last between min_scan_min and max_scan_min",
@@ -126,7 +128,14 @@ def _soc(
     """The battery over the schedule, integrated at 1 s from the activities; the array's
     output per roll state is kept for the next schedule of the same orbit, panel and
     horizon."""
-    from vlbisched.core.power import generation_w, integrate_soc, load_w, roll_at, source_at
+    from vlbisched.core.power import (
+        generation_w,
+        integrate_soc,
+        load_w,
+        roll_at,
+        source_at,
+        sun_generation_w,
+    )
 
     sc = schedule.scenario
     craft = sc.craft(schedule.spacecraft)
@@ -155,6 +164,12 @@ def _soc(
     for n, r in states:
         held = np.isclose(roll, r) & (on == n)
         gen[held] = gens[(n, r)][held]
+    charging = np.zeros(t.shape, bool)
+    for c in schedule.of_kind("charge"):
+        charging |= (t >= c.start_s) & (t < c.end_s)
+    if charging.any():  # the array to the Sun: its full output
+        snap = Geometry(sc, sc.source(schedule.sources[0]), h, craft).at(t[charging])
+        gen[charging] = sun_generation_w(snap, craft.solar_panel)
     slewing = ~np.isfinite(gen)
     if slewing.any():  # while slewing (or at a roll of no state), the worse of the states
         gen[slewing] = np.min([gens[r][slewing] for r in states], axis=0)
@@ -225,7 +240,11 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
 
     scans = sorted(schedule.of_kind("scan"), key=lambda a: a.start_s)
     links = sorted(schedule.of_kind("link"), key=lambda a: a.start_s)
-    slews = sorted(schedule.of_kind("slew"), key=lambda a: a.start_s)
+    every_slew = sorted(schedule.of_kind("slew"), key=lambda a: a.start_s)
+    # Slews to and from the charge attitude go out and back: checked with the charges.
+    turns = [a for a in every_slew if a.label in ("to sun-pointing", "from sun-pointing")]
+    slews = [a for a in every_slew if a not in turns]
+    charges = sorted(schedule.of_kind("charge"), key=lambda a: a.start_s)
     desats = schedule.of_kind("desaturation")
     handovers = schedule.of_kind("handover")
     scenario_blackouts = [
@@ -541,13 +560,15 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
                     f"{kind} inside the {label!r} blackout "
                     f"{horizon.iso(lo)} to {horizon.iso(hi)} for {min(a1, hi) - max(a0, lo):.0f} s",
                 )
+    busy += [("slew", a.start_s, a.end_s) for a in turns]
+    busy += [("charge", a.start_s, a.end_s) for a in charges]
     busy.sort(key=lambda x: x[1])
     for i, (k1, _s1, e1) in enumerate(busy):
         for k2, s2, e2 in busy[i + 1 :]:
             if s2 >= e1 - EPS_S:
                 break
-            if k1 == k2 == "scan":
-                continue  # reported above
+            if k1 == k2 == "scan" or {k1, k2} == {"charge", "desaturation"}:
+                continue  # reported above; the wheels may be unloaded while charging
             report("overlap", s2, f"{k2} overlaps {k1} by {min(e1, e2) - s2:.0f} s")
 
     # --- slews: between two different attitude states (source, roll), long enough -------
@@ -613,6 +634,67 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
                 f"slew_rate_deg_s = {ops.slew_rate_deg_s:g} plus slew_settle_s = "
                 f"{ops.slew_settle_s:g}",
             )
+    # Charges: out of a state to the Sun and back to it, each turn as long as it needs.
+    panel = craft.solar_panel
+    for c in charges:
+        home = as_state(c.source, c.roll_deg)
+        out_ = [
+            x for x in turns if x.label == "to sun-pointing" and abs(x.end_s - c.start_s) <= EPS_S
+        ]
+        back = [
+            x for x in turns if x.label == "from sun-pointing" and abs(x.start_s - c.end_s) <= EPS_S
+        ]
+        if home is None or len(out_) != 1 or len(back) != 1:
+            report(
+                "charge",
+                c.start_s,
+                "a charge needs a slew to the Sun before it and one back after it",
+            )
+            continue
+        framing = [
+            (out_[0], as_state(out_[0].from_source, out_[0].from_roll_deg)),
+            (back[0], as_state(back[0].source, back[0].roll_deg)),
+        ]
+        for x, state_at in framing:
+            if state_at is None or not same(state_at, home):
+                report(
+                    "charge",
+                    x.start_s,
+                    f"a turn {x.label} of a charge from {named(home)} names another attitude",
+                )
+                continue
+            ts = _seconds(x)
+            if grid is None or not ts.size:
+                continue
+            home_src = sources[home[0]]
+            a_mat = attitude(home_src.ra_deg, home_src.dec_deg, np.full(ts.shape, home[1]), axis)
+            sun = grid.at(ts).sun_seen_km
+            sun = sun / np.linalg.norm(sun, axis=0)
+            if panel.steerable_axis is None:
+                n = np.einsum(
+                    "nij,i->jn",
+                    a_mat,
+                    np.asarray(panel.normal, float) / np.linalg.norm(panel.normal),
+                )
+                turn_deg = np.degrees(np.arccos(np.clip((n * sun).sum(axis=0), -1.0, 1.0)))
+            else:
+                ax = np.asarray(panel.steerable_axis, float) / np.linalg.norm(panel.steerable_axis)
+                n = np.einsum("nij,i->jn", a_mat, ax)
+                turn_deg = np.degrees(np.arcsin(np.clip(np.abs((n * sun).sum(axis=0)), 0.0, 1.0)))
+            need = float(turn_deg.max()) / ops.slew_rate_deg_s + ops.slew_settle_s
+            if x.duration_s < need - EPS_S:
+                report(
+                    "charge",
+                    x.start_s,
+                    f"turn {x.label} of {x.duration_s:.0f} s where {need:.0f} s is needed: "
+                    f"{turn_deg.max():.1f} deg at slew_rate_deg_s = {ops.slew_rate_deg_s:g} plus "
+                    f"slew_settle_s = {ops.slew_settle_s:g}",
+                )
+    for x in turns:
+        if not any(
+            abs(x.end_s - c.start_s) <= EPS_S or abs(x.start_s - c.end_s) <= EPS_S for c in charges
+        ):
+            report("charge", x.start_s, f"a slew {x.label} with no charge next to it")
     for a, b in itertools.pairwise(scans):
         sa, sb = as_state(a.source, a.roll_deg), as_state(b.source, b.roll_deg)
         if sa is None or sb is None or same(sa, sb):
