@@ -220,3 +220,21 @@ def test_a_charge_attitude_keeps_the_battery_up() -> None:
     assert at_sun.any() and d.roll[-1] == 0  # it charges, and ends pointing again
     slews = [b - a for a, b in runs(d.slew)]
     assert slews and all(n == 2 for n in slews) and len(slews) % 2 == 0
+
+
+def test_greedy_charges_in_idle_stretches() -> None:
+    from vlbisched.planning.greedy import add_charges, greedy_plan
+    from vlbisched.planning.problem import add_charge_states
+    from vlbisched.planning.result import power_ok
+
+    charged = add_charge_states(_drained(), np.array([2]), np.full(NB, 30, dtype=np.int64))
+    idle = greedy_plan(charged)
+    assert not power_ok(charged, idle)
+    plan = add_charges(charged, idle)
+    assert power_ok(charged, plan)
+    # Out after the first bin (which names the attitude), back just before the end.
+    assert runs(plan.slew) == [(1, 3), (NB - 3, NB - 1)]
+    assert (plan.roll[3 : NB - 3] == 1).all() and plan.roll[-1] == 0
+    # A complete hint the model accepts as it is.
+    r = solve(charged, hints=[plan], time_limit_s=0.01)
+    assert r.feasible and r.phases[0].get("note") is None

@@ -25,7 +25,7 @@ from vlbisched.core.times import TimeLike, utc_datetime
 from vlbisched.core.uv import loss_percent, uv_points
 from vlbisched.errors import ScenarioError
 from vlbisched.planning.events import applies_to, apply_events, with_blackouts, with_events
-from vlbisched.planning.greedy import greedy_result
+from vlbisched.planning.greedy import add_charges, greedy_result
 from vlbisched.planning.planner import power_cost, solve
 from vlbisched.planning.problem import (
     Coupling,
@@ -229,8 +229,10 @@ def _plan(
             else p
             for p, tls, c, g in zip(problems, by_source, crafts, greedy.plans, strict=True)
         ]
+        # The greedy plan with a charge in each idle stretch: a start the battery may carry.
+        hints = [add_charges(p, g) for p, g in zip(problems, greedy.plans, strict=True)]
         bar.note("CP-SAT")
-        result = solve(problems, couplings, request.time_limit_s, hints=greedy.plans)
+        result = solve(problems, couplings, request.time_limit_s, hints=hints)
         bar.step(f"CP-SAT {result.status} {result.objective:g} {result.objective_unit}")
     schedules = []
     for i, (p, tl) in enumerate(zip(problems, timelines, strict=True)):

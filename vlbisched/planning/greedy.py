@@ -27,7 +27,7 @@ from vlbisched.planning.result import (
     source_rules_ok,
 )
 
-__all__ = ["greedy_plan", "greedy_result"]
+__all__ = ["add_charges", "greedy_plan", "greedy_result"]
 
 
 def greedy_result(
@@ -425,3 +425,37 @@ def _roll_track(
             current = int(scan_roll[k])
         roll[k] = current
     return roll
+
+
+def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
+    """The plan with the array turned to the Sun in every idle stretch that can hold a
+    turn out, a charge and a turn back (desaturations may go on while charging, not while
+    turning); the horizon still ends pointing. Stretches next to a slew are left alone:
+    a charge is a slew out and back, and two slews need a scan or a charge between."""
+    if not p.charge_home:
+        return plan
+    nb = p.n_bins
+    roll, slew = plan.roll.copy(), plan.slew.copy()
+    charge_of = {h: i for i, h in enumerate(p.charge_home) if h >= 0}
+    idle = ~plan.scan & ~plan.slew & ~p.blocked & (plan.roll >= 0)
+    for a, b in runs(idle):
+        home = int(plan.roll[a])
+        if p.is_charge(home) or (a > 0 and plan.slew[a - 1]) or (b < nb and plan.slew[b]):
+            continue
+        c = charge_of[home]
+        t = p.slew_between(home, c)
+        # With no attitude carried in, the horizon's first bin names it: no slew there.
+        lo = a if a > 0 or p.initial_state() is not None else 1
+        hi = b if b < nb else nb - 1
+        while lo + t <= hi and plan.desat[lo : lo + t].any():
+            lo += 1
+        while hi - t >= lo and plan.desat[hi - t : hi].any():
+            hi -= 1
+        if hi - lo < 2 * t + 1:
+            continue
+        slew[lo : lo + t] = True
+        roll[lo : lo + t] = -1
+        roll[lo + t : hi - t] = c
+        slew[hi - t : hi] = True
+        roll[hi - t : hi] = -1
+    return Decisions(roll=roll, scan=plan.scan, station=plan.station, desat=plan.desat, slew=slew)

@@ -236,17 +236,15 @@ class _Model:
             m.add(charging[0] == 0)
             m.add(charging[nb - 1] == 0)
         self.charging = charging
-        # Slews as late as possible: a slew ends just before a scan, a desaturation, a
-        # charge or a blackout. Any plan can be shifted to this form, and it removes idle
-        # symmetry.
-        for b in range(nb):
-            if b + 1 < nb and not p.blocked[b + 1]:
+        # Slews as late as possible: a slew ends just before a scan, a desaturation or a
+        # blackout. Any plan can be shifted to this form, and it removes idle symmetry.
+        for b in range(nb - 1):
+            if p.charge_home:
+                break  # the turn back from a charge may end in an idle stretch
+            if not p.blocked[b + 1]:
                 after = [self.slew[b + 1], self.on[b + 1], self.desat[b + 1]]
-                if p.charge_home:
-                    after.append(charging[b + 1])
                 m.add_bool_or([self.slew[b].Not(), *after])
-            elif b + 1 >= nb:
-                m.add(self.slew[b] == 0)
+        m.add(self.slew[nb - 1] == 0)  # a slew ends inside the horizon
         # No back-to-back slews: a slew joins two rolls a scan uses, so between two slews
         # there is a scan. ``scanned[b]`` may hold only if a scan bin came after the last
         # slew, up to bin b; a slew may start only where it holds (the horizon start counts).
