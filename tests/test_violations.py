@@ -168,6 +168,16 @@ CASES: dict[str, tuple[str, Callable[[Schedule], Schedule]]] = {
         ),
     ),
     "source_change_too_fast": ("slew", lambda s: source_change(s, 300.0)),
+    # the charge attitude: framed by its turns, each long enough
+    "charge_turn_too_short": ("charge", lambda s: charge_in_gap(s, 300.0)),
+    "charge_without_turns": ("charge", lambda s: charge_in_gap(s, 660.0, framed=False)),
+    "scan_while_charging": (
+        "overlap",
+        lambda s: add(
+            charge_in_gap(s, 660.0),
+            replace(of(s, "scan"), start_s=gap_after_first_scan(s)[0] + 30 * minute),
+        ),
+    ),
     "source_over_its_hours": (
         "sources",
         lambda s: with_sources(s, "M87,3C279", M87={"max_hours_per_day": 1.0}),
@@ -345,6 +355,20 @@ def source_change(s: Schedule, seconds: float) -> Schedule:
     return add(with_sources(s, "M87,3C279"), go, back)
 
 
+def charge_in_gap(s: Schedule, turn_s: float, framed: bool = True) -> Schedule:
+    """The array turned to the Sun in the idle gap: out, an hour's charge, back."""
+    t0, t1 = gap_after_first_scan(s)
+    r = roll_before(s, t0)
+    out = Activity("slew", t0 + minute, t0 + minute + turn_s, roll_deg=r, from_roll_deg=r)
+    out = replace(out, source="M87", from_source="M87", label="to sun-pointing")
+    charge = Activity("charge", out.end_s, out.end_s + hour, roll_deg=r, source="M87")
+    back = replace(
+        out, start_s=charge.end_s, end_s=charge.end_s + turn_s, label="from sun-pointing"
+    )
+    assert back.end_s < t1
+    return add(s, charge, *([out, back] if framed else []))
+
+
 def _small_battery(s: Schedule) -> Schedule:
     craft = s.scenario.craft(s.spacecraft)
     assert craft.power is not None
@@ -367,6 +391,7 @@ def test_schedules_within_the_rules_pass(base: Schedule) -> None:
     # the schedule obeys (no fringe finder, a calibrator rule without a calibrator).
     assert validate(with_sources(base, "M87,3C279")) == []
     assert validate(source_change(base, 660.0)) == []
+    assert validate(charge_in_gap(base, 660.0)) == []
     assert validate(with_sources(base, "M87,3C279", {"calibrator_every_h": 2.0})) == []
     lo, hi = gap_after_first_scan(base)
     assert validate(scenario_blackout(base, lo + minute, hi - minute)) == []
