@@ -158,3 +158,26 @@ def test_the_day_opens_on_a_fringe_finder() -> None:
     g = greedy_result([p]).plans[0]
     first = np.flatnonzero(g.scan)
     assert first.size == 0 or first[0] in _source_bins(g, 1)
+
+
+def test_the_greedy_hint_is_a_complete_solution_of_the_timed_model() -> None:
+    # A, then B, then A again: two source changes. Every variable fixed at its hinted
+    # value must leave the model feasible (a hint CP-SAT can take as its first solution).
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.greedy import greedy_plan
+    from vlbisched.planning.planner import _hint, _Model
+
+    p = two_sources(list(range(6)) + list(range(16, NB)), range(8, 14))
+    plan = greedy_plan(p)
+    assert len(runs(plan.slew)) == 2
+    mod = _Model(p)
+    mod.build()
+    mod.cell_terms()
+    _hint(mod, plan)
+    hint = mod.m.proto.solution_hint
+    assert len(hint.vars) == len(mod.m.proto.variables)
+    for i, v in zip(hint.vars, hint.values, strict=True):
+        mod.m.add(mod.m.get_int_var_from_proto_index(i) == v)
+    solver = cp_model.CpSolver()
+    assert solver.status_name(solver.solve(mod.m)) == "OPTIMAL"

@@ -927,7 +927,8 @@ def _hint(model: _Model, plan: Decisions) -> None:
     for (c, k), y in model.cells.items():
         m.add_hint(y, best.get(c) == k)
     desat_first: set[int] = set()
-    slew_length = p.slew_bins if p.uniform_slews else p.n_bins  # timed: one slew per run
+    # Timed slews: one slew per run of slew bins (length 0 below).
+    slew_length = p.slew_bins if p.uniform_slews else 0
     for flags, starts, length in (
         (plan.slew, model.slew_starts, slew_length),
         (plan.desat, model.desat_starts, p.desat_bins),
@@ -937,8 +938,8 @@ def _hint(model: _Model, plan: Decisions) -> None:
         while b < p.n_bins:
             if flags[b]:
                 first.add(b)
-                b += length
-                while length == p.n_bins and b < p.n_bins and flags[b]:
+                b += length if length else 1
+                while not length and b < p.n_bins and flags[b]:
                     b += 1
             else:
                 b += 1
