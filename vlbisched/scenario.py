@@ -410,12 +410,32 @@ class Operations(Model):
     handover_gap_s: Annotated[float, Field(ge=0)] = 120.0
     thermal_recovery_min: Annotated[float, Field(ge=0)] = 30.0
     blackouts: list[Blackout] = []
+    #: recording blocks: within a scan, data in blocks of at most ``record_block_min``, each
+    #: followed by at least ``calibration_gap_min`` without recording (still pointed) for the
+    #: ground array's calibration; None: one block per scan
+    record_block_min: Annotated[float, Field(gt=0)] | None = None
+    calibration_gap_min: Annotated[float, Field(gt=0)] | None = None
 
     @model_validator(mode="after")
     def _scan_lengths(self) -> Self:
         if self.max_scan_min < self.min_scan_min:
             raise ValueError(
                 f"max_scan_min {self.max_scan_min:g} is below min_scan_min {self.min_scan_min:g}"
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _blocks_in_pairs(self) -> Self:
+        # One without the other has no meaning: blocks need gaps, gaps need blocks.
+        if (self.record_block_min is None) != (self.calibration_gap_min is None):
+            given, missing = (
+                ("record_block_min", "calibration_gap_min")
+                if self.calibration_gap_min is None
+                else ("calibration_gap_min", "record_block_min")
+            )
+            raise ValueError(
+                f".{given}: recording blocks need both record_block_min and "
+                f"calibration_gap_min; set {missing} too, or drop {given}"
             )
         return self
 
@@ -481,6 +501,19 @@ class RadioTelescope(Station):
     system_temperature_k: Annotated[float, Field(gt=0)] = GROUND_SYSTEM_TEMPERATURE_K
     #: a published SEFD at the mission's frequency, Jy; overrides the two fields above
     sefd_jy: Annotated[float, Field(gt=0)] | None = None
+    #: when the telescope takes part (campaign nights); None: always. Outside these spans it
+    #: forms no baseline.
+    available: list[UtcSpan] | None = None
+
+    @field_validator("available")
+    @classmethod
+    def _some_time(cls, v: list[UtcSpan] | None) -> list[UtcSpan] | None:
+        if v is not None and not v:
+            raise ValueError(
+                "an empty list leaves the telescope out of every baseline; give spans "
+                "{start_utc = ..., end_utc = ...}, or drop the field for always available"
+            )
+        return v
 
     @property
     def sefd(self) -> float:
@@ -555,6 +588,9 @@ class Mission(Model):
     bandwidth_ghz: Annotated[float, Field(gt=0)] | None = None
     integration_s: Annotated[float, Field(gt=0)] | None = None
     detection: Detection = Detection()
+    #: data only where at least this many ground telescopes see the source with the
+    #: spacecraft (2 or more for closure phases); 0: no such rule
+    min_ground_telescopes: Annotated[int, Field(ge=0)] = 0
 
     @model_validator(mode="after")
     def _detection_inputs(self) -> Self:
@@ -656,6 +692,30 @@ class Scenario(Model):
                     "write terminal = false in its [spacecraft] table (and drop "
                     "[spacecraft.terminal]) to plan with no downlink rule"
                 )
+        return self
+
+    @model_validator(mode="after")
+    def _blocks_hold_a_bin(self) -> Self:
+        res = self.planner.resolution_s
+        for i, craft in enumerate(self.spacecraft):
+            block = craft.operations.record_block_min
+            if block is not None and block * 60 < res:
+                raise ValueError(
+                    f"spacecraft.{i}.operations.record_block_min = {block:g} is shorter than "
+                    f"one planning bin (planner.resolution_s = {res:g} s); lengthen the block "
+                    "or shorten the bins"
+                )
+        return self
+
+    @model_validator(mode="after")
+    def _enough_ground(self) -> Self:
+        need, f = self.mission.min_ground_telescopes, self.mission.frequency_ghz
+        if need > len(self.array):
+            raise ValueError(
+                f"mission.min_ground_telescopes = {need} but only {len(self.array)} radio "
+                f"telescopes observe at {f:g} GHz (max_frequency_ghz); lower it or add "
+                "[[radio_telescopes]]"
+            )
         return self
 
     @property
