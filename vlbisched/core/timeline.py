@@ -10,14 +10,14 @@ planner may choose and for the scenario's roll plan as flown. It also returns th
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
 from vlbisched.core.attitude import RollPlan
-from vlbisched.core.constraints import Constraint, build_constraints
+from vlbisched.core.constraints import NEVER, Constraint, build_constraints
 from vlbisched.core.ephemeris import Horizon, SolarSystem
 from vlbisched.core.geometry import Geometry, Snapshot
 from vlbisched.core.intervals import IntervalSet
@@ -27,7 +27,7 @@ from vlbisched.core.times import TimeLike, utc_datetime
 if TYPE_CHECKING:
     from vlbisched.scenario import Scenario, Source, Spacecraft
 
-__all__ = ["PLAN", "Timeline", "compute_timeline", "roll_label"]
+__all__ = ["PLAN", "Timeline", "available_spans", "compute_timeline", "roll_label"]
 
 FloatArray = npt.NDArray[np.float64]
 PLAN = "plan"
@@ -172,6 +172,33 @@ def _rows(
     )
 
 
+def available_spans(tel: Any, horizon: Horizon) -> IntervalSet | None:
+    """A telescope's availability in seconds of the horizon; None when always available."""
+    if tel.available is None:
+        return None
+    starts = [horizon.seconds_since_start(span.start_utc) for span in tel.available]
+    ends = [horizon.seconds_since_start(span.end_utc) for span in tel.available]
+    return IntervalSet(starts, ends).clip(0.0, horizon.duration_s)
+
+
+def _apply_availability(
+    scenario: Scenario,
+    horizon: Horizon,
+    grid: FloatArray,
+    windows: dict[tuple[str, RollKey | None], IntervalSet],
+    margins: dict[tuple[str, RollKey | None], FloatArray],
+) -> None:
+    """Outside its availability a telescope forms no baseline: its ground window is cut to
+    the spans, so planning, scoring and the losses all see it absent."""
+    for tel in scenario.array:
+        spans = available_spans(tel, horizon)
+        key = (f"ground:{tel.name}", None)
+        if spans is None or key not in windows:
+            continue
+        windows[key] = windows[key] & spans
+        margins[key] = np.where(spans.contains(grid), margins[key], NEVER)
+
+
 def compute_timeline(
     scenario: Scenario,
     source: Source,
@@ -217,6 +244,7 @@ def compute_timeline(
     fixed = [c for c in constraints if not c.roll_dependent]
     rolling = [c for c in constraints if c.roll_dependent]
     run(fixed, 0.0, None)
+    _apply_availability(scenario, horizon, grid, windows, margins)
     for r in roll_values:
         run(rolling, r, r)
 
