@@ -4,7 +4,8 @@ Longest scan windows first: each candidate run of bins where some optical statio
 the link is trimmed to leave room for slews to neighbouring scans of another roll, to the
 maximum scan length and to the day's remaining budget, and kept if it still meets the minimum.
 Within each scan the link stays on its station while it can, then hands over, after the
-re-acquisition gap, to the station that can carry it longest. Desaturations go in last, as
+re-acquisition gap, to the station that can carry it longest; with recording blocks, data
+then stops for a calibration gap after each block. Desaturations go in last, as
 late as their deadlines allow, shortening a scan when no gap is free.
 """
 
@@ -94,6 +95,7 @@ def greedy_plan(p: PlanProblem) -> Decisions:
     desat = _desats(p, scan_roll, slew)
     slew = _settle_slews(p, scan_roll, desat, fixed_roll)
     station = _links(p, scan_roll)
+    _record_blocks(p, station)
     slew = _data_only(p, scan_roll, station, desat, fixed_roll)
     if p.energy is not None:
         for _ in range(nb):
@@ -135,12 +137,13 @@ def _data_only(
     """A scan is data taking over a link: trim scan bins without data from the ends of each
     scan, split scans where more than ``handover_bins`` lack it, drop pieces shorter than the
     minimum; then the slews again. Returns the slews."""
-    g = p.handover_bins
+    g, gap = p.handover_bins, p.calibration_bins if p.record_block_bins else None
     while True:
         for a, b in runs(scan_roll >= 0):
             data = station[a:b] >= 0
             for lo, hi in runs(~data):
-                if lo == 0 or hi == b - a or hi - lo > g:
+                calibration = gap is not None and hi - lo >= gap
+                if lo == 0 or hi == b - a or (hi - lo > g and not calibration):
                     scan_roll[a + lo : a + hi] = -1
         for a, b in runs(scan_roll >= 0):
             if b - a < p.min_scan_bins:
@@ -154,6 +157,23 @@ def _data_only(
         )
         if stable:
             return slew
+
+
+def _record_blocks(p: PlanProblem, station: np.ndarray) -> None:
+    """Cut the data into blocks of ``record_block_bins`` from each block's first data bin,
+    each followed by ``calibration_bins`` without data, across scans too (scan ends left
+    without data are trimmed later, by :func:`_data_only`)."""
+    block, gap = p.record_block_bins, p.calibration_bins
+    if not block:
+        return
+    k = 0
+    while k < p.n_bins:
+        data = np.flatnonzero(station[k:] >= 0)
+        if not data.size:
+            return
+        k += int(data[0])
+        station[k + block : k + block + gap] = -1
+        k += block + gap
 
 
 def _trim_for_slews(

@@ -42,6 +42,7 @@ from vlbisched.planning.problem import (
     Coupling,
     PlanProblem,
     legal_scan_bins,
+    rest_mask,
     score,
 )
 from vlbisched.planning.result import Decisions, PlanResult, evaluate, power_ok
@@ -55,6 +56,8 @@ FAMILY_WORDS = {
     "slews": "a roll change needs a slew of 180 deg / slew_rate_deg_s + slew_settle_s",
     "desats": "a desaturation of desat_duration_min at least every desat_max_interval_h",
     "links": "every data bin needs an optical station whose window holds it",
+    "record_blocks": "data in blocks of at most operations.record_block_min, each followed "
+    "by calibration_gap_min without recording",
     "blackouts": "nothing may overlap a blackout",
     "initial_state": "the state carried in (roll, time since the last desaturation)",
     "power": "the battery stays at or above battery.min_soc (array, loads and capacity)",
@@ -240,18 +243,20 @@ class _Model:
         nodata = [self.on[b] - sum(self.data_lits[b]) for b in range(nb)]
         self.gap_bins: dict[int, cp_model.IntVar] = {}
         for b in range(nb):
-            if not self.data_lits[b]:
+            # A calibration gap needs no link: with recording blocks, any scan bin may be one.
+            if not self.data_lits[b] and not p.record_block_bins:
                 m.add(self.on[b] == 0).only_enforce_if(lits)
                 continue
             gap_bin = m.new_bool_var(f"no_data_b{b}")
             m.add(nodata[b] == gap_bin)
             self.gap_bins[b] = gap_bin
-            if b == 0 or b == nb - 1 or g == 0:
+            if b == 0 or b == nb - 1 or (g == 0 and not p.record_block_bins):
                 m.add(gap_bin == 0).only_enforce_if(lits)
                 continue
             m.add_implication(gap_bin, self.on[b - 1]).only_enforce_if(lits)
             m.add_implication(gap_bin, self.on[b + 1]).only_enforce_if(lits)
-        for b in range(nb - g):
+        # With recording blocks, add_record_blocks writes this rule less its calibration gaps.
+        for b in range(nb - g if not p.record_block_bins else 0):
             m.add(sum(nodata[b : b + g + 1]) <= g).only_enforce_if(lits)
         if p.state.link_station is not None and g > 0:
             s0 = p.station_index(p.state.link_station)
@@ -260,6 +265,43 @@ class _Model:
                     if s2 != s0:
                         for v in per_station[s2][d]:
                             m.add(v == 0).only_enforce_if(self.lits("initial_state"))
+
+    def add_record_blocks(self) -> None:
+        """Recording blocks. ``rest[b]``: bin b lies in a run of at least
+        ``calibration_bins`` without data (idle, slewing or a calibration gap inside a
+        scan; a run cut by the horizon's start or end may be shorter). Every
+        ``record_block_bins + 1`` consecutive bins hold a rest bin, so the data between two
+        rests (handover gaps and short pauses included) spans at most ``record_block_bins``.
+        Inside a scan, a bin without data is a calibration bin (``cal``, in a rest) or a
+        handover gap of at most ``handover_bins``."""
+        p, m = self.p, self.m
+        nb, g, block, gap = p.n_bins, p.handover_bins, p.record_block_bins, p.calibration_bins
+        self.rest: list[cp_model.IntVar] = []
+        self.cal: dict[int, cp_model.IntVar] = {}
+        if not block:
+            return
+        lits = self.lits("record_blocks")
+        rest = [m.new_bool_var(f"rest_b{b}") for b in range(nb)]
+        for b in range(nb):
+            if self.data_lits[b]:
+                m.add(rest[b] + sum(self.data_lits[b]) <= 1).only_enforce_if(lits)
+            if b == 0:
+                continue  # a run from the horizon start continues one before it
+            for k in range(1, min(gap, nb - b)):
+                # A run starting at b holds the next gap - 1 bins too.
+                m.add_bool_or([rest[b].Not(), rest[b - 1], rest[b + k]]).only_enforce_if(lits)
+        for b in range(nb - block):
+            m.add(sum(rest[b : b + block + 1]) >= 1).only_enforce_if(lits)
+        for b, gap_bin in self.gap_bins.items():
+            c = m.new_bool_var(f"calibration_b{b}")
+            m.add_implication(c, gap_bin)
+            m.add_implication(c, rest[b])
+            m.add_bool_or([gap_bin.Not(), rest[b].Not(), c])
+            self.cal[b] = c
+        handover = [self.gap_bins[b] - self.cal[b] if b in self.cal else 0 for b in range(nb)]
+        for b in range(nb - g):
+            m.add(sum(handover[b : b + g + 1]) <= g).only_enforce_if(self.lits("links"))
+        self.rest = rest
 
     def add_desats(self) -> None:
         p, m = self.p, self.m
@@ -346,6 +388,7 @@ class _Model:
         self.add_attitude_and_slews()
         self.add_scans()
         self.add_links()
+        self.add_record_blocks()
         self.add_desats()
         self.add_blackouts()
         self.add_power()
@@ -778,6 +821,12 @@ def _hint(model: _Model, plan: Decisions) -> None:
         m.add_hint(model.scan_starts[b], bool(plan.scan[b] and (b == 0 or not plan.scan[b - 1])))
     for b, v in model.gap_bins.items():
         m.add_hint(v, bool(plan.scan[b] and plan.station[b] < 0))
+    if model.rest:
+        rest = rest_mask(p, plan.data)
+        for b, v in enumerate(model.rest):
+            m.add_hint(v, bool(rest[b]))
+        for b, v in model.cal.items():
+            m.add_hint(v, bool(rest[b] and plan.scan[b] and plan.station[b] < 0))
     for b, v in enumerate(model.scan_count):
         m.add_hint(v, int(plan.scan[:b].sum()))
     since_slew = True
@@ -839,6 +888,10 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
         ]
         if b in mod.gap_bins:
             out[b].append(mod.gap_bins[b].index)
+        if b in mod.cal:
+            out[b].append(mod.cal[b].index)
+        if mod.rest:
+            out[b].append(mod.rest[b].index)
     for (_, _, b), v in mod.link.items():
         out[b].append(v.index)
     return out

@@ -38,10 +38,14 @@ __all__ = [
     "PlanProblem",
     "PlanState",
     "SolverSettings",
+    "block_bins",
     "build_coupling",
     "build_problem",
+    "calibration_mask",
     "empty_reasons",
+    "ground_rule",
     "legal_scan_bins",
+    "rest_mask",
     "runs",
     "score",
     "uv_cells",
@@ -138,6 +142,10 @@ class PlanProblem:
     empty_reasons: tuple[str, ...] = ()
     #: per optical station, how many spacecraft it can link with at once (empty: one each)
     terminals: tuple[int, ...] = ()
+    #: recording blocks (0: off): at most ``record_block_bins`` of scan between calibration
+    #: gaps, each at least ``calibration_bins`` of scan without data
+    record_block_bins: int = 0
+    calibration_bins: int = 0
     #: labels: which spacecraft and source, and the horizon the bins cut (None in tests)
     spacecraft: str = "spacecraft"
     source: str = ""
@@ -179,6 +187,8 @@ class PlanProblem:
         for name in ("min_scan_bins", "max_scan_bins", "slew_bins", "desat_bins", "desat_max_bins"):
             if getattr(self, name) < 1:
                 raise ValueError(f"plan data {name} must be at least one bin")
+        if self.record_block_bins and self.calibration_bins < 1:
+            raise ValueError("plan data calibration_bins must be at least one bin with blocks")
         if self.desat_max_bins <= self.desat_bins:
             raise ScenarioError(
                 "operations.desat_max_interval_h must exceed desat_duration_min; "
@@ -317,6 +327,8 @@ def build_problem(
         settings.cell_angle_deg,
     )
     cell = np.where(long, cells, -1)
+    link_ok &= ground_rule(visible, sc.mission.min_ground_telescopes)[None, None, :]
+    blocks = block_bins(ops, res)
 
     slew_s = 180.0 / ops.slew_rate_deg_s + ops.slew_settle_s
     energy, soc0 = None, None
@@ -357,10 +369,50 @@ def build_problem(
         soc0_wh=soc0,
         terminals=tuple(o.terminals for o in sc.optical_stations),
         empty_reasons=tuple(empty_reasons(tl)),
+        record_block_bins=blocks[0],
+        calibration_bins=blocks[1],
         spacecraft=craft.name,
         source=tl.source.name,
         horizon=tl.horizon,
     )
+
+
+def ground_rule(visible: BoolArray, need: int) -> BoolArray:
+    """(bins,): where at least ``need`` ground telescopes see the source with the
+    spacecraft (``visible``), the only bins data may be taken in (closure phases need 2)."""
+    return np.asarray(visible.sum(axis=0) >= need)
+
+
+def block_bins(ops: Any, res: float) -> tuple[int, int]:
+    """Recording blocks in bins: the longest block rounded down, the calibration gap up;
+    (0, 0) when the operations set none."""
+    if ops.record_block_min is None or ops.calibration_gap_min is None:
+        return 0, 0
+    block = math.floor(ops.record_block_min * 60 / res + 1e-9)
+    if block < 1:
+        raise ScenarioError(
+            f"operations.record_block_min = {ops.record_block_min:g} is shorter than one "
+            f"planning bin (planner.resolution_s = {res:g} s); lengthen the block or "
+            "shorten the bins"
+        )
+    return block, max(1, math.ceil(ops.calibration_gap_min * 60 / res - 1e-9))
+
+
+def rest_mask(p: PlanProblem, data: BoolArray) -> BoolArray:
+    """(bins,): the bins between recording blocks, runs without data of at least
+    ``calibration_bins`` (or cut by the horizon's start or end); none without blocks."""
+    out = np.zeros(p.n_bins, bool)
+    if not p.record_block_bins:
+        return out
+    for lo, hi in runs(~np.asarray(data, bool)):
+        if hi - lo >= p.calibration_bins or lo == 0 or hi == p.n_bins:
+            out[lo:hi] = True
+    return out
+
+
+def calibration_mask(p: PlanProblem, scan: BoolArray, data: BoolArray) -> BoolArray:
+    """(bins,): the scan bins in calibration gaps, between blocks inside a scan."""
+    return rest_mask(p, data) & np.asarray(scan, bool) & ~np.asarray(data, bool)
 
 
 def empty_reasons(tl: Timeline) -> list[str]:
@@ -560,11 +612,15 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
 
     A scan holds one roll; it lies in the scan window less blackouts, on days with budget
     left; it starts and ends with data and its bins without a link are handover gaps of at
-    most ``handover_bins``; it lasts at least ``min_scan_bins`` and, within one day, fits
-    that day's budget. Any plan's data bins are a subset, so cells outside these bins
-    cannot be reached, and the cell bound counts only the rest.
+    most ``handover_bins`` (with recording blocks, calibration gaps of any length too); it
+    lasts at least ``min_scan_bins`` and, within one day, fits that day's budget. Any
+    plan's data bins are a subset, so cells outside these bins cannot be reached, and the
+    cell bound counts only the rest.
     """
     nr, nb, g = len(p.roll_states), p.n_bins, p.handover_bins
+    if p.record_block_bins:
+        # A calibration gap may be as long as the scan allows: no gap splits a scan.
+        g = nb
     has_budget = np.array([p.budget_for(int(d)) > 0 for d in p.day], bool)
     out = np.zeros((nr, nb), bool)
     for r in range(nr):
