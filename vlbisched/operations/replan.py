@@ -119,7 +119,7 @@ def replan(
             if a.kind == "scan":
                 scans_kept.append(a)
     for a in schedule.activities:
-        if a.kind in ("link", "handover") and any(
+        if a.kind in ("link", "handover", "calibration") and any(
             s.start_s - 1e-3 <= a.start_s and a.end_s <= s.end_s + 1e-3 for s in scans_kept
         ):
             kept.append(a)

@@ -43,6 +43,7 @@ from vlbisched.core.geometry import Geometry
 from vlbisched.core.intervals import IntervalSet
 from vlbisched.core.orbit import GM_EARTH, state_to_elements
 from vlbisched.core.search import find_windows
+from vlbisched.core.timeline import available_spans
 from vlbisched.core.vectors import dot
 from vlbisched.io import write_atomic, write_text
 from vlbisched.scenario import Scenario
@@ -96,8 +97,13 @@ def _plans(schedules: Schedule | Sequence[Schedule]) -> list[Schedule]:
 
 
 def _scan_set(schedule: Schedule) -> IntervalSet:
+    """Where the spacecraft records: its scans less their calibration gaps, so that each
+    recording block is a VEX scan (a correlator's scan is one span of recording)."""
     scans = schedule.of_kind("scan")
-    return IntervalSet([s.start_s for s in scans], [s.end_s for s in scans])
+    gaps = schedule.of_kind("calibration")
+    return IntervalSet([s.start_s for s in scans], [s.end_s for s in scans]) - IntervalSet(
+        [g.start_s for g in gaps], [g.end_s for g in gaps]
+    )
 
 
 def _enu(lat_deg: float, lon_deg: float) -> tuple[FloatArray, FloatArray]:
@@ -208,6 +214,9 @@ def _radio_spans(geo: Geometry, tel: Any, scans: IntervalSet) -> IntervalSet:
         return (geo.at(t).source_elevation_deg(tel.name) - tel.min_elevation_deg)[None, :]
 
     starts, ends = [], []
+    available = available_spans(tel, geo.horizon)
+    if available is not None:
+        scans = scans & available  # campaign nights: no recording outside them
     for s0, s1 in scans:
         (up,) = find_windows(margin, s0, s1, RADIO_SAMPLE_S, 0.5)
         for a, b in up:

@@ -327,6 +327,7 @@ ACTIVITY_COLOURS = {
     "slew": "tab:orange",
     "desaturation": "tab:red",
     "handover": "black",
+    "calibration": "gold",
     "blackout": "grey",
     "pass": "thistle",
     "radio scan": "tab:green",
@@ -348,7 +349,7 @@ def plot_activities(
     (``stations``, as :func:`vlbisched.outputs.exports.station_tables` gives): an optical
     station's passes (light) and link sessions (dark), a radio telescope's VEX scans."""
     rows: list[tuple[str, list[tuple[str, list[tuple[float, float]]]]]] = []
-    for kind in ("scan", "slew", "desaturation", "handover", "blackout"):
+    for kind in ("scan", "slew", "desaturation", "handover", "calibration", "blackout"):
         acts = schedule.of_kind(kind)
         if acts:
             bars = [(a.start_s / 3600, a.duration_s / 3600) for a in acts]

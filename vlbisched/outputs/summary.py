@@ -148,6 +148,7 @@ def schedule_text(schedule: Any) -> str:
     lines.append(
         f"scans {mt['scans']} ({mt['scan_hours']:.2f} h, data {mt['data_hours']:.2f} h), "
         f"handovers {mt['handovers']}, slews {mt['slews']}, desaturations {mt['desaturations']}"
+        + (f", calibration gaps {mt['calibrations']}" if mt.get("calibrations") else "")
     )
     lines.append(
         f"long-baseline (u,v) cells {mt['long_baseline_cells']} (weighted "

@@ -67,7 +67,7 @@ class StateRecord(Record):
 
 
 class ActivityRecord(Record):
-    kind: Literal["scan", "link", "handover", "slew", "desaturation", "blackout"]
+    kind: Literal["scan", "link", "handover", "calibration", "slew", "desaturation", "blackout"]
     start_utc: UtcDatetime
     end_utc: UtcDatetime
     duration_s: Annotated[float, Field(ge=0)]

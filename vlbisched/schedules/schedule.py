@@ -7,7 +7,8 @@ manifest, :class:`~vlbisched.schedules.files.PlanManifest`) and a folder per spa
 
 Activity kinds: ``scan`` (pointing at the source in one roll state), ``link`` (one optical
 station carries the real-time downlink), ``handover`` (re-acquisition between two stations,
-no data), ``slew`` (a roll change), ``desaturation`` and ``blackout``.
+no data), ``calibration`` (a gap between recording blocks for the ground array's
+calibration, still pointed, no data), ``slew`` (a roll change), ``desaturation`` and ``blackout``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from vlbisched.core.ephemeris import Horizon, parse_iso_utc
 from vlbisched.core.uv import field_metrics
 from vlbisched.errors import ScenarioError, ScheduleFileError, VlbischedError
 from vlbisched.io import write_csv, write_json
-from vlbisched.planning.problem import PlanProblem, PlanState, runs, score
+from vlbisched.planning.problem import PlanProblem, PlanState, calibration_mask, runs, score
 from vlbisched.planning.result import Decisions, PlanResult
 from vlbisched.scenario import Scenario, scenario_from_dict
 from vlbisched.schedules.files import (
@@ -329,9 +330,16 @@ def from_plan(
     res = problem.resolution_s
     acts: list[Activity] = []
     rolls = problem.roll_states
+    calibration = calibration_mask(problem, plan.scan, plan.data)
     for a, b in runs(plan.scan):
         r = rolls[int(plan.roll[a])]
         acts.append(Activity("scan", a * res, b * res, roll_deg=r, source=tl.source.name))
+        for lo, hi in runs(calibration[a:b]):
+            acts.append(
+                Activity(
+                    "calibration", (a + lo) * res, (a + hi) * res, roll_deg=r, source=tl.source.name
+                )
+            )
         prev_station: int | None = None
         prev_end = a
         for s, e in _stationruns(plan.station[a:b]):
@@ -437,6 +445,7 @@ def plan_metrics(
     for kind, name in (
         ("scan", "scans"),
         ("handover", "handovers"),
+        ("calibration", "calibrations"),
         ("slew", "slews"),
         ("desaturation", "desaturations"),
     ):

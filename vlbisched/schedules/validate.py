@@ -52,6 +52,8 @@ RULES = {
     "geometry": "every spacecraft rule holds every second of every scan, at its roll",
     "link": "data needs a link: links inside scans, one at a time, stations that see it",
     "handover": "a change of station waits handover_gap_s, inside the scan",
+    "ground": "data only where mission.min_ground_telescopes available telescopes see the source",
+    "record_blocks": "data in blocks of at most record_block_min, calibration_gap_min apart",
     "overlap": "no two of scan, slew and desaturation at once",
     "blackout": "nothing but the bus inside the embedded scenario's blackouts",
     "slew": "roll changes by a slew between two different states, long enough",
@@ -488,6 +490,14 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
         if any(lk.start_s < h.end_s - EPS_S and lk.end_s > h.start_s + EPS_S for lk in links):
             report("handover", h.start_s, "a link carries data during a handover")
 
+    # --- the ground array: enough telescopes see the source at every data bin's middle ---
+    if sc.mission.min_ground_telescopes > 0 and links and grid is not None:
+        _check_ground(schedule, links, since, grid, report)
+
+    # --- recording blocks and the calibration gaps between them -------------------------
+    if ops.record_block_min is not None and ops.calibration_gap_min is not None:
+        _check_blocks(schedule, scans, links, report)
+
     # --- blackouts: the embedded scenario's, whatever the activities say ---------------
     merged: list[list[float]] = []  # the scenario's blackouts as disjoint spans
     for lo, hi, _ in sorted(scenario_blackouts):
@@ -668,6 +678,110 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
 
     out.sort(key=lambda v: v.t_s)
     return out
+
+
+def _check_ground(
+    schedule: Schedule,
+    links: list[Activity],
+    since: float,
+    grid: SkyGrid,
+    report: Any,
+) -> None:
+    """At the middle of each planning bin of each link (where the planner counts baselines),
+    at least ``min_ground_telescopes`` telescopes of the array above their masks, inside
+    their availability, with the source clear of the Earth. The detection model's SNR cut,
+    when on, makes the planner stricter than this check, never looser."""
+    sc = schedule.scenario
+    need = sc.mission.min_ground_telescopes
+    res = sc.planner.resolution_s
+    horizon = schedule.horizon()
+    mids = (np.arange(math.floor(horizon.duration_s / res + 1e-9)) + 0.5) * res
+    tels = sc.array
+    spans = {}
+    for tel in tels:
+        if tel.available is not None:
+            spans[tel.name] = [
+                (horizon.seconds_since_start(x.start_utc), horizon.seconds_since_start(x.end_utc))
+                for x in tel.available
+            ]
+    for lk in links:
+        if lk.start_s < since - EPS_S:
+            continue
+        t = mids[(mids >= lk.start_s) & (mids < lk.end_s)]
+        if not t.size:
+            t = np.array([lk.start_s])
+        rules = check_times(
+            sc, schedule.spacecraft, schedule.source, horizon.start_utc, t, 0.0, sky=grid.at(t)
+        )
+        seen = np.zeros(t.shape, dtype=np.int64)
+        for tel in tels:
+            ok = rules[f"ground:{tel.name}"] & rules["occultation"]
+            if tel.name in spans:
+                ok = ok & np.logical_or.reduce(
+                    [(t >= a) & (t < b) for a, b in spans[tel.name]], axis=0
+                )
+            seen += ok
+        short = np.flatnonzero(seen < need)
+        if short.size:
+            report(
+                "ground",
+                float(t[short[0]]),
+                f"link via {lk.station}: {int(seen[short[0]])} ground telescopes see the source "
+                f"at {horizon.iso(float(t[short[0]]))} ({short.size} bins short); "
+                f"mission.min_ground_telescopes = {need}",
+            )
+
+
+def _check_blocks(
+    schedule: Schedule, scans: list[Activity], links: list[Activity], report: Any
+) -> None:
+    """Data in blocks: spans of link time whose pauses are all shorter than
+    calibration_gap_min, each at most record_block_min from its first data to its last,
+    across scans too. Inside a scan, a pause is a handover gap (at most handover_gap_s) or
+    a calibration gap. Calibration activities lie in a scan, with no link."""
+    ops = schedule.scenario.craft(schedule.spacecraft).operations
+    assert ops.record_block_min is not None and ops.calibration_gap_min is not None
+    block_s, gap_s = ops.record_block_min * 60, ops.calibration_gap_min * 60
+    spans: list[list[float]] = []  # link time, merged
+    for lk in sorted(links, key=lambda x: x.start_s):
+        if spans and lk.start_s <= spans[-1][1] + EPS_S:
+            spans[-1][1] = max(spans[-1][1], lk.end_s)
+        else:
+            spans.append([lk.start_s, lk.end_s])
+    first = spans[0][0] if spans else 0.0
+    for (_, a1), (b0, _) in itertools.pairwise([*spans, [math.inf, math.inf]]):
+        pause = b0 - a1
+        if pause >= gap_s - EPS_S:
+            if a1 - first > block_s + EPS_S:
+                report(
+                    "record_blocks",
+                    first,
+                    f"recording block of {(a1 - first) / 60:.1f} min without a calibration "
+                    f"gap; record_block_min = {ops.record_block_min:g}",
+                )
+            first = b0
+            continue
+        same_scan = any(s.start_s - EPS_S <= a1 and b0 <= s.end_s + EPS_S for s in scans)
+        if same_scan and pause > ops.handover_gap_s + EPS_S:
+            report(
+                "record_blocks",
+                a1,
+                f"{pause:.0f} s without recording inside the scan: longer than handover_gap_s "
+                f"= {ops.handover_gap_s:g} and shorter than calibration_gap_min = "
+                f"{ops.calibration_gap_min:g}",
+            )
+    for c in schedule.of_kind("calibration"):
+        if not any(s.start_s - EPS_S <= c.start_s and c.end_s <= s.end_s + EPS_S for s in scans):
+            report("record_blocks", c.start_s, "calibration gap outside any scan")
+        if any(lk.start_s < c.end_s - EPS_S and lk.end_s > c.start_s + EPS_S for lk in links):
+            report("record_blocks", c.start_s, "a link carries data during a calibration gap")
+        if c.duration_s < gap_s - EPS_S:
+            report(
+                "record_blocks",
+                c.start_s,
+                f"calibration gap of {c.duration_s / 60:.1f} min is shorter than "
+                f"calibration_gap_min = {ops.calibration_gap_min:g}",
+            )
 
 
 def validate_plan(
