@@ -283,6 +283,75 @@ SWEEP = ["sweep", BHEX, "--source", "M87", "--from", "2025-01-01", "--to", "2025
 
 # (id, build, words every message must contain: the field, then the fix)
 CASES: list[tuple[str, Build, list[str]]] = [
+    # --- the ground array as a partner ---------------------------------------------------
+    (
+        "record-block-without-gap",
+        scenario_text(with_key("spacecraft.operations", "record_block_min", "10.0")),
+        ["operations.record_block_min", "set calibration_gap_min too"],
+    ),
+    (
+        "calibration-gap-without-block",
+        scenario_text(with_key("spacecraft.operations", "calibration_gap_min", "5.0")),
+        ["operations.calibration_gap_min", "set record_block_min too"],
+    ),
+    (
+        "record-block-zero",
+        overrides(
+            "spacecraft.operations.record_block_min=0",
+            "spacecraft.operations.calibration_gap_min=5",
+        ),
+        ["record_block_min = 0", "greater than 0"],
+    ),
+    (
+        "record-block-shorter-than-a-bin",
+        overrides(
+            "spacecraft.operations.record_block_min=0.5",
+            "spacecraft.operations.calibration_gap_min=5",
+        ),
+        ["record_block_min = 0.5", "shorter than one planning bin", "lengthen the block"],
+    ),
+    (
+        "min-ground-telescopes-above-the-array",
+        overrides("mission.min_ground_telescopes=11"),
+        ["mission.min_ground_telescopes = 11", "only 10 radio telescopes", "lower it"],
+    ),
+    (
+        "min-ground-telescopes-negative",
+        overrides("mission.min_ground_telescopes=-1"),
+        ["mission.min_ground_telescopes = -1", "greater than or equal to 0"],
+    ),
+    (
+        "min-ground-telescopes-fraction",
+        overrides("mission.min_ground_telescopes=1.5"),
+        ["mission.min_ground_telescopes = 1.5", "integer"],
+    ),
+    (
+        "available-empty",
+        scenario_text(with_key("radio_telescopes", "available", "[]")),
+        ["radio_telescopes.0.available", "drop the field for always available"],
+    ),
+    (
+        "available-backwards",
+        scenario_text(
+            with_key(
+                "radio_telescopes",
+                "available",
+                "[{start_utc = 2025-01-01T06:00:00Z, end_utc = 2025-01-01T05:00:00Z}]",
+            )
+        ),
+        ["radio_telescopes.0.available.0", "end_utc must be after start_utc"],
+    ),
+    (
+        "available-local-time",
+        scenario_text(
+            with_key(
+                "radio_telescopes",
+                "available",
+                "[{start_utc = 2025-01-01T01:00:00, end_utc = 2025-01-01T05:00:00Z}]",
+            )
+        ),
+        ["radio_telescopes.0.available.0.start_utc"],
+    ),
     # --- scenario files ---------------------------------------------------------------------
     (
         "scenario-not-utf8",

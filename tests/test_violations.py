@@ -21,7 +21,7 @@ import pytest
 
 from vlbisched.core.ephemeris import Horizon
 from vlbisched.planning.problem import PlanState
-from vlbisched.scenario import Blackout, BodyCone, Scenario
+from vlbisched.scenario import Blackout, BodyCone, Scenario, UtcSpan
 from vlbisched.schedules.files import ScheduleFile
 from vlbisched.schedules.independent import check_times
 from vlbisched.schedules.schedule import Activity, Schedule, load_plan, schedule_from_file
@@ -283,7 +283,51 @@ CASES: dict[str, tuple[str, Callable[[Schedule], Schedule]]] = {
     ),
     "unknown_spacecraft": ("spacecraft", lambda s: replace(s, spacecraft="Nobody")),
     "battery_too_small": ("power", lambda s: _small_battery(s)),
+    # the ground array as a partner
+    "too_few_ground_telescopes": ("ground", lambda s: with_mission(s, min_ground_telescopes=2)),
+    "telescopes_off_their_nights": ("ground", lambda s: _nights_only(s, 0.0, 1 * hour)),
+    "recording_block_too_long": (
+        "record_blocks",
+        lambda s: with_ops(s, record_block_min=60.0, calibration_gap_min=5.0),
+    ),
+    "pause_neither_handover_nor_calibration": ("record_blocks", lambda s: _paused(s, 300.0)),
+    "calibration_gap_with_data": (
+        "record_blocks",
+        lambda s: add(
+            with_ops(s, record_block_min=600.0, calibration_gap_min=5.0),
+            Activity("calibration", of(s, "link").start_s, of(s, "link").start_s + 600),
+        ),
+    ),
 }
+
+
+def with_mission(s: Schedule, **update: Any) -> Schedule:
+    mission = s.scenario.mission.model_copy(update=update)
+    return replace(s, scenario=s.scenario.model_copy(update={"mission": mission}))
+
+
+def _nights_only(s: Schedule, lo: float, hi: float) -> Schedule:
+    """Every telescope available from ``lo`` to ``hi`` only, one needed per data bin."""
+    h = s.horizon()
+    start = h.start_utc
+    span = {"start_utc": start + timedelta(seconds=lo), "end_utc": start + timedelta(seconds=hi)}
+    tels = [
+        t.model_copy(update={"available": [UtcSpan.model_validate(span)]})
+        for t in s.scenario.radio_telescopes
+    ]
+    out = replace(s, scenario=s.scenario.model_copy(update={"radio_telescopes": tels}))
+    return with_mission(out, min_ground_telescopes=1)
+
+
+def _paused(s: Schedule, pause_s: float) -> Schedule:
+    """The first link with a pause of ``pause_s`` in its middle, same station, blocks on:
+    longer than a handover gap, shorter than a calibration gap."""
+    s = with_ops(s, record_block_min=600.0, calibration_gap_min=10.0)
+    link = of(s, "link")
+    mid = 0.5 * (link.start_s + link.end_s)
+    data = {**s.metrics, "data_hours": s.metrics["data_hours"] - pause_s / hour}
+    out = swap(s, link, replace(link, end_s=mid), replace(link, start_s=mid + pause_s))
+    return replace(out, metrics=data)
 
 
 def _foreign_slew(s: Schedule) -> Schedule:
@@ -308,6 +352,15 @@ def _small_battery(s: Schedule) -> Schedule:
 
 def test_the_reference_schedule_passes(base: Schedule) -> None:
     assert validate(base) == []
+
+
+def test_ground_and_block_rules_it_obeys_pass(base: Schedule) -> None:
+    """Controls for the ground-array cases: one telescope per data bin, and blocks of 600
+    min (longer than any link) 10 min apart, hold on the reference day."""
+    assert validate(with_mission(base, min_ground_telescopes=0)) == []
+    blocks = with_ops(base, record_block_min=600.0, calibration_gap_min=10.0)
+    assert validate(blocks) == []
+    assert validate(_nights_only(base, 0.0, base.days * 86400.0)) != []  # 69 bins see none
 
 
 def test_schedules_within_the_rules_pass(base: Schedule) -> None:
