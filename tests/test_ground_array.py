@@ -182,3 +182,26 @@ def test_vex_scans_are_the_recording_blocks() -> None:
     assert (next_.start_s, next_.end_s) == (mid + 600.0, scan.end_s)
     assert "ALMA" not in first.entries and "ALMA" not in next_.entries
     assert any("ALMA" in x.entries for x in after[2:])
+
+
+def test_a_day_planned_with_the_ground_array_validates(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # The reference day with two telescopes per data bin and 10-min blocks 2 min apart,
+    # through the command line: the plan validates at 1 s, its links are blocks.
+    from vlbisched.cli import main
+    from vlbisched.schedules.schedule import load_schedule
+    from vlbisched.schedules.validate import validate
+
+    from .conftest import BHEX
+
+    sets = [
+        "mission.min_ground_telescopes=2",
+        "spacecraft.operations.record_block_min=10",
+        "spacecraft.operations.calibration_gap_min=2",
+    ]
+    argv = ["plan", str(BHEX), "--source", "M87", "--start", "2025-01-01", "--time-limit", "4"]
+    argv += [x for s in sets for x in ("--set", s)]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    s = load_schedule(tmp_path)
+    assert validate(s) == []
+    assert s.of_kind("calibration") and s.of_kind("scan")
+    assert max(a.duration_s for a in s.of_kind("link")) <= 600.0
