@@ -445,11 +445,12 @@ def plan_metrics(
     for kind, name in (
         ("scan", "scans"),
         ("handover", "handovers"),
-        ("calibration", "calibrations"),
         ("slew", "slews"),
         ("desaturation", "desaturations"),
     ):
         metrics[name] = sum(1 for x in acts if x.kind == kind)
+    if problem.record_block_bins:  # only with blocks, so that other plans' figures stay
+        metrics["calibrations"] = sum(1 for x in acts if x.kind == "calibration")
     return metrics
 
 
