@@ -53,8 +53,8 @@ def all_open(**kw) -> PlanProblem:  # type: ignore[no-untyped-def]
 
 def test_recording_blocks_leave_calibration_gaps_in_the_scans() -> None:
     # Every bin observable, one cell each, a 10-bin minimum scan. Blocks of 4 bins, 2-bin
-    # calibration gaps: 4 blocks fit in 24 bins (4 + 2 + 4 + 2 + 4 + 2 + 4 = 22), 16 cells
-    # instead of 24, and scans of 10 bins or more must hold calibration gaps.
+    # calibration gaps, and the horizon opens with one: 2 + 4 + 2 + 4 + 2 + 4 + 2 + 4 = 24
+    # bins hold 16 cells instead of 24, and scans of 10 bins or more hold the gaps.
     assert_optimal(solve(all_open(min_scan_bins=10)), 24.0)
     p = all_open(min_scan_bins=10, record_block_bins=4, calibration_bins=2)
     r = solve(p)
@@ -65,27 +65,27 @@ def test_recording_blocks_leave_calibration_gaps_in_the_scans() -> None:
     g = greedy_result([p])
     assert g.objective == 16.0 and blocks_hold(p, g.plans[0])
     gaps = calibration_mask(p, g.plans[0].scan, g.plans[0].data)
-    assert [(a, b) for a, b in runs(gaps)] == [(4, 6), (10, 12), (16, 18)]
+    assert [(a, b) for a, b in runs(gaps)] == [(6, 8), (12, 14), (18, 20)]
 
 
 def test_a_new_scan_does_not_skip_the_calibration_gap() -> None:
     # Scans of 2 bins or more: ending a scan for one bin and starting the next is no
-    # calibration gap of 3 bins. Blocks of 4 bins need 3-bin pauses: 4 + 3 + 4 + 3 + 4 + 3
-    # + 3 (the last block cut by the horizon) = 24 bins, 15 cells.
+    # calibration gap of 3 bins. Blocks of 4 bins need 3-bin pauses, one first:
+    # 3 + 4 + 3 + 4 + 3 + 4 + 3 = 24 bins, 12 cells (one-bin pauses would give 20).
     p = all_open(min_scan_bins=2, record_block_bins=4, calibration_bins=3)
     r = solve(p)
-    assert_optimal(r, 15.0)
+    assert_optimal(r, 12.0)
     assert blocks_hold(p, r.plans[0])
     g = greedy_plan(p)
-    assert blocks_hold(p, g) and int(g.data.sum()) == 15
+    assert blocks_hold(p, g) and int(g.data.sum()) == 12
 
 
 def test_a_handover_counts_towards_its_block() -> None:
     # Station A holds bins 0-11, B bins 12-23; a switch takes one bin without data. Blocks
     # of 8 bins, 2-bin calibration gaps, 20-bin minimum scan: a block's clock runs through a
-    # handover. Blocks 0-7, 10-17 and 20-23 with the switch inside the middle one give
-    # 8 + 7 + 4 = 19 data bins; putting the switch in a calibration gap instead (blocks
-    # 2-9, 12-19, 22-23) gives 18.
+    # handover. After the opening gap (bins 0-1), blocks 2-9 on A and 12-19 on B with the
+    # switch in the gap between, then 22-23: 8 + 8 + 2 = 18 data bins; with the switch
+    # inside a block, one of its bins would carry no data.
     a = arrays(n_stations=2)
     a.scan_ok[0, :] = True
     a.link_ok[0, 0, :12] = True
@@ -95,22 +95,23 @@ def test_a_handover_counts_towards_its_block() -> None:
     r = solve(p)
     d = r.plans[0]
     assert blocks_hold(p, d)
-    assert_optimal(r, 19.0)
+    assert_optimal(r, 18.0)
     g = greedy_result([p])
     assert blocks_hold(p, g.plans[0]) and g.objective <= r.objective
 
 
 def test_the_cell_bound_bridges_calibration_gaps() -> None:
-    # Links at bins 0-9 and 14-23 only, a 24-bin minimum scan, no handover gap: without
-    # blocks no legal scan exists; with 4-bin calibration gaps the scan bridges 10-13.
+    # Links at bins 0-9 and 14-23 only, a 20-bin minimum scan, no handover gap: without
+    # blocks no legal scan exists; with 4-bin calibration gaps (the horizon opening with
+    # one, bins 0-3) the scan 4-23 bridges 10-13: 6 + 10 data bins.
     a = arrays()
     a.scan_ok[0, :] = True
     a.link_ok[0, 0, :10] = a.link_ok[0, 0, 14:] = True
     put_cells(a, 0, list(range(NB)), list(range(NB)))
-    assert not legal_scan_bins(tiny(a, min_scan_bins=24)).any()
-    p = tiny(a, min_scan_bins=24, record_block_bins=10, calibration_bins=4)
-    assert legal_scan_bins(p)[0].sum() == 20
-    assert_optimal(solve(p), 20.0)
+    assert not legal_scan_bins(tiny(a, min_scan_bins=20)).any()
+    p = tiny(a, min_scan_bins=20, record_block_bins=10, calibration_bins=4)
+    assert legal_scan_bins(p)[0].sum() == 16
+    assert_optimal(solve(p), 16.0)
 
 
 def _with(bhex: Scenario, **mission: object) -> Scenario:

@@ -166,6 +166,7 @@ def _record_blocks(p: PlanProblem, station: np.ndarray) -> None:
     block, gap = p.record_block_bins, p.calibration_bins
     if not block:
         return
+    station[:gap] = -1  # each horizon opens with a calibration gap (see the model)
     k = 0
     while k < p.n_bins:
         data = np.flatnonzero(station[k:] >= 0)

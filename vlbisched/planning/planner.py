@@ -269,7 +269,7 @@ class _Model:
     def add_record_blocks(self) -> None:
         """Recording blocks. ``rest[b]``: bin b lies in a run of at least
         ``calibration_bins`` without data (idle, slewing or a calibration gap inside a
-        scan; a run cut by the horizon's start or end may be shorter). Every
+        scan; the horizon opens with one, and one cut by its end may be shorter). Every
         ``record_block_bins + 1`` consecutive bins hold a rest bin, so the data between two
         rests (handover gaps and short pauses included) spans at most ``record_block_bins``.
         Inside a scan, a bin without data is a calibration bin (``cal``, in a rest) or a
@@ -285,8 +285,11 @@ class _Model:
         for b in range(nb):
             if self.data_lits[b]:
                 m.add(rest[b] + sum(self.data_lits[b]) <= 1).only_enforce_if(lits)
-            if b == 0:
-                continue  # a run from the horizon start continues one before it
+            if b < gap:
+                # The state carried in does not say when recording last stopped: each
+                # horizon opens with a calibration gap, so blocks never join across one.
+                m.add(rest[b] == 1).only_enforce_if(lits)
+                continue
             for k in range(1, min(gap, nb - b)):
                 # A run starting at b holds the next gap - 1 bins too.
                 m.add_bool_or([rest[b].Not(), rest[b - 1], rest[b + k]]).only_enforce_if(lits)

@@ -400,12 +400,12 @@ def block_bins(ops: Any, res: float) -> tuple[int, int]:
 
 def rest_mask(p: PlanProblem, data: BoolArray) -> BoolArray:
     """(bins,): the bins between recording blocks, runs without data of at least
-    ``calibration_bins`` (or cut by the horizon's start or end); none without blocks."""
+    ``calibration_bins`` (or cut by the horizon's end); none without blocks."""
     out = np.zeros(p.n_bins, bool)
     if not p.record_block_bins:
         return out
     for lo, hi in runs(~np.asarray(data, bool)):
-        if hi - lo >= p.calibration_bins or lo == 0 or hi == p.n_bins:
+        if hi - lo >= p.calibration_bins or hi == p.n_bins:
             out[lo:hi] = True
     return out
 
@@ -641,6 +641,8 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
                 if days.size == 1 and p.budget_for(int(days[0])) < p.min_scan_bins:
                     continue
                 out[r, lo:hi] = linkable[lo:hi]
+    if p.record_block_bins:
+        out[:, : p.calibration_bins] = False  # each horizon opens with a calibration gap
     return out
 
 
