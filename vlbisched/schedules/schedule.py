@@ -7,10 +7,11 @@ manifest, :class:`~vlbisched.schedules.files.PlanManifest`) and a folder per spa
 
 Activity kinds: ``scan`` (pointing at the source in one roll state), ``link`` (one optical
 station carries the real-time downlink), ``handover`` (re-acquisition between two stations,
-no data), ``slew`` (a change of roll or source, or to and from the charge attitude: its
-label says so), ``desaturation``, ``blackout`` and ``charge`` (the array turned to the Sun
-from the attitude it names, the battery's way out when pointing at the sources cannot keep
-it charged).
+no data), ``calibration`` (a gap between recording blocks for the ground array's
+calibration, still pointed, no data), ``slew`` (a change of roll or source, or to and from
+the charge attitude: its label says so), ``desaturation``, ``blackout`` and ``charge`` (the
+array turned to the Sun from the attitude it names, the battery's way out when pointing at
+the sources cannot keep it charged).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from vlbisched.core.ephemeris import Horizon, parse_iso_utc
 from vlbisched.core.uv import field_metrics
 from vlbisched.errors import ScenarioError, ScheduleFileError, VlbischedError
 from vlbisched.io import write_csv, write_json
-from vlbisched.planning.problem import PlanProblem, PlanState, runs, score
+from vlbisched.planning.problem import PlanProblem, PlanState, calibration_mask, runs, score
 from vlbisched.planning.result import Decisions, PlanResult
 from vlbisched.scenario import Scenario, scenario_from_dict
 from vlbisched.schedules.files import (
@@ -346,6 +347,7 @@ def from_plan(
     res = problem.resolution_s
     acts: list[Activity] = []
     rolls = problem.roll_states
+    calibration = calibration_mask(problem, plan.scan, plan.data)
 
     def source_of(state: int) -> str:
         return problem.sources[problem.state_source[state]]
@@ -359,6 +361,10 @@ def from_plan(
         r = rolls[int(plan.roll[a])]
         src = source_of(int(plan.roll[a]))
         acts.append(Activity("scan", a * res, b * res, roll_deg=r, source=src))
+        for lo, hi in runs(calibration[a:b]):
+            acts.append(
+                Activity("calibration", (a + lo) * res, (a + hi) * res, roll_deg=r, source=src)
+            )
         prev_station: int | None = None
         prev_end = a
         for s, e in _stationruns(plan.station[a:b]):
@@ -500,6 +506,8 @@ def plan_metrics(
         ("desaturation", "desaturations"),
     ):
         metrics[name] = sum(1 for x in acts if x.kind == kind)
+    if problem.record_block_bins:  # only with blocks, so that other plans' figures stay
+        metrics["calibrations"] = sum(1 for x in acts if x.kind == "calibration")
     return metrics
 
 
