@@ -442,6 +442,31 @@ CASES: list[tuple[str, Build, list[str]]] = [
         ["planner.workers = 1.5", "valid integer"],
     ),
     (
+        "uv-curve-unsorted",
+        scenario_text(with_key("planner", "uv_weight_curve", "[[20.0, 1.0], [0.0, 0.1]]")),
+        ["planner.uv_weight_curve", "radii 20, 0 Glambda must increase", "sort the"],
+    ),
+    (
+        "uv-curve-negative-weight",
+        scenario_text(with_key("planner", "uv_weight_curve", "[[0.0, 0.1], [20.0, -1.0]]")),
+        ["planner.uv_weight_curve", "point 1 ([20.0, -1.0])", "at least 0", "e.g. [[0, 0.1]"],
+    ),
+    (
+        "uv-curve-all-zero",
+        scenario_text(with_key("planner", "uv_weight_curve", "[[0.0, 0.0], [20.0, 0.0]]")),
+        ["planner.uv_weight_curve", "every weight is 0", "weight above 0"],
+    ),
+    (
+        "uv-curve-not-pairs",
+        scenario_text(with_key("planner", "uv_weight_curve", "[[0.0, true, 1.0]]")),
+        ["planner.uv_weight_curve", "point 0 ([0.0, true, 1.0])", "[radius_glambda, weight]"],
+    ),
+    (
+        "uv-curve-empty",
+        overrides("planner.uv_weight_curve=[]"),
+        ["planner.uv_weight_curve", "give [radius_glambda, weight] points"],
+    ),
+    (
         "source-repeated-case",
         scenario_text(TEXT + '\n[[sources]]\nname = "m87"\nra_deg = 1.0\ndec_deg = 2.0\n'),
         ["sources names and aliases must be unique", "m87", "rename"],

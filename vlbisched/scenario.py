@@ -17,6 +17,8 @@ and across source names and aliases.
 from __future__ import annotations
 
 import copy
+import itertools
+import math
 import tomllib
 import types
 import typing
@@ -582,22 +584,98 @@ class TimelineSettings(Model):
     sun: Literal["apparent", "geometric"] = "apparent"
 
 
+#: a number of ``planner.uv_weight_curve``: finite, not negative, not true/false
+CurveNumber = Annotated[float, Field(ge=0, strict=True)]
+
+
+def _toml(x: Any) -> str:
+    """A value as TOML writes it (true/false lower case), for messages."""
+    if isinstance(x, list | tuple):
+        return "[" + ", ".join(_toml(y) for y in x) + "]"
+    return str(x).lower() if isinstance(x, bool) else repr(x)
+
+
+def _plain_number(x: Any) -> bool:
+    """A finite int or float, not true/false."""
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
 class PlannerSettings(Model):
     """How the planner scores and solves.
 
     ``objective``: ``cells`` maximises the weighted count of distinct long-baseline (u,v)
     cells (radial bins of ``cell_radial_glambda`` beyond the long-baseline threshold, times
-    position-angle bins of ``cell_angle_deg``), then weighted long-baseline time; ``time``
-    maximises weighted long-baseline time alone.
+    position-angle bins of ``cell_angle_deg``), then weighted data time (below); ``time``
+    maximises weighted data time alone.
+
+    ``uv_weight_curve``: what a minute of data on one baseline is worth against its (u,v)
+    radius, ``[[radius_glambda, weight], ...]``, linear between points and constant beyond
+    the ends, times the telescope's weight. Data time is weighted by it (the second phase
+    of ``cells``, all of ``time``), so every visible baseline counts while the daily budget
+    is free and long ones win where it binds. Unset, it is ``[[0, 0.1], [L, 1.0], [2 L,
+    1.5]]`` with L = ``mission.long_baseline_glambda``: long baselines are what only space
+    gives (a ground array reaches about an Earth diameter), the longest the rarest and
+    finest, so they weigh most; short ones repeat ground baselines but tie the spacecraft
+    to the array for fringe search and calibration, so they stay above zero, ten short
+    minutes worth one long one.
     """
 
     objective: Literal["cells", "time"] = "cells"
     resolution_s: Annotated[float, Field(ge=10, le=600)] = 60.0
     cell_radial_glambda: Annotated[float, Field(gt=0)] = 1.0
     cell_angle_deg: Annotated[float, Field(gt=0, le=90)] = 10.0
+    uv_weight_curve: (
+        Annotated[
+            list[tuple[CurveNumber, CurveNumber]],
+            Field(
+                min_length=1,
+                description="[[radius_glambda, weight], ...] sorted by radius: the worth of "
+                "a data minute against |uv|, linear between points, constant beyond the "
+                "ends; unset: [[0, 0.1], [L, 1.0], [2 L, 1.5]], L the long-baseline "
+                "threshold, so long baselines weigh most and short ones stay above zero",
+            ),
+        ]
+        | None
+    ) = None
     time_limit_s: Annotated[float, Field(gt=0)] = 30.0
     workers: Annotated[int, Field(ge=1, le=64)] = 1
     seed: int = 1
+
+    @field_validator("uv_weight_curve", mode="before")
+    @classmethod
+    def _curve(cls, v: Any) -> Any:
+        if v is None:
+            return v
+        example = "e.g. [[0, 0.1], [20, 1.0], [40, 1.5]]"
+        if not isinstance(v, list) or not v:
+            raise ValueError(f"give [radius_glambda, weight] points, {example}")
+        for i, point in enumerate(v):
+            ok = isinstance(point, list | tuple) and len(point) == 2
+            ok = ok and all(_plain_number(x) for x in point)
+            if not ok or not all(0 <= x for x in point):
+                raise ValueError(
+                    f"point {i} ({_toml(point)}) must be "
+                    "[radius_glambda, weight], two finite numbers of at least 0; " + example
+                )
+        radii = [float(r) for r, _ in v]
+        if any(b <= a for a, b in itertools.pairwise(radii)):
+            raise ValueError(
+                f"radii {', '.join(f'{r:g}' for r in radii)} Glambda must increase point by "
+                "point; sort the [radius_glambda, weight] points and drop repeats"
+            )
+        if not any(w > 0 for _, w in v):
+            raise ValueError(
+                "every weight is 0, so no data would count; give the long baselines a "
+                "weight above 0"
+            )
+        return v
+
+    def uv_weights(self, long_baseline_glambda: float) -> tuple[tuple[float, float], ...]:
+        """The curve's points, the default one built on the long-baseline threshold."""
+        if self.uv_weight_curve is not None:
+            return tuple(self.uv_weight_curve)
+        lb = long_baseline_glambda
+        return ((0.0, 0.1), (lb, 1.0), (2 * lb, 1.5))
 
 
 class Scenario(Model):
