@@ -88,8 +88,8 @@ def test_two_cells_in_one_window() -> None:
     r = solve(tiny(a))
     assert_optimal(r, 2.0)
     assert r.phases[1]["status"] == "OPTIMAL"
-    # Phase two: 4 long-baseline bins x 100, plus one per data bin with a baseline.
-    assert r.phases[1]["value"] == tidy_scale([tiny(a)]) * 400 + 4
+    # Phase two: 4 long-baseline bins of weight 100 each, with no tie-break cost.
+    assert r.phases[1]["value"] == tidy_scale([tiny(a)]) * 400
     assert np.flatnonzero(r.plans[0].scan).tolist() == [4, 5, 6, 7]
 
 

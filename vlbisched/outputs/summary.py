@@ -149,11 +149,17 @@ def schedule_text(schedule: Any) -> str:
         f"scans {mt['scans']} ({mt['scan_hours']:.2f} h, data {mt['data_hours']:.2f} h), "
         f"handovers {mt['handovers']}, slews {mt['slews']}, desaturations {mt['desaturations']}"
     )
-    lines.append(
+    line = (
         f"long-baseline (u,v) cells {mt['long_baseline_cells']} (weighted "
         f"{mt['weighted_cells']:g}); long-baseline minutes {mt['long_baseline_minutes']:g} "
         f"(weighted {mt['weighted_long_baseline_minutes']:g})"
     )
+    if "weighted_data_minutes" in mt:  # schedules written before the (u,v) weight lack it
+        line += (
+            f"; baseline minutes {mt['baseline_minutes']:g} "
+            f"(weighted by |uv| {mt['weighted_data_minutes']:g})"
+        )
+    lines.append(line)
     if "uv_filling_fraction" in mt:
         lines.append(field_metrics_line(mt))
     for line in schedule.explanation:

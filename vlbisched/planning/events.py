@@ -321,6 +321,7 @@ def apply_events(p: PlanProblem, events: list[Any]) -> tuple[PlanProblem, list[s
         visible=visible,
         long=long,
         cell=cell,
+        uv_weight=np.where(visible, p.uv_weight, 0),  # an outage takes its data's worth
         forced_desat_bins=tuple(forced),
         n_cells=int(np.max(cell, initial=-1)) + 1,
     )

@@ -16,9 +16,10 @@ scans (length and budget), links and handovers, desaturations, blackouts, power.
 spacecraft share one model: each has its own rules, and each :class:`Coupling` adds a
 literal per bin that holds only when both take data, which space-space cells need. The
 objective is lexicographic: first the weighted number of distinct long-baseline (u,v)
-cells, then the weighted long-baseline data time (``planner.objective = "time"`` keeps only
-the second). Results (:class:`~vlbisched.planning.result.PlanResult`) always carry status,
-objective and bound in the objective's unit, gap and time.
+cells, then the data time weighted by telescope and (u,v) radius (``uv_weight``;
+``planner.objective = "time"`` keeps only the second). Results
+(:class:`~vlbisched.planning.result.PlanResult`) always carry status, objective and bound
+in the objective's unit, gap and time.
 
 When a plan has no scan, the model is solved again with every family behind an assumption
 literal and a demand for one scan; CP-SAT's sufficient assumptions name the families in
@@ -27,6 +28,7 @@ conflict, which :func:`explain` turns into words.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -373,25 +375,16 @@ class _Model:
         return terms
 
     def time_expr(self) -> Any:
-        p = self.p
-        w = (p.long * p.weights[:, None]).sum(axis=0)  # weighted long baselines per bin
+        """Weighted data per bin (``uv_weight``, every visible baseline), so short baselines
+        are kept while the budget is free and long ones win where it binds."""
+        w = self.p.uv_weight.sum(axis=0)
         return sum(int(w[b]) * v for b, lits in self.data_lits.items() for v in lits if w[b])
 
     def tidy_expr(self) -> Any:
-        """The tie-break among plans of equal long-baseline data: +1 per data bin with any
-        baseline (short ones bridge to the ground array and calibrate, so valid data is kept
-        while the budget is free), -2 per scan bin without data (handover gaps), -1 per slew
-        and per desaturation. Between -3 and +1 per bin, so ``tidy_scale`` of 4 per bin
-        keeps it below one unit of long-baseline data."""
-        p = self.p
-        valid = np.asarray(p.visible.any(axis=0), bool)
-        data = [v for b, lits in self.data_lits.items() if valid[b] for v in lits]
-        return (
-            sum(data)
-            - 2 * sum(self.gap_bins.values())
-            - sum(self.slew_starts)
-            - sum(self.desat_starts)
-        )
+        """The tie-break among plans of equal weighted data: -2 per scan bin without data
+        (handover gaps), -1 per slew and per desaturation. Between -3 and 0 per bin, so
+        ``tidy_scale`` keeps it below one unit of weighted data."""
+        return -2 * sum(self.gap_bins.values()) - sum(self.slew_starts) - sum(self.desat_starts)
 
 
 # Only the deterministic limit should end a search, so that a plan does not depend on the
@@ -545,7 +538,7 @@ def solve(
     scale = tidy_scale(problems)
     objectives.append(
         (
-            f"weighted long-baseline bins x {scale} + tie-break",
+            f"weighted data bins x {scale} + tie-break",
             scale * time_expr + tidy,
         )
     )
@@ -691,16 +684,18 @@ def _bound(
         return min(float(found), cap / WEIGHT_SCALE) if found is not None else cap / WEIGHT_SCALE
     if phase.get("bound") is None:
         return float("nan")
-    # Weighted bins x scale plus a tie-break of at least -3 per bin: back to minutes.
+    # Weighted bins x scale plus a tie-break of at least -3 per bin; the weighted bins are
+    # a whole number of hundredths, so the floor is still a bound. Back to minutes.
     slack = 3 * sum(p.n_bins for p in problems)
     res_min = problems[0].resolution_s / 60
-    return (float(phase["bound"]) + slack) / tidy_scale(problems) / WEIGHT_SCALE * res_min
+    data = math.floor((float(phase["bound"]) + slack) / tidy_scale(problems) + 1e-9)
+    return data / WEIGHT_SCALE * res_min
 
 
 def tidy_scale(problems: Sequence[PlanProblem]) -> int:
-    """Weight of one long-baseline data unit in phase two: more than the tie-break's whole
-    range (-3 to +1 per bin), so the tie-break never trades data away."""
-    return 4 * sum(p.n_bins for p in problems) + 1
+    """Weight of one unit of weighted data (a hundredth) in phase two: more than the
+    tie-break's whole range (-3 to 0 per bin), so the tie-break never trades data away."""
+    return 3 * sum(p.n_bins for p in problems) + 1
 
 
 def cell_upper_bound(p: PlanProblem) -> int:

@@ -14,7 +14,7 @@ space-space (u,v) cell of each bin, which counts only where both take data.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from types import MappingProxyType
@@ -45,6 +45,7 @@ __all__ = [
     "runs",
     "score",
     "uv_cells",
+    "uv_weight_bins",
 ]
 
 BoolArray = npt.NDArray[np.bool_]
@@ -83,7 +84,7 @@ class SolverSettings:
     def objective_unit(self) -> str:
         if self.objective == "cells":
             return "weighted long-baseline cells"
-        return "weighted long-baseline minutes"
+        return "weighted data minutes"
 
 
 @dataclass(frozen=True)
@@ -138,6 +139,10 @@ class PlanProblem:
     empty_reasons: tuple[str, ...] = ()
     #: per optical station, how many spacecraft it can link with at once (empty: one each)
     terminals: tuple[int, ...] = ()
+    #: (telescopes, bins): what a data bin on each baseline is worth, hundredths (telescope
+    #: weight x ``planner.uv_weight_curve`` at its radius; 0 where not visible). Left empty
+    #: (problems built by hand): the telescope's weight on long baselines only.
+    uv_weight: IntArray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     #: labels: which spacecraft and source, and the horizon the bins cut (None in tests)
     spacecraft: str = "spacecraft"
     source: str = ""
@@ -184,7 +189,13 @@ class PlanProblem:
                 "operations.desat_max_interval_h must exceed desat_duration_min; "
                 "raise the interval or shorten the desaturation"
             )
-        for name in (*shapes, "weights", "u_glambda", "v_glambda"):
+        uv = np.asarray(self.uv_weight, np.int64)
+        if uv.size == 0 and uv.shape != (nt, nb):
+            uv = np.where(self.long, np.asarray(self.weights, np.int64)[:, None], 0)
+        set_(self, "uv_weight", uv)
+        if uv.shape != (nt, nb) or (uv < 0).any():
+            raise ValueError(f"plan data uv_weight must be ({nt}, {nb}) and not negative")
+        for name in (*shapes, "weights", "u_glambda", "v_glambda", "uv_weight"):
             arr = getattr(self, name)
             if arr is not None:
                 frozen = np.array(arr)  # a copy: the caller's arrays stay theirs
@@ -353,6 +364,12 @@ def build_problem(
         last_earth_exit_s=float(exits[-1]) if exits.size else None,
         u_glambda=points.u_glambda,
         v_glambda=points.v_glambda,
+        uv_weight=uv_weight_bins(
+            [t.weight for t in sc.array],
+            visible,
+            points.radius_glambda,
+            settings.uv_weights(threshold),
+        ),
         energy=energy,
         soc0_wh=soc0,
         terminals=tuple(o.terminals for o in sc.optical_stations),
@@ -361,6 +378,27 @@ def build_problem(
         source=tl.source.name,
         horizon=tl.horizon,
     )
+
+
+def curve_weight(curve: Sequence[tuple[float, float]], radius: FloatArray) -> FloatArray:
+    """A piecewise-linear weight curve at ``radius`` (Glambda), constant beyond its ends."""
+    r, w = np.array(curve, dtype=np.float64).reshape(-1, 2).T
+    return np.interp(radius, r, w)
+
+
+def uv_weight_bins(
+    telescope_weights: Sequence[float],
+    visible: BoolArray,
+    radius_glambda: FloatArray,
+    curve: Sequence[tuple[float, float]],
+) -> IntArray:
+    """(telescopes, bins) worth of a data bin, hundredths: telescope weight x curve at the
+    baseline's radius, 0 where not visible; a worth above zero stays at least 1, so no
+    valid baseline rounds away."""
+    raw = np.asarray(telescope_weights, np.float64)[:, None] * curve_weight(curve, radius_glambda)
+    raw = np.where(visible, raw * WEIGHT_SCALE, 0.0)
+    out = np.round(raw).astype(np.int64)
+    return np.where(raw > 0, np.maximum(out, 1), 0)
 
 
 def empty_reasons(tl: Timeline) -> list[str]:
@@ -605,5 +643,9 @@ def score(problem: PlanProblem, data_bins: np.ndarray) -> dict[str, Any]:
         "long_baseline_minutes": float(long.sum() * minutes),
         "weighted_long_baseline_minutes": float(
             (long * problem.weights[:, None]).sum() * minutes / WEIGHT_SCALE
+        ),
+        # every visible baseline at its uv_weight: what phase two and "time" maximise
+        "weighted_data_minutes": float(
+            (problem.uv_weight * data[None, :]).sum() * minutes / WEIGHT_SCALE
         ),
     }

@@ -2,7 +2,7 @@
 
 Plain data, with no solver in it, so schedules, the validator and the exports read plans
 without importing OR-Tools. ``objective`` and ``bound`` are always in ``objective_unit``
-(weighted long-baseline cells, or weighted long-baseline minutes for ``objective = "time"``),
+(weighted long-baseline cells, or weighted data minutes for ``objective = "time"``),
 whichever planner produced them, so results compare without conversion.
 """
 
@@ -121,7 +121,7 @@ def evaluate(
         value = sum(f["weighted_cells"] for f in figures)
         value += weight * sum(f.space_space_cells for f in pairs)
     else:
-        value = sum(f["weighted_long_baseline_minutes"] for f in figures)
+        value = sum(f["weighted_data_minutes"] for f in figures)
         value += weight * sum(f.space_space_long_minutes for f in pairs)
     return round(float(value), 6), pairs
 
