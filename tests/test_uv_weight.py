@@ -105,3 +105,79 @@ def test_no_data_bin_is_worth_less_than_nothing() -> None:
     assert p.uv_weight.tolist() == [[100 if b == 3 else 0 for b in range(NB)]]
     with pytest.raises(ValueError, match="uv_weight"):
         tiny(a, uv_weight=-np.ones((1, NB), np.int64))
+
+
+def test_a_fragmented_plan_is_filled_with_the_data_its_scans_can_take() -> None:
+    # Roll 0 all through, links at bins 2-15, a 2-bin handover. The plan scans 4-9 with data
+    # only at 4, 7 and 9 (the rest handover gaps), the shape a first phase that counts only
+    # cells can leave. Filled: the scan grows to 2-15, all data; with a budget of 9 bins it
+    # grows forward to 4-12, then stops; the plan's data bins are all kept.
+    from vlbisched.planning.greedy import fill_data
+    from vlbisched.planning.result import Decisions
+
+    a = arrays()
+    a.scan_ok[0, :] = True
+    a.link_ok[0, 0, 2:16] = True
+    plan = replace(
+        Decisions.idle(NB),
+        roll=np.zeros(NB, dtype=np.int64),
+        scan=np.isin(np.arange(NB), range(4, 10)),
+        station=np.where(np.isin(np.arange(NB), [4, 7, 9]), 0, -1),
+    )
+    free = fill_data(tiny(a, handover_bins=2), plan)
+    assert np.flatnonzero(free.scan).tolist() == list(range(2, 16))
+    assert np.flatnonzero(free.data).tolist() == list(range(2, 16))
+    tight = fill_data(tiny(a, handover_bins=2, budget_bins=9), plan)
+    assert np.flatnonzero(tight.scan).tolist() == list(range(4, 13))
+    assert tight.data[[4, 7, 9]].all()
+
+
+def test_the_filled_plan_is_used_only_when_it_obeys_every_rule() -> None:
+    # The fragmented plan above, long baselines at every bin. Filled, it takes 14 data
+    # bins instead of 3 and is the next phase's start. A battery that the 11 extra links
+    # would drain below its minimum (10 hundredths of a Wh a data bin, 50 to spare) refuses
+    # it, and the hint stays the plan as it was.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _Couplings, _fill_hint, _Model
+    from vlbisched.planning.problem import EnergyUnits
+    from vlbisched.planning.result import Decisions
+
+    a = arrays()
+    a.scan_ok[0, :] = True
+    a.link_ok[0, 0, 2:16] = True
+    put_cells(a, 0, list(range(NB)), [0] * NB)
+    plan = replace(
+        Decisions.idle(NB),
+        roll=np.zeros(NB, dtype=np.int64),
+        scan=np.isin(np.arange(NB), range(4, 10)),
+        station=np.where(np.isin(np.arange(NB), [4, 7, 9]), 0, -1),
+    )
+    battery = EnergyUnits(
+        gen=np.zeros((1, NB), dtype=np.int64),
+        bus=0,
+        observing=0,
+        link=10,
+        slew=0,
+        desat=0,
+        cap=1000,
+        floor=950,
+        soc0=1000,
+        eff_in=1000,
+        eff_out=1000,
+        max_in=0,
+    )
+    for energy, used in ((None, True), (battery, False)):
+        p = tiny(a, handover_bins=2, energy=energy)
+        m = cp_model.CpModel()
+        mod = _Model(p, model=m)
+        mod.build()
+        pairs = _Couplings(m, [mod], [])
+        expr = 100 * mod.time_expr() + mod.tidy_expr()
+        fill = _fill_hint(m, [mod], pairs, [plan], expr, 100 * 300 - 6, p.settings)
+        assert bool(fill) is used
+        hinted = dict(zip(m.proto.solution_hint.vars, m.proto.solution_hint.values, strict=True))
+        data = [b for (_, _, b), v in mod.link.items() if hinted.get(v.index)]
+        assert data == (list(range(2, 16)) if used else [])
+        if used:
+            assert fill["value"] == 100 * 1400

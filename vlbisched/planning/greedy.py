@@ -20,7 +20,7 @@ from vlbisched.errors import ScenarioError
 from vlbisched.planning.problem import Coupling, PlanProblem, runs
 from vlbisched.planning.result import Decisions, PlanResult, evaluate, power_ok
 
-__all__ = ["greedy_plan", "greedy_result"]
+__all__ = ["fill_data", "greedy_plan", "greedy_result"]
 
 
 def greedy_result(
@@ -343,3 +343,63 @@ def _roll_track(
             current = int(scan_roll[k])
         roll[k] = current
     return roll
+
+
+def fill_data(p: PlanProblem, plan: Decisions) -> Decisions:
+    """``plan`` with every scan taking all the data it can: each scan grown into the free
+    bins beside it at its roll (within the day's budget and the maximum scan), and every
+    scan bin without data given a link where a station can carry it without a handover
+    closer than ``handover_bins``. Data bins stay as they are, so no cell is lost; slews,
+    desaturations and rolls do not move. Best effort: the caller checks the result against
+    every rule (the battery, above all, pays for the extra data)."""
+    nb, g = p.n_bins, p.handover_bins
+    scan = plan.scan.copy()
+    station = plan.station.copy()
+    linkable = np.asarray(p.link_ok.any(axis=1), bool)  # (rolls, bins)
+    used = {int(d): int(scan[p.day == d].sum()) for d in np.unique(p.day)}
+
+    def free(k: int, r: int) -> bool:
+        if not 0 <= k < nb:
+            return False
+        day = int(p.day[k])
+        return bool(
+            not (scan[k] or plan.slew[k] or plan.desat[k] or p.blocked[k])
+            and plan.roll[k] == r
+            and p.scan_ok[r, k]
+            and linkable[r, k]
+            and used[day] < p.budget_for(day)
+        )
+
+    for a, b in runs(plan.scan):
+        r = int(plan.roll[a])
+        lo, hi = a, b
+        while hi - lo < p.max_scan_bins and free(hi, r):
+            scan[hi], hi = True, hi + 1
+            used[int(p.day[hi - 1])] += 1
+        while hi - lo < p.max_scan_bins and free(lo - 1, r):
+            scan[lo - 1], lo = True, lo - 1
+            used[int(p.day[lo])] += 1
+    # Growing may join scans; a joined one longer than the maximum is not kept whole.
+    for a, b in runs(scan):
+        if b - a > p.max_scan_bins:
+            scan[a:b] = plan.scan[a:b]
+    for k in np.flatnonzero(scan & (station < 0)).tolist():
+        r = int(plan.roll[k])
+        near = [int(station[j]) for j in range(k - g, k + g + 1) if 0 <= j < nb and station[j] >= 0]
+        for s in sorted(range(len(p.stations)), key=lambda s: s not in near):
+            if p.link_ok[r, s, k] and all(n == s for n in near):
+                station[k] = s
+                break
+    # Grown bins without data go again where they would end a scan or make a gap longer
+    # than a handover (the plan's own scans start and end with data, so such a run is all
+    # grown); then grown pieces shorter than the minimum scan.
+    station[~scan] = -1
+    for a, b in runs(scan):
+        for lo, hi in runs(station[a:b] < 0):
+            if lo == 0 or hi == b - a or hi - lo > g:
+                scan[a + lo : a + hi] &= plan.scan[a + lo : a + hi]
+    for a, b in runs(scan):
+        if b - a < p.min_scan_bins and not plan.scan[a:b].any():
+            scan[a:b] = False
+    station[~scan] = -1
+    return replace(plan, scan=scan, station=station)

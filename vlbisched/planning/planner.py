@@ -37,7 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 from ortools.sat.python import cp_model
 
-from vlbisched.planning.greedy import greedy_plan
+from vlbisched.planning.greedy import fill_data, greedy_plan
 from vlbisched.planning.problem import (
     SPACE_SPACE_WEIGHT,
     WEIGHT_SCALE,
@@ -558,6 +558,7 @@ def solve(
     phases: list[dict[str, Any]] = []
     best: list[Decisions] | None = None
     wall_stop = False
+    fill: dict[str, Any] = {}
     for k, (label, expr) in enumerate(objectives):
         is_cells = k == 0 and cells_phase
         if is_cells and hint_ok and hint_cells == cap:
@@ -621,6 +622,8 @@ def solve(
                 "branches": solver.num_branches,
             }
         )
+        if k > 0 and fill:
+            phases[-1]["start"] = fill
         if not ok:
             if k == 0 and hint_ok and status == "UNKNOWN":
                 # No solution within the limit: the hints obey every rule and stand.
@@ -636,6 +639,8 @@ def solve(
             m.clear_hints()
             for v, x in zip(_all_vars(m), values, strict=True):
                 m.add_hint(v, x)
+            nxt = objectives[k + 1][1]
+            fill = _fill_hint(m, models, pairs, best, nxt, solver.value(nxt), settings)
     elapsed = time.perf_counter() - t0
     for ph in phases:
         # Each phase's own gap, so a tie-break that did not finish shows as such.
@@ -690,6 +695,54 @@ def _bound(
     res_min = problems[0].resolution_s / 60
     data = math.floor((float(phase["bound"]) + slack) / tidy_scale(problems) + 1e-9)
     return data / WEIGHT_SCALE * res_min
+
+
+def _fill_hint(
+    m: cp_model.CpModel,
+    models: list[_Model],
+    pairs: _Couplings,
+    plans: list[Decisions],
+    expr: Any,
+    current: float,
+    settings: Any,
+) -> dict[str, Any]:
+    """Start the next phase from ``plans`` with every scan filled with the data it can take
+    (:func:`fill_data`), when that obeys every rule and scores higher on ``expr``: the
+    search alone, starting from a first phase that counted cells only, leaves most of a
+    free budget unused on hard days. Checked by CP-SAT with every per-bin decision fixed,
+    so a filled plan that breaks a rule (the battery, a shared station) is never used.
+    Returns what the fill did (empty when it was not used)."""
+    filled = [fill_data(mod.p, d) for mod, d in zip(models, plans, strict=True)]
+    if all(np.array_equal(f.data, d.data) for f, d in zip(filled, plans, strict=True)):
+        return {}
+    kept = hint_values(m)
+    m.clear_hints()
+    for mod, plan in zip(models, filled, strict=True):
+        _hint(mod, plan)
+    pairs.hint(m, filled)
+    values = hint_values(m)
+    sub = m.clone()
+    for mod in models:
+        for indices in _bin_variables(mod):
+            for i in indices:
+                domain = sub.proto.variables[i].domain
+                domain[0] = domain[1] = values[i]
+    sub.maximize(expr)
+    check = _solver(settings, 1.0)
+    status = check.status_name(check.solve(sub))
+    m.clear_hints()
+    if status not in ("OPTIMAL", "FEASIBLE") or check.objective_value <= current:
+        for i, x in kept.items():
+            m.add_hint(m.get_int_var_from_proto_index(i), x)
+        return {}
+    for i, x in enumerate(check.response_proto.solution):
+        m.add_hint(m.get_int_var_from_proto_index(i), x)
+    return {
+        "from": "the first phase's plan with its scans filled",
+        "value": check.objective_value,
+        "was": current,
+        "deterministic_time_s": round(check.deterministic_time, 3),
+    }
 
 
 def tidy_scale(problems: Sequence[PlanProblem]) -> int:
