@@ -11,7 +11,7 @@ import pytest
 from tests.test_planner import NB, arrays, put_cells, tiny
 from vlbisched.planning.greedy import greedy_result
 from vlbisched.planning.planner import solve
-from vlbisched.planning.problem import curve_weight, score, uv_weight_bins
+from vlbisched.planning.problem import curve_weight, runs, score, uv_weight_bins
 
 CURVE = [(0.0, 0.1), (20.0, 1.0), (40.0, 1.5)]
 
@@ -181,3 +181,41 @@ def test_the_filled_plan_is_used_only_when_it_obeys_every_rule() -> None:
         assert data == (list(range(2, 16)) if used else [])
         if used:
             assert fill["value"] == 100 * 1400
+
+
+def test_a_hard_day_keeps_its_free_budget_in_data() -> None:
+    # M87 on 2025-03-01 with a 90 deg gimbal (issue #14 item 4): at the scenario's 10 s limit
+    # the first phase ends on scans of the 30-minute minimum riddled with handover gaps, 5 h
+    # of scans and 2.15 h of data, and the second phase could not repair them in its share
+    # (a 4 min run on a busy machine, measured). The same start, cheaply: greedy's three
+    # scans cut to their first 30 minutes, data every third bin. From there, even with a
+    # 1 s limit, the plan takes data all through its scans and fills the 10 h budget.
+    from datetime import UTC, datetime
+
+    from vlbisched.core.timeline import compute_timeline
+    from vlbisched.planning.greedy import greedy_plan
+    from vlbisched.planning.problem import build_problem
+    from vlbisched.scenario import load_scenario
+
+    from .conftest import BHEX
+
+    scenario = load_scenario(BHEX, ["terminal.gimbal_deg=90"])
+    tl = compute_timeline(scenario, scenario.source("M87"), datetime(2025, 3, 1, tzinfo=UTC), 1)
+    p = build_problem(tl)
+    greedy = greedy_plan(p)
+    scan = np.zeros(p.n_bins, bool)
+    station = np.full(p.n_bins, -1, dtype=np.int64)
+    for a, _ in runs(greedy.scan):
+        scan[a : a + 30] = True
+        data = [*range(a, a + 30, 3), a + 29]
+        station[data] = greedy.station[data]
+    start = replace(greedy, scan=scan, station=station)
+    r = solve(p, time_limit_s=1.0, hints=[start])
+    d = r.plans[0]
+    assert r.feasible and r.objective >= score(p, start.data)["weighted_cells"]
+    assert r.phases[1]["start"]["from"] == "the first phase's plan with its scans filled"
+    assert d.data.sum() == d.scan.sum() >= p.budget_bins - 30
+    assert (
+        score(p, d.data)["weighted_data_minutes"]
+        >= score(p, greedy.data)["weighted_data_minutes"] - 1e-6
+    )
