@@ -6,6 +6,9 @@ maximum scan length and to the day's remaining budget, and kept if it still meet
 Within each scan the link stays on its station while it can, then hands over, after the
 re-acquisition gap, to the station that can carry it longest. Desaturations go in last, as
 late as their deadlines allow, shortening a scan when no gap is free.
+
+:func:`fill_data` grows another planner's scans into the free bins beside them and links
+every scan bin it can, the CP-SAT planner's start for its second phase.
 """
 
 from __future__ import annotations

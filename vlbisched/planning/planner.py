@@ -19,7 +19,9 @@ objective is lexicographic: first the weighted number of distinct long-baseline 
 cells, then the data time weighted by telescope and (u,v) radius (``uv_weight``;
 ``planner.objective = "time"`` keeps only the second). Results
 (:class:`~vlbisched.planning.result.PlanResult`) always carry status, objective and bound
-in the objective's unit, gap and time.
+in the objective's unit, gap and time. The second phase starts from the first one's plan
+with its scans filled with the data they can take (:func:`_fill_hint`), once CP-SAT has
+checked that the filled plan keeps every rule.
 
 When a plan has no scan, the model is solved again with every family behind an assumption
 literal and a demand for one scan; CP-SAT's sufficient assumptions name the families in
