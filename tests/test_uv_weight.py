@@ -55,7 +55,7 @@ def test_short_baselines_are_kept_while_the_budget_is_free() -> None:
         d = plans[0]
         assert np.flatnonzero(d.scan).tolist() == list(range(2, 17))
         assert np.flatnonzero(d.data).tolist() == [*range(2, 12), 14, 15, 16]
-        figures = score(p, d.data)
+        figures = score(p, d)
         assert figures["weighted_cells"] == 10.0
         assert figures["weighted_data_minutes"] == pytest.approx(10 * 1.25 + 3 * 0.32)
     r = solve(p)
@@ -212,10 +212,7 @@ def test_a_hard_day_keeps_its_free_budget_in_data() -> None:
     start = replace(greedy, scan=scan, station=station)
     r = solve(p, time_limit_s=1.0, hints=[start])
     d = r.plans[0]
-    assert r.feasible and r.objective >= score(p, start.data)["weighted_cells"]
+    assert r.feasible and r.objective >= score(p, start)["weighted_cells"]
     assert r.phases[1]["start"]["from"] == "the first phase's plan with its scans filled"
     assert d.data.sum() == d.scan.sum() >= p.budget_bins - 30
-    assert (
-        score(p, d.data)["weighted_data_minutes"]
-        >= score(p, greedy.data)["weighted_data_minutes"] - 1e-6
-    )
+    assert score(p, d)["weighted_data_minutes"] >= score(p, greedy)["weighted_data_minutes"] - 1e-6
