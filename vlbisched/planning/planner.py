@@ -16,9 +16,12 @@ scans (length and budget), links and handovers, desaturations, blackouts, power.
 spacecraft share one model: each has its own rules, and each :class:`Coupling` adds a
 literal per bin that holds only when both take data, which space-space cells need. The
 objective is lexicographic: first the weighted number of distinct long-baseline (u,v)
-cells, then the weighted long-baseline data time (``planner.objective = "time"`` keeps only
-the second). Results (:class:`~vlbisched.planning.result.PlanResult`) always carry status,
-objective and bound in the objective's unit, gap and time.
+cells, then the data time weighted by telescope and (u,v) radius (``uv_weight``;
+``planner.objective = "time"`` keeps only the second). Results
+(:class:`~vlbisched.planning.result.PlanResult`) always carry status, objective and bound
+in the objective's unit, gap and time. The second phase starts from the first one's plan
+with its scans filled with the data they can take (:func:`_fill_hint`), once CP-SAT has
+checked that the filled plan keeps every rule.
 
 When a plan has no scan, the model is solved again with every family behind an assumption
 literal and a demand for one scan; CP-SAT's sufficient assumptions name the families in
@@ -27,6 +30,7 @@ conflict, which :func:`explain` turns into words.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -35,7 +39,7 @@ from typing import Any, Protocol
 import numpy as np
 from ortools.sat.python import cp_model
 
-from vlbisched.planning.greedy import greedy_plan
+from vlbisched.planning.greedy import fill_data, greedy_plan
 from vlbisched.planning.problem import (
     SPACE_SPACE_WEIGHT,
     WEIGHT_SCALE,
@@ -579,31 +583,21 @@ class _Model:
         return terms
 
     def time_expr(self) -> Any:
+        """Weighted data per bin (``uv_weight``: every visible baseline, each row on its own
+        source's data), so short baselines are kept while the budget is free and long ones
+        win where it binds."""
         p = self.p
         terms = []
         for s, by_bin in enumerate(self.source_data):
-            rows = p.row_source == s
-            w = (p.long[rows] * p.weights[rows, None]).sum(axis=0)  # weighted long baselines
+            w = p.uv_weight[p.row_source == s].sum(axis=0)
             terms += [int(w[b]) * v for b, lits in by_bin.items() for v in lits if w[b]]
         return sum(terms)
 
     def tidy_expr(self) -> Any:
-        """The tie-break among plans of equal long-baseline data: +1 per data bin with any
-        baseline (short ones bridge to the ground array and calibrate, so valid data is kept
-        while the budget is free), -2 per scan bin without data (handover gaps), -1 per slew
-        and per desaturation. Between -3 and +1 per bin, so ``tidy_scale`` of 4 per bin
-        keeps it below one unit of long-baseline data."""
-        p = self.p
-        data = []
-        for s, by_bin in enumerate(self.source_data):
-            valid = np.asarray(p.visible[p.row_source == s].any(axis=0), bool)
-            data += [v for b, lits in by_bin.items() if valid[b] for v in lits]
-        return (
-            sum(data)
-            - 2 * sum(self.gap_bins.values())
-            - sum(self.slew_starts)
-            - sum(self.desat_starts)
-        )
+        """The tie-break among plans of equal weighted data: -2 per scan bin without data
+        (handover gaps), -1 per slew and per desaturation. Between -3 and 0 per bin, so
+        ``tidy_scale`` keeps it below one unit of weighted data."""
+        return -2 * sum(self.gap_bins.values()) - sum(self.slew_starts) - sum(self.desat_starts)
 
 
 # Only the deterministic limit should end a search, so that a plan does not depend on the
@@ -757,7 +751,7 @@ def solve(
     scale = tidy_scale(problems)
     objectives.append(
         (
-            f"weighted long-baseline bins x {scale} + tie-break",
+            f"weighted data bins x {scale} + tie-break",
             scale * time_expr + tidy,
         )
     )
@@ -779,6 +773,7 @@ def solve(
     phases: list[dict[str, Any]] = []
     best: list[Decisions] | None = None
     wall_stop = False
+    fill: dict[str, Any] = {}
     for k, (label, expr) in enumerate(objectives):
         is_cells = k == 0 and cells_phase
         if is_cells and hint_ok and hint_cells == cap:
@@ -842,6 +837,8 @@ def solve(
                 "branches": solver.num_branches,
             }
         )
+        if k > 0 and fill:
+            phases[-1]["start"] = fill
         if not ok:
             if k == 0 and hint_ok and status == "UNKNOWN":
                 # No solution within the limit: the hints obey every rule and stand.
@@ -857,6 +854,8 @@ def solve(
             m.clear_hints()
             for v, x in zip(_all_vars(m), values, strict=True):
                 m.add_hint(v, x)
+            nxt = objectives[k + 1][1]
+            fill = _fill_hint(m, models, pairs, best, nxt, solver.value(nxt), settings)
     elapsed = time.perf_counter() - t0
     for ph in phases:
         # Each phase's own gap, so a tie-break that did not finish shows as such.
@@ -905,16 +904,66 @@ def _bound(
         return min(float(found), cap / WEIGHT_SCALE) if found is not None else cap / WEIGHT_SCALE
     if phase.get("bound") is None:
         return float("nan")
-    # Weighted bins x scale plus a tie-break of at least -3 per bin: back to minutes.
+    # Weighted bins x scale plus a tie-break of at least -3 per bin; the weighted bins are
+    # a whole number of hundredths, so the floor is still a bound. Back to minutes.
     slack = 3 * sum(p.n_bins for p in problems)
     res_min = problems[0].resolution_s / 60
-    return (float(phase["bound"]) + slack) / tidy_scale(problems) / WEIGHT_SCALE * res_min
+    data = math.floor((float(phase["bound"]) + slack) / tidy_scale(problems) + 1e-9)
+    return data / WEIGHT_SCALE * res_min
+
+
+def _fill_hint(
+    m: cp_model.CpModel,
+    models: list[_Model],
+    pairs: _Couplings,
+    plans: list[Decisions],
+    expr: Any,
+    current: float,
+    settings: Any,
+) -> dict[str, Any]:
+    """Start the next phase from ``plans`` with every scan filled with the data it can take
+    (:func:`fill_data`), when that obeys every rule and scores higher on ``expr``: the
+    search alone, starting from a first phase that counted cells only, leaves most of a
+    free budget unused on hard days. Checked by CP-SAT with every per-bin decision fixed,
+    so a filled plan that breaks a rule (the battery, a shared station) is never used.
+    Returns what the fill did (empty when it was not used)."""
+    filled = [fill_data(mod.p, d) for mod, d in zip(models, plans, strict=True)]
+    if all(np.array_equal(f.data, d.data) for f, d in zip(filled, plans, strict=True)):
+        return {}
+    kept = hint_values(m)
+    m.clear_hints()
+    for mod, plan in zip(models, filled, strict=True):
+        _hint(mod, plan)
+    pairs.hint(m, filled)
+    values = hint_values(m)
+    sub = m.clone()
+    for mod in models:
+        for indices in _bin_variables(mod):
+            for i in indices:
+                domain = sub.proto.variables[i].domain
+                domain[0] = domain[1] = values[i]
+    sub.maximize(expr)
+    check = _solver(settings, 1.0)
+    status = check.status_name(check.solve(sub))
+    m.clear_hints()
+    if status not in ("OPTIMAL", "FEASIBLE") or check.objective_value <= current:
+        for i, x in kept.items():
+            m.add_hint(m.get_int_var_from_proto_index(i), x)
+        return {}
+    for i, x in enumerate(check.response_proto.solution):
+        m.add_hint(m.get_int_var_from_proto_index(i), x)
+    return {
+        "from": "the first phase's plan with its scans filled",
+        "value": check.objective_value,
+        "was": current,
+        "deterministic_time_s": round(check.deterministic_time, 3),
+    }
 
 
 def tidy_scale(problems: Sequence[PlanProblem]) -> int:
-    """Weight of one long-baseline data unit in phase two: more than the tie-break's whole
-    range (-3 to +1 per bin), so the tie-break never trades data away."""
-    return 4 * sum(p.n_bins for p in problems) + 1
+    """Weight of one unit of weighted data (a hundredth) in phase two: more than the
+    tie-break's whole range (-3 to 0 per bin), so the tie-break never trades data away."""
+    return 3 * sum(p.n_bins for p in problems) + 1
 
 
 def cell_upper_bound(p: PlanProblem) -> int:
