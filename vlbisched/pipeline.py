@@ -10,7 +10,7 @@ each ``season`` day, each ``sweep`` point and the tools/ scripts all call it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, date, datetime
 from itertools import combinations
@@ -34,7 +34,7 @@ from vlbisched.planning.problem import (
     build_coupling,
     build_problem,
 )
-from vlbisched.planning.result import PlanResult
+from vlbisched.planning.result import Decisions, PlanResult
 from vlbisched.progress import Progress
 from vlbisched.scenario import Scenario
 from vlbisched.schedules.files import (
@@ -80,6 +80,11 @@ class PlanRequest:
     power_cost: bool = True
     #: a progress bar of the stages on stderr (shown on a terminal only)
     progress: bool = False
+    #: per spacecraft, the plan CP-SAT starts from instead of the greedy one, made from its
+    #: problem (a repair's: the old plan cut where the events break it)
+    hints: Mapping[str, Callable[[PlanProblem], Decisions]] = field(default_factory=dict)
+    #: seconds from the start whose decisions the hints fix (a repair pins its prefix)
+    fixed_s: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start_utc", utc_datetime(self.start_utc, "PlanRequest start_utc"))
@@ -219,7 +224,14 @@ def _plan(
         result = greedy
     else:
         bar.note("CP-SAT")
-        result = solve(problems, couplings, request.time_limit_s, hints=greedy.plans)
+        hints, fixed = greedy.plans, 0
+        if request.hints:
+            hints = [request.hints[c.name](p) for c, p in zip(crafts, problems, strict=True)]
+            fixed = round(request.fixed_s / problems[0].resolution_s)
+            problems = [
+                _end_pinned_scans(p, h, fixed) for p, h in zip(problems, hints, strict=True)
+            ]
+        result = solve(problems, couplings, request.time_limit_s, hints=hints, fixed=fixed)
         bar.step(f"CP-SAT {result.status} {result.objective:g} {result.objective_unit}")
     schedules = []
     for i, (p, tl) in enumerate(zip(problems, timelines, strict=True)):
@@ -265,6 +277,17 @@ def plan_sources(scenario: Scenario, names: str) -> list[Any]:
     if len(set(seen)) < len(seen):
         raise ScenarioError(f"sources {names!r} name one source twice; list each once")
     return found
+
+
+def _end_pinned_scans(p: PlanProblem, hint: Decisions, fixed: int) -> PlanProblem:
+    """No scan in the first free bin when a pinned scan ends just before it: the scan kept
+    as it was committed, not lengthened by the repair."""
+    if not 0 < fixed < p.n_bins or not hint.scan[fixed - 1]:
+        return p
+    scan_ok, link_ok = p.scan_ok.copy(), p.link_ok.copy()
+    scan_ok[:, fixed] = False
+    link_ok[:, :, fixed] = False
+    return replace(p, scan_ok=scan_ok, link_ok=link_ok)
 
 
 def _budget_left(p: PlanProblem, h: Horizon, used: Mapping[date, float]) -> dict[int, int]:

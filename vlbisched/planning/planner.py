@@ -583,11 +583,14 @@ def solve(
     couplings: Sequence[Coupling] = (),
     time_limit_s: float | None = None,
     hints: Sequence[Decisions] | None = None,
+    fixed: int = 0,
 ) -> PlanResult:
     """Plan the horizon of one spacecraft or several (coupled by space-space baselines).
 
     ``hints``: a feasible plan per spacecraft (e.g. the greedy ones) to start from, so the
     result is never worse than it even when the time limit stops the search.
+    ``fixed``: the first ``fixed`` bins keep the hints' decisions (a repair); the hints need
+    not then be feasible after them, and are trusted only if they are.
     """
     problems = [problems] if isinstance(problems, PlanProblem) else list(problems)
     first = problems[0]
@@ -634,6 +637,10 @@ def solve(
         for mod, h in zip(models, hints, strict=True):
             _hint(mod, h)
         pairs.hint(m, hints)
+    if fixed > 0:
+        if hints is None:
+            raise ValueError("fixed bins take their decisions from the hints; give hints")
+        hint_ok = hint_ok and _pin(m, models, hint_values(m), fixed, settings)
     hint_cells = None
     if cells_phase and hints is not None:
         hint_cells = round(evaluate(problems, hints, couplings)[0] * WEIGHT_SCALE)
@@ -938,6 +945,28 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
     for (_, _, b), v in mod.link.items():
         out[b].append(v.index)
     return out
+
+
+def _pin(
+    m: cp_model.CpModel, models: list[_Model], values: dict[int, int], fixed: int, settings: Any
+) -> bool:
+    """Fix every decision of the first ``fixed`` bins to ``values`` (a complete hint by
+    proto index); return whether the hint is feasible as a whole, which a model with every
+    bin pinned shows in presolve, so that a repaired hint is trusted only when it holds."""
+    per_bin = [_bin_variables(mod) for mod in models]
+
+    def fix(model: cp_model.CpModel, upto: int) -> None:
+        for bins in per_bin:
+            for indices in bins[:upto]:
+                for i in indices:
+                    domain = model.proto.variables[i].domain
+                    domain[0] = domain[1] = values[i]
+
+    check = m.clone()
+    fix(check, len(per_bin[0]))
+    status = _solver(settings, 1.0).solve(check)
+    fix(m, fixed)
+    return status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
 
 
 def window_starts(n_bins: int, day: int) -> list[int]:
