@@ -764,7 +764,11 @@ def solve(
         wall_clock_stop=wall_stop,
     )
     for i, (p, d) in enumerate(zip(problems, plans, strict=True)):
-        if not result.feasible or not d.scan.any():
+        if fixed and not result.feasible:
+            # The pins, not the rules, are what fails (and explaining the unpinned day can
+            # cost minutes): the caller plans otherwise.
+            result.explanations[i] = [f"the first {fixed} bins, pinned, leave no feasible plan"]
+        elif not result.feasible or not d.scan.any():
             result.explanations[i] = explain(p)
     return result
 
