@@ -1,4 +1,5 @@
-"""Replanning after events: outages, new orbits, the freeze point, determinism."""
+"""Replanning after events: outages, new orbits, the freeze point, determinism, repair
+against from scratch, the thermal state carried."""
 
 from __future__ import annotations
 
@@ -6,11 +7,13 @@ import json
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vlbisched.cli import main
 from vlbisched.errors import VlbischedError
-from vlbisched.operations.replan import parse_duration, replan
+from vlbisched.operations.replan import _state_at, parse_duration, replan
+from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import load_events, parse_event
 from vlbisched.schedules.files import ReplanFile, read_model
 from vlbisched.schedules.schedule import load_plan, load_schedule
@@ -63,6 +66,78 @@ def test_frozen_activities_are_kept_exactly(outage_replan) -> None:  # type: ign
     assert frozen(new, until) == frozen(old, until)
 
 
+@pytest.fixture(scope="module")
+def scratch_replan(outage_replan):  # type: ignore[no-untyped-def]
+    old, events, _ = outage_replan
+    return replan(old, events, NOW, 2 * 3600, time_limit_s=6.0, repair=False)
+
+
+def test_repair_keeps_the_prefix_byte_for_byte(outage_replan) -> None:  # type: ignore[no-untyped-def]
+    old, _, done = outage_replan
+    new = done.schedule
+    assert done.method == "repair" and done.why is None
+    t = new.solver.replanned_from_utc
+    assert t is not None
+    before = [a for a in old.to_file().activities if a.start_utc < t and a.kind != "blackout"]
+    after = [a for a in new.to_file().activities if a.start_utc < t and a.kind != "blackout"]
+    assert before and after == before
+    assert validate(new) == []
+
+
+def test_repair_reaches_the_from_scratch_objective(outage_replan, scratch_replan) -> None:  # type: ignore[no-untyped-def]
+    """The day's weighted cells, counted once over the whole day: the repair knows the
+    cells the kept part took, from scratch counts them again in the rest."""
+    _, _, done = outage_replan
+    assert scratch_replan.method == "from scratch" and "not asked" in (scratch_replan.why or "")
+    assert validate(scratch_replan.schedule) == []
+    repaired = done.schedule.metrics["weighted_cells"]
+    assert repaired >= scratch_replan.schedule.metrics["weighted_cells"]
+    # Within the repair's limit, far below the from-scratch search.
+    work = sum(ph["deterministic_time_s"] for ph in done.schedule.solver.phases)
+    assert (
+        work
+        <= 0.6
+        < sum(ph["deterministic_time_s"] for ph in scratch_replan.schedule.solver.phases)
+    )
+
+
+def test_a_repair_that_cannot_hold_falls_back_to_from_scratch() -> None:
+    """A forced desaturation inside a frozen scan: no plan keeps both, so the rest is
+    planned from scratch, and the replan says why."""
+    s = load_schedule(REFERENCE)
+    span = (s.horizon().start_utc, s.horizon().end_utc)
+    forced = parse_event(
+        '{kind="forced_desaturation", time_utc=2025-01-01T11:00:00Z}', s.scenario, span
+    )
+    done = replan(s, [forced], NOW, 2 * 3600, time_limit_s=2.0)
+    assert done.method == "from scratch"
+    assert done.why is not None and "repair found no plan" in done.why
+    assert any("planned from scratch" in line for line in done.log)
+    until = 12 * 3600.0
+    assert frozen(done.schedule, until) == frozen(s, until)
+
+
+def test_the_thermal_state_is_carried_into_the_rest(bhex) -> None:  # type: ignore[no-untyped-def]
+    """Sgr A* on 1 January: the Earth leaves the antenna's cone twice; the state at a
+    replan instant after an exit holds the time since it, so that the rest (on its own
+    horizon, perhaps a new orbit) keeps the thermal recovery."""
+    from vlbisched.core.timeline import compute_timeline
+    from vlbisched.planning.problem import earth_exits
+
+    start = datetime(2025, 1, 1, tzinfo=UTC)
+    plan = plan_horizon(
+        PlanRequest(bhex, "SgrA", start, 1.0, planner="greedy", validate=False, power_cost=False)
+    )
+    s = plan.schedules[0]
+    exits = earth_exits(compute_timeline(bhex, bhex.source("SgrA"), start, 1.0))
+    assert exits.size
+    guard = bhex.spacecraft[0].operations.thermal_recovery_min * 60
+    t = float(np.ceil((exits[0] + 600) / 60) * 60)
+    state = _state_at(s, [], t)
+    assert state.since_earth_exit_s == pytest.approx(t - exits[0], abs=1.0)
+    assert _state_at(s, [], t + guard).since_earth_exit_s is None
+
+
 def test_replanning_is_deterministic_and_no_events_change_nothing(outage_replan) -> None:  # type: ignore[no-untyped-def]
     old, events, (new, _, _) = outage_replan
     again, _, _ = replan(old, events, NOW, 2 * 3600, time_limit_s=6.0)
@@ -82,7 +157,9 @@ def test_a_new_orbit_shifts_the_windows(tmp_path: Path) -> None:
         "raan_deg = 247.7\narg_perigee_deg = 0.0\ntrue_anomaly_deg = 40.0\n"
     )
     events = load_events(ev, s.scenario, (s.horizon().start_utc, s.horizon().end_utc))
-    new, changes, _ = replan(s, events, NOW, 3600, time_limit_s=6.0)
+    done = replan(s, events, NOW, 3600, time_limit_s=6.0)
+    new, changes, _ = done
+    assert done.method == "from scratch" and "new orbit" in (done.why or "")
     assert new.scenario.spacecraft[0].orbit.true_anomaly_deg == 40.0
     assert changes  # the windows moved, so did the plan
     assert new.geometry_valid_from_s > 0
@@ -146,6 +223,7 @@ def test_replan_command_writes_the_diff_and_log(
     manifest, (replanned,) = load_plan(tmp_path / "out")
     assert manifest is not None and replanned.solver.replanned_from_utc is not None
     assert report["changes"] and report["log"]
+    assert report["version"] == 2 and report["method"] == "repair" and report["why"] is None
     assert (tmp_path / "out" / "diff.csv").is_file() and (tmp_path / "out" / "events.log").is_file()
     assert main(["validate", str(tmp_path / "out")]) == 0
     capsys.readouterr()

@@ -428,7 +428,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--time-limit",
         type=positive("--time-limit"),
         default=6.0,
-        help="solver time limit in s",
+        help="solver time limit in s of a plan from scratch (a repair searches at most "
+        "0.5 s of it)",
+    )
+    rl.add_argument(
+        "--from-scratch",
+        action="store_true",
+        help="plan the rest on its own horizon instead of repairing the old plan "
+        "(default: repair, from scratch only where a repair cannot hold)",
     )
     rl.set_defaults(func=cmd_replan)
 
@@ -1007,7 +1014,7 @@ def cmd_replan(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from vlbisched.io import write_csv, write_json, write_text
-    from vlbisched.operations.replan import parse_duration, replan
+    from vlbisched.operations.replan import REPAIR_LIMIT_S, parse_duration, replan
     from vlbisched.outputs.summary import schedule_text
     from vlbisched.planning.events import describe, event_time, load_events, parse_event
     from vlbisched.schedules.files import ChangeRecord, PlanManifest, ReplanFile
@@ -1030,7 +1037,16 @@ def cmd_replan(args: argparse.Namespace) -> int:
     events += [parse_event(t, schedule.scenario, span) for t in args.event]
     events.sort(key=event_time)
     now = parse_utc(args.now, "--now")
-    new, changes, log = replan(schedule, events, now, parse_duration(args.freeze), args.time_limit)
+    done = replan(
+        schedule,
+        events,
+        now,
+        parse_duration(args.freeze),
+        args.time_limit,
+        repair=not args.from_scratch,
+        repair_limit_s=min(args.time_limit, REPAIR_LIMIT_S),
+    )
+    new, changes, log = done
     new_manifest = PlanManifest(
         scenario_name=new.scenario.name,
         source=new.source,
@@ -1075,6 +1091,8 @@ def cmd_replan(args: argparse.Namespace) -> int:
     record = ReplanFile(
         now_utc=now,
         freeze=args.freeze,
+        method=done.method,
+        why=done.why,
         events=[describe(e) for e in events],
         log=log,
         changes=records,

@@ -7,22 +7,31 @@ blackouts, a forced desaturation, a new orbit, new weights), carries the state t
 (battery, roll, desaturation clock, link, the day's budget already used) and replans the rest.
 Without events that matter after the freeze point nothing changes. The result comes with a
 diff (added, removed, moved, each with the events behind it) and an event log.
+
+The rest is replanned as a repair: the whole horizon is planned again with every decision
+before the replan instant pinned to the old plan, and the old plan, cut where the events
+break it, is the hint for what follows. Cells already taken before the instant count once,
+and every clock (budget, desaturation, thermal recovery, battery) runs on unbroken. Where a
+repair cannot hold (a new orbit: the pinned part would be judged on the new geometry; or no
+feasible rest within its limit), the rest is planned from scratch on its own horizon with
+the state carried, and the result says which was used and why.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from datetime import date, timedelta
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from vlbisched.core.ephemeris import parse_iso_utc
 from vlbisched.core.timeline import compute_timeline
 from vlbisched.core.times import TimeLike, utc_datetime
-from vlbisched.errors import ScenarioError, UsageError
+from vlbisched.errors import OrbitDataError, ScenarioError, UsageError
 from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import (
     apply_events,
@@ -31,13 +40,18 @@ from vlbisched.planning.events import (
     event_time,
     with_events,
 )
-from vlbisched.planning.problem import PlanState, build_problem
+from vlbisched.planning.problem import PlanProblem, PlanState, build_problem, earth_exits, runs
 from vlbisched.planning.result import Decisions
 from vlbisched.schedules.schedule import KINDS, Activity, Schedule, plan_metrics
 
-__all__ = ["Change", "parse_duration", "replan"]
+__all__ = ["Change", "Replanned", "parse_duration", "replan"]
 
 TOP = ("scan", "slew", "desaturation")
+#: CP-SAT deterministic seconds a repair searches at most: the hint is a good plan already,
+#: and a repair is meant to answer within a second or so
+REPAIR_LIMIT_S = 0.5
+#: how the rest of a replan was planned (replan.json's ``method``)
+Method = Literal["repair", "from scratch", "unchanged"]
 
 
 def parse_duration(text: str) -> float:
@@ -62,8 +76,60 @@ class Change:
     reason: str
 
 
+@dataclass(frozen=True)
+class Replanned:
+    """A replan: the new schedule, its changes and log, and how the rest was planned
+    (``method``: repair, from scratch or unchanged; ``why``: why not a repair). Unpacks as
+    ``schedule, changes, log``."""
+
+    schedule: Schedule
+    changes: list[Change]
+    log: list[str]
+    method: Method
+    why: str | None = None
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter((self.schedule, self.changes, self.log))
+
+
 def _key(a: Activity) -> tuple[str, str | None, float | None]:
     return (a.kind, a.station, a.roll_deg)
+
+
+def _ident(a: Activity) -> tuple[Any, ...]:
+    return (a.kind, a.station, a.roll_deg, a.start_s, a.end_s)
+
+
+def _since_earth_exit(schedule: Schedule, t: float) -> float | None:
+    """Seconds since the Earth last left the antenna's cone at ``t``, on the schedule's own
+    (old) geometry, when that is within the thermal guard; None when longer ago."""
+    craft = schedule.scenario.craft(schedule.spacecraft)
+    guard = craft.operations.thermal_recovery_min * 60.0
+    if guard <= 0 or craft.antenna.earth is None:
+        return None
+    h = schedule.horizon()
+    lo = max(0.0, t - guard)
+    if t - lo < 1.0:
+        # At the horizon start: what the schedule carried in, aged.
+        held = schedule.state_in.since_earth_exit_s
+        return None if held is None or held + t > guard else held + t
+    try:
+        tl = compute_timeline(
+            schedule.scenario,
+            schedule.scenario.source(schedule.source),
+            h.start_utc + timedelta(seconds=lo),
+            (t - lo) / 86400.0,
+            spacecraft=craft,
+        )
+    except OrbitDataError:
+        return None
+    exits = earth_exits(tl)
+    if exits.size:
+        return float(t - lo - exits[-1])
+    held = schedule.state_in.since_earth_exit_s
+    if lo == 0.0 and held is not None and held + t <= guard:
+        return held + t
+    return None
 
 
 def _state_at(schedule: Schedule, kept: list[Activity], t: float) -> PlanState:
@@ -77,7 +143,13 @@ def _state_at(schedule: Schedule, kept: list[Activity], t: float) -> PlanState:
     soc = None
     if schedule.soc is not None:
         soc = float(np.interp(t, *schedule.soc))
-    return PlanState(roll_deg=roll, since_desat_s=since, link_station=link, soc_wh=soc)
+    return PlanState(
+        roll_deg=roll,
+        since_desat_s=since,
+        link_station=link,
+        soc_wh=soc,
+        since_earth_exit_s=_since_earth_exit(schedule, t),
+    )
 
 
 def replan(
@@ -86,9 +158,13 @@ def replan(
     now: TimeLike,
     freeze_s: float = 0.0,
     time_limit_s: float | None = None,
-) -> tuple[Schedule, list[Change], list[str]]:
+    repair: bool = True,
+    repair_limit_s: float = REPAIR_LIMIT_S,
+) -> Replanned:
     """Replan ``schedule`` from ``now`` (anything :func:`~vlbisched.core.times.utc_datetime`
-    takes) plus ``freeze_s``, for ``events``; returns the new schedule, its changes and log."""
+    takes) plus ``freeze_s``, for ``events``: as a repair (``repair``, at most
+    ``repair_limit_s`` of deterministic search) or else from scratch (``time_limit_s``).
+    Returns the new schedule, its changes and log, and the method used."""
     now = utc_datetime(now, "now")
     h = schedule.horizon()
     res = schedule.resolution_s
@@ -98,6 +174,8 @@ def replan(
             f"--now {now:%Y-%m-%dT%H:%M} is outside the schedule's horizon "
             f"({h.iso(0.0)} to {h.iso(h.duration_s)})"
         )
+    if not (math.isfinite(repair_limit_s) and repair_limit_s > 0):
+        raise UsageError(f"repair_limit_s = {repair_limit_s!r}: give a positive number of seconds")
     t_freeze = min(h.duration_s, math.ceil((t_now + freeze_s) / res - 1e-9) * res)
     log = [f"now {h.iso(t_now)}, frozen until {h.iso(t_freeze)}"]
     relevant = [e for e in events if h.seconds_since_start(event_end(e)) >= t_freeze]
@@ -106,7 +184,7 @@ def replan(
             log.append(f"{describe(e)}: before the freeze point, nothing to do")
     if not relevant:
         log.append("no event matters after the freeze point: the schedule is unchanged")
-        return schedule, [], log
+        return Replanned(schedule, [], log, "unchanged")
     first = max(
         t_freeze, math.floor(h.seconds_since_start(event_time(relevant[0])) / res + 1e-6) * res
     )
@@ -129,9 +207,109 @@ def replan(
     t_replan = math.ceil(t_replan / res - 1e-9) * res
     if t_replan >= h.duration_s - res:
         log.append("the kept activities reach the end of the horizon: nothing to replan")
-        return schedule, [], log
+        return Replanned(schedule, [], log, "unchanged")
 
     scenario = with_events(schedule.scenario, relevant)
+    why: str | None = "not asked for (repair off)"
+    if repair:
+        why = _no_repair(relevant)
+    if repair and why is None:
+        repaired, why = _repair(schedule, relevant, kept, t_replan, repair_limit_s, log)
+        if repaired is not None:
+            _log_part(log, h, t_replan, repaired.solver, "repaired")
+            repaired.solver = repaired.solver.model_copy(
+                update={"replanned_from_utc": h.start_utc + timedelta(seconds=t_replan)}
+            )
+            return Replanned(repaired, diff(schedule, repaired, relevant, t_freeze), log, "repair")
+    log.append(f"planned from scratch: {why}")
+    new = _from_scratch(schedule, relevant, scenario, kept, t_replan, time_limit_s, log)
+    return Replanned(new, diff(schedule, new, relevant, t_freeze), log, "from scratch", why)
+
+
+def _log_part(log: list[str], h: Any, t: float, solver: Any, how: str) -> None:
+    log.append(
+        f"{how} {h.iso(t)} to {h.iso(h.duration_s)}: {solver.status}, "
+        f"objective {solver.objective:g} {solver.objective_unit} (bound {solver.bound:g})"
+    )
+
+
+def _no_repair(events: list[Any]) -> str | None:
+    """Why the events rule out a repair, if they do."""
+    if any(e.kind == "new_orbit" for e in events):
+        return (
+            "a new orbit: the pinned part flew the old one, and a whole-horizon model would "
+            "judge it on the new geometry"
+        )
+    return None
+
+
+def _repair(
+    schedule: Schedule,
+    events: list[Any],
+    kept: list[Activity],
+    t_replan: float,
+    limit_s: float,
+    log: list[str],
+) -> tuple[Schedule | None, str | None]:
+    """The whole horizon planned again, every decision before ``t_replan`` pinned to the old
+    plan, the old plan's rest (cut where the events break it) as the hint. None and the
+    reason when no repair holds."""
+    h = schedule.horizon()
+    name = schedule.spacecraft
+    n_fixed = round(t_replan / schedule.resolution_s)
+
+    def hint(p: PlanProblem) -> Decisions:
+        return repair_hint(p, decisions_of(schedule, p), n_fixed)
+
+    request = PlanRequest(
+        scenario=schedule.scenario,
+        source=schedule.source,
+        start_utc=h.start_utc,
+        days=schedule.days,
+        spacecraft=(name,),
+        states={name: schedule.state_in},
+        events=tuple(events),
+        time_limit_s=limit_s,
+        used_scan_s={},
+        validate=False,
+        power_cost=False,
+        hints={name: hint},
+        fixed_s=t_replan,
+    )
+    planned = plan_horizon(request)
+    result = planned.result
+    if not result.feasible:
+        return None, (
+            f"the repair found no plan ({result.status}): the pinned part and the events "
+            "leave no feasible rest within its limit"
+        )
+    new = planned.schedules[0]
+    # The pinned bins give the same activities; checked, as the kept part must not move.
+    pinned = [a for a in new.activities if a.kind != "blackout" and a.start_s < t_replan]
+    if sorted(map(_ident, pinned), key=repr) != sorted(map(_ident, kept), key=repr):
+        return None, "the repair changed an activity before the replan instant"
+    log += planned.event_log
+    rest = [a for a in new.activities if a.kind != "blackout" and a.start_s >= t_replan]
+    new.activities = sorted(
+        kept + rest + [a for a in new.activities if a.kind == "blackout"],
+        key=lambda a: (a.start_s, KINDS.index(a.kind)),
+    )
+    new.state_in = schedule.state_in
+    new.geometry_valid_from_s = schedule.geometry_valid_from_s
+    return new, None
+
+
+def _from_scratch(
+    schedule: Schedule,
+    relevant: list[Any],
+    scenario: Any,
+    kept: list[Activity],
+    t_replan: float,
+    time_limit_s: float | None,
+    log: list[str],
+) -> Schedule:
+    """The rest planned on its own horizon from ``t_replan``, the state carried in."""
+    h = schedule.horizon()
     state = _state_at(schedule, kept, t_replan)
     start = h.start_utc + timedelta(seconds=t_replan)
     request = PlanRequest(
@@ -150,11 +328,7 @@ def replan(
     planned = plan_horizon(request)
     log += planned.event_log
     part = planned.schedules[0]
-    result = planned.result
-    log.append(
-        f"replanned {h.iso(t_replan)} to {h.iso(h.duration_s)}: {result.status}, "
-        f"objective {result.objective:g} {result.objective_unit} (bound {result.bound:g})"
-    )
+    _log_part(log, h, t_replan, part.solver, "replanned")
 
     shifted = [
         replace(a, start_s=a.start_s + t_replan, end_s=a.end_s + t_replan)
@@ -169,7 +343,7 @@ def replan(
         source=schedule.source,
         start_utc=schedule.start_utc,
         days=schedule.days,
-        resolution_s=res,
+        resolution_s=schedule.resolution_s,
         activities=merged,
         solver=part.solver.model_copy(update={"replanned_from_utc": start}),
         metrics={},
@@ -181,7 +355,119 @@ def replan(
         else (schedule.geometry_valid_from_s),
     )
     _finish(new, relevant)
-    return new, diff(schedule, new, relevant, t_freeze), log
+    return new
+
+
+def decisions_of(schedule: Schedule, p: PlanProblem) -> Decisions:
+    """A schedule's activities as per-bin decisions in ``p``'s bins, roll states and
+    stations (the inverse of :func:`~vlbisched.schedules.schedule.from_plan`)."""
+    nb, res = p.n_bins, p.resolution_s
+    scan = np.zeros(nb, bool)
+    slew = np.zeros(nb, bool)
+    desat = np.zeros(nb, bool)
+    station = np.full(nb, -1, dtype=np.int64)
+    scan_roll = np.full(nb, -1, dtype=np.int64)
+    after_slew: dict[int, int] = {}  # first bin after a slew -> the roll it reaches
+
+    def span(a: Activity) -> slice:
+        return slice(max(0, round(a.start_s / res)), min(nb, round(a.end_s / res)))
+
+    first_roll = schedule.state_in.roll_deg
+    for a in sorted(schedule.activities, key=lambda x: x.start_s):
+        if a.kind == "scan" and a.roll_deg is not None:
+            scan[span(a)] = True
+            scan_roll[span(a)] = p.roll_index(a.roll_deg)
+            first_roll = a.roll_deg if first_roll is None else first_roll
+        elif a.kind == "link" and a.station is not None:
+            station[span(a)] = p.station_index(a.station)
+        elif a.kind == "desaturation":
+            desat[span(a)] = True
+        elif a.kind == "slew":
+            slew[span(a)] = True
+            if a.roll_deg is not None:
+                after_slew[span(a).stop] = p.roll_index(a.roll_deg)
+            if first_roll is None and a.from_roll_deg is not None:
+                first_roll = a.from_roll_deg
+    roll = np.full(nb, -1, dtype=np.int64)
+    held = p.roll_index(first_roll) if first_roll is not None else 0
+    for b in range(nb):
+        held = after_slew.get(b, held)
+        if scan_roll[b] >= 0:
+            held = int(scan_roll[b])
+        if not slew[b]:
+            roll[b] = held
+    return Decisions(roll=roll, scan=scan, station=station, desat=desat, slew=slew)
+
+
+def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
+    """The old plan made to fit the events after bin ``fixed``: each scan cut to the runs of
+    bins it may still take data in (shorter than the minimum scan: dropped), desaturations
+    moved off blocked bins and onto forced ones, and the slews laid again just before the
+    scans that need them (a scan with no room for its slew dropped). What is before
+    ``fixed`` is as it was. CP-SAT checks the result; it is a start, not a promise."""
+    nb = p.n_bins
+    scan, station = old.scan.copy(), old.station.copy()
+    desat = old.desat.copy()
+    desat[fixed:] &= ~p.blocked[fixed:]
+    for b in p.forced_desat_bins:
+        if b >= fixed and not desat[b]:
+            desat[b : b + p.desat_bins] = True
+    rolls = np.where(old.roll >= 0, old.roll, 0)
+    ok = np.zeros(nb, bool)
+    for b in range(fixed, nb):
+        r, s = int(rolls[b]), int(station[b])
+        if scan[b] and p.scan_ok[r, b] and not p.blocked[b] and not desat[b]:
+            ok[b] = s < 0 or bool(p.link_ok[r, s, b])
+    ok[:fixed] = scan[:fixed]
+    keep = np.zeros(nb, bool)
+    for a, b in runs(scan):
+        if b <= fixed:
+            keep[a:b] = True
+            continue
+        for c, d in runs(ok[a:b]):
+            c, d = a + c, a + d
+            data = np.flatnonzero(station[c:d] >= 0)
+            if not data.size:
+                continue
+            c, d = c + int(data[0]), c + int(data[-1]) + 1  # a scan starts and ends on data
+            if d - c >= p.min_scan_bins or c < fixed:
+                keep[c:d] = True
+    scan = keep
+    station = np.where(scan, station, -1)
+    # Slews again from the pinned roll: one ending just before each scan in another roll.
+    slew = old.slew.copy()
+    slew[fixed:] = False
+    roll = old.roll.copy()
+    held = int(old.roll[fixed - 1]) if fixed > 0 and old.roll[fixed - 1] >= 0 else None
+    if held is None:
+        held = next((int(r) for r in old.roll[fixed:] if r >= 0), 0)
+    b = fixed
+    while b < nb:
+        if scan[b] and int(rolls[b]) != held:
+            lo = b - p.slew_bins
+            room = lo >= fixed and not (scan[lo:b] | desat[lo:b] | p.blocked[lo:b]).any()
+            if not room:
+                end = b + int(np.argmin(scan[b:])) if not scan[b:].all() else nb
+                scan[b:end] = False
+                station[b:end] = -1
+                continue
+            slew[lo:b] = True
+            held = int(rolls[b])
+            end = b + int(np.argmin(scan[b:])) if not scan[b:].all() else nb
+            b = end
+            continue
+        b += 1
+    held = int(old.roll[fixed - 1]) if fixed > 0 and old.roll[fixed - 1] >= 0 else None
+    if held is None:
+        held = next((int(r) for r in old.roll[fixed:] if r >= 0), 0)
+    for b in range(fixed, nb):
+        if slew[b]:
+            roll[b] = -1
+            continue
+        if scan[b]:
+            held = int(rolls[b])  # after a slew, the roll of the scan it was laid for
+        roll[b] = held
+    return Decisions(roll=roll, scan=scan, station=station, desat=desat, slew=slew)
 
 
 def _scan_seconds_by_date(kept: list[Activity], h: Any) -> dict[date, float]:

@@ -248,10 +248,15 @@ class ChangeRecord(Record):
 
 
 class ReplanFile(Record):
+    """A replan. Version 2 adds ``method``: how the rest was planned (a repair of the old
+    plan, from scratch, or unchanged), and ``why`` a repair was not used."""
+
     format: Literal["vlbisched-replan"] = "vlbisched-replan"
-    version: Literal[1] = 1
+    version: Literal[2] = 2
     now_utc: UtcDatetime
     freeze: str
+    method: Literal["repair", "from scratch", "unchanged"]
+    why: str | None = None
     events: list[str]
     log: list[str]
     changes: list[ChangeRecord]
