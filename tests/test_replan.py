@@ -12,7 +12,7 @@ import pytest
 
 from vlbisched.cli import main
 from vlbisched.errors import VlbischedError
-from vlbisched.operations.replan import _state_at, parse_duration, replan
+from vlbisched.operations.replan import REPAIR_LIMIT_S, _state_at, parse_duration, replan
 from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import load_events, parse_event
 from vlbisched.schedules.files import ReplanFile, read_model
@@ -92,13 +92,44 @@ def test_repair_reaches_the_from_scratch_objective(outage_replan, scratch_replan
     assert validate(scratch_replan.schedule) == []
     repaired = done.schedule.metrics["weighted_cells"]
     assert repaired >= scratch_replan.schedule.metrics["weighted_cells"]
+
     # Within the repair's limit, far below the from-scratch search.
-    work = sum(ph["deterministic_time_s"] for ph in done.schedule.solver.phases)
-    assert (
-        work
-        <= 0.6
-        < sum(ph["deterministic_time_s"] for ph in scratch_replan.schedule.solver.phases)
-    )
+    def work(r) -> float:  # type: ignore[no-untyped-def]
+        return sum(ph["deterministic_time_s"] for ph in r.schedule.solver.phases)
+
+    assert work(done) <= 1.5 * REPAIR_LIMIT_S < work(scratch_replan)
+
+
+@pytest.mark.parametrize(
+    ("event", "moved"),
+    [
+        # The roll-0 scan loses its start: it starts later, its slew after the safe mode.
+        (
+            '{kind="safe_mode", start_utc=2025-01-01T15:00:00Z, end_utc=2025-01-01T17:00:00Z}',
+            "slew",
+        ),
+        # The evening desaturation falls in the blackout: it moves before it.
+        (
+            '{kind="blackout", start_utc=2025-01-01T21:00:00Z, end_utc=2025-01-01T22:00:00Z}',
+            "desaturation",
+        ),
+    ],
+)
+def test_a_repair_cuts_the_old_plan_to_fit_the_event(event: str, moved: str) -> None:
+    s = load_schedule(REFERENCE)
+    events = [parse_event(event, s.scenario, (s.horizon().start_utc, s.horizon().end_utc))]
+    done = replan(s, events, NOW, 2 * 3600)
+    assert done.method == "repair", done.why
+    assert validate(done.schedule) == []
+    e = events[0]
+    lo = done.schedule.horizon().seconds_since_start(e.start_utc)
+    hi = done.schedule.horizon().seconds_since_start(e.end_utc)
+    kept = [a for a in s.of_kind(moved) if lo - 3600 < a.start_s < hi]
+    now = [a for a in done.schedule.of_kind(moved) if lo - 3600 < a.start_s < hi + 3600]
+    assert kept and now and all(a.end_s <= lo or a.start_s >= hi for a in now)
+    # As many scan hours as the budget and the windows allow: no less than before the
+    # event, less what it blocks.
+    assert done.schedule.metrics["scan_hours"] >= s.metrics["scan_hours"] - (hi - lo) / 3600
 
 
 def test_a_repair_that_cannot_hold_falls_back_to_from_scratch() -> None:

@@ -429,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive("--time-limit"),
         default=6.0,
         help="solver time limit in s of a plan from scratch (a repair searches at most "
-        "0.5 s of it)",
+        "0.25 s of deterministic time)",
     )
     rl.add_argument(
         "--from-scratch",

@@ -47,9 +47,10 @@ from vlbisched.schedules.schedule import KINDS, Activity, Schedule, plan_metrics
 __all__ = ["Change", "Replanned", "parse_duration", "replan"]
 
 TOP = ("scan", "slew", "desaturation")
-#: CP-SAT deterministic seconds a repair searches at most: the hint is a good plan already,
-#: and a repair is meant to answer within a second or so
-REPAIR_LIMIT_S = 0.5
+#: CP-SAT deterministic seconds a repair searches at most: the cut old plan is a good start
+#: (on the reference day an outage, a safe mode and new weights gained nothing from 0.25 to
+#: 2 s), and a repair is meant to answer within a second or so
+REPAIR_LIMIT_S = 0.25
 #: how the rest of a replan was planned (replan.json's ``method``)
 Method = Literal["repair", "from scratch", "unchanged"]
 
@@ -216,7 +217,7 @@ def replan(
     if repair and why is None:
         repaired, why = _repair(schedule, relevant, kept, t_replan, repair_limit_s, log)
         if repaired is not None:
-            _log_part(log, h, t_replan, repaired.solver, "repaired")
+            _log_part(log, h, t_replan, repaired.solver, "repaired", "the day's ")
             repaired.solver = repaired.solver.model_copy(
                 update={"replanned_from_utc": h.start_utc + timedelta(seconds=t_replan)}
             )
@@ -226,9 +227,10 @@ def replan(
     return Replanned(new, diff(schedule, new, relevant, t_freeze), log, "from scratch", why)
 
 
-def _log_part(log: list[str], h: Any, t: float, solver: Any, how: str) -> None:
+def _log_part(log: list[str], h: Any, t: float, solver: Any, how: str, whose: str = "") -> None:
+    # A repair's objective counts the whole day (the pinned part too); from scratch, the rest.
     log.append(
-        f"{how} {h.iso(t)} to {h.iso(h.duration_s)}: {solver.status}, "
+        f"{how} {h.iso(t)} to {h.iso(h.duration_s)}: {solver.status}, {whose}"
         f"objective {solver.objective:g} {solver.objective_unit} (bound {solver.bound:g})"
     )
 
@@ -408,7 +410,19 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
     nb = p.n_bins
     scan, station = old.scan.copy(), old.station.copy()
     desat = old.desat.copy()
-    desat[fixed:] &= ~p.blocked[fixed:]
+    d = p.desat_bins
+    for a, b in runs(old.desat):
+        if a < fixed or not p.blocked[a:b].any():
+            continue
+        # Moved to the latest free slot before (the spacing then holds), else the first after.
+        desat[a:b] = False
+        taken = scan | desat | p.blocked
+        slots = [x for x in range(fixed, nb - d + 1) if not taken[x : x + d].any()]
+        early = [x for x in slots if x <= a]
+        late = [x for x in slots if x > a]
+        if early or late:
+            x = early[-1] if early else late[0]
+            desat[x : x + d] = True
     for b in p.forced_desat_bins:
         if b >= fixed and not desat[b]:
             desat[b : b + p.desat_bins] = True
@@ -434,32 +448,39 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
                 keep[c:d] = True
     scan = keep
     station = np.where(scan, station, -1)
-    # Slews again from the pinned roll: one ending just before each scan in another roll.
+    # Slews again from the pinned roll: one ending just before each scan in another roll
+    # (the scan starts later where the slew has no room before it).
     slew = old.slew.copy()
     slew[fixed:] = False
-    roll = old.roll.copy()
-    held = int(old.roll[fixed - 1]) if fixed > 0 and old.roll[fixed - 1] >= 0 else None
-    if held is None:
-        held = next((int(r) for r in old.roll[fixed:] if r >= 0), 0)
-    b = fixed
-    while b < nb:
-        if scan[b] and int(rolls[b]) != held:
-            lo = b - p.slew_bins
-            room = lo >= fixed and not (scan[lo:b] | desat[lo:b] | p.blocked[lo:b]).any()
-            if not room:
-                end = b + int(np.argmin(scan[b:])) if not scan[b:].all() else nb
-                scan[b:end] = False
-                station[b:end] = -1
-                continue
-            slew[lo:b] = True
-            held = int(rolls[b])
-            end = b + int(np.argmin(scan[b:])) if not scan[b:].all() else nb
-            b = end
+    after = [int(r) for r in old.roll[max(fixed - 1, 0) :] if r >= 0]  # the pinned roll first
+    start_roll = after[0] if after else 0
+    held = start_roll
+    for a, b in runs(scan):
+        if b <= fixed or int(rolls[a]) == held:
+            held = int(rolls[a]) if b > fixed else held
             continue
-        b += 1
-    held = int(old.roll[fixed - 1]) if fixed > 0 and old.roll[fixed - 1] >= 0 else None
-    if held is None:
-        held = next((int(r) for r in old.roll[fixed:] if r >= 0), 0)
+        first = next(
+            (
+                c
+                for c in range(a, b - p.min_scan_bins + 1)
+                if c - p.slew_bins >= fixed
+                and station[c] >= 0
+                and not (desat | p.blocked)[c - p.slew_bins : c].any()
+                and not scan[c - p.slew_bins : a].any()
+            ),
+            None,
+        )
+        if first is None:
+            scan[a:b] = False
+            station[a:b] = -1
+            continue
+        scan[a:first] = False
+        station[a:first] = -1
+        slew[first - p.slew_bins : first] = True
+        held = int(rolls[a])
+    _extend_scans(p, scan, station, rolls, desat | slew, fixed)
+    roll = old.roll.copy()
+    held = start_roll
     for b in range(fixed, nb):
         if slew[b]:
             roll[b] = -1
@@ -468,6 +489,48 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
             held = int(rolls[b])  # after a slew, the roll of the scan it was laid for
         roll[b] = held
     return Decisions(roll=roll, scan=scan, station=station, desat=desat, slew=slew)
+
+
+def _extend_scans(
+    p: PlanProblem,
+    scan: np.ndarray,
+    station: np.ndarray,
+    rolls: np.ndarray,
+    busy: np.ndarray,
+    fixed: int,
+) -> None:
+    """Lengthen the rest's scans, in place, into the budget the events freed: bin by bin on
+    the same station and roll, up to the maximum scan, never into a slew, desaturation or
+    blackout, never joining another scan, and backwards only where no slew leads in."""
+    nb = p.n_bins
+    used = {int(d): int(scan[p.day == d].sum()) for d in np.unique(p.day).tolist()}
+
+    def free(b: int, r: int, s: int) -> bool:
+        if not fixed < b < nb or scan[b] or busy[b] or p.blocked[b]:
+            return False
+        day = int(p.day[b])
+        return bool(p.link_ok[r, s, b]) and used[day] < p.budget_for(day)
+
+    for a, b in runs(scan):
+        if b <= fixed + 1:
+            continue
+        r = int(rolls[a])
+        while b - a < p.max_scan_bins and free(b, r, int(station[b - 1])):
+            if b + 1 < nb and scan[b + 1]:
+                break  # one bin apart from the next scan, or the two would be one
+            scan[b], station[b], rolls[b] = True, station[b - 1], r
+            used[int(p.day[b])] += 1
+            b += 1
+        while (
+            a > fixed + 1
+            and b - a < p.max_scan_bins
+            and not busy[a - 1]
+            and free(a - 1, r, int(station[a]))
+            and not scan[a - 2]
+        ):
+            a -= 1
+            scan[a], station[a], rolls[a] = True, station[a + 1], r
+            used[int(p.day[a])] += 1
 
 
 def _scan_seconds_by_date(kept: list[Activity], h: Any) -> dict[date, float]:
