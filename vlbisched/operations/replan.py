@@ -44,7 +44,7 @@ from vlbisched.planning.problem import PlanProblem, PlanState, build_problem, ea
 from vlbisched.planning.result import Decisions
 from vlbisched.schedules.schedule import KINDS, Activity, Schedule, plan_metrics
 
-__all__ = ["Change", "Replanned", "parse_duration", "replan"]
+__all__ = ["Change", "Replanned", "decisions_of", "parse_duration", "repair_hint", "replan"]
 
 TOP = ("scan", "slew", "desaturation")
 #: CP-SAT deterministic seconds a repair searches at most: the cut old plan is a good start
