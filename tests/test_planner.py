@@ -11,6 +11,7 @@ import pytest
 from vlbisched.planning.greedy import greedy_result
 from vlbisched.planning.planner import solve, tidy_scale
 from vlbisched.planning.problem import PlanProblem, PlanState, SolverSettings, uv_cells
+from vlbisched.planning.result import Decisions
 
 NB = 24
 
@@ -210,3 +211,29 @@ def test_day_windows_cover_the_whole_horizon() -> None:
         for lo in starts:
             covered[lo : lo + 288] = True
         assert covered.all() and starts[-1] + 288 == n
+
+
+def test_fixed_bins_keep_the_hint_and_a_hint_that_breaks_a_rule_is_not_trusted() -> None:
+    # Budget 2 bins: T1's cell at bins 2-3 (weight 1), T2's at 15-16 (weight 3).
+    a = arrays(n_tel=2)
+    a.scan_ok[0, :] = a.link_ok[0, 0, :] = True
+    put_cells(a, 0, [2, 3], [0, 0])
+    put_cells(a, 1, [15, 16], [1, 1])
+    p = tiny(a, budget_bins=2)
+
+    def plan(bins: list[int]) -> Decisions:
+        d = Decisions.idle(NB)
+        roll, scan, station = np.zeros(NB, np.int64), d.scan.copy(), d.station.copy()
+        scan[bins] = True
+        station[bins] = 0
+        return Decisions(roll, scan, station, d.desat, d.slew)
+
+    assert solve(p, hints=[plan([2, 3])]).objective == 3.0
+    pinned = solve(p, hints=[plan([2, 3])], fixed=10)
+    assert pinned.feasible and pinned.objective == 1.0
+    assert np.flatnonzero(pinned.plans[0].scan).tolist() == [2, 3]
+    # Both scans break the budget: the hint scores 4 but is not what the result keeps.
+    broken = solve(p, hints=[plan([2, 3, 15, 16])], fixed=10)
+    assert broken.feasible and broken.objective == 1.0
+    with pytest.raises(ValueError, match="give hints"):
+        solve(p, fixed=10)
