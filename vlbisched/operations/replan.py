@@ -374,12 +374,12 @@ def decisions_of(schedule: Schedule, p: PlanProblem) -> Decisions:
     def span(a: Activity) -> slice:
         return slice(max(0, round(a.start_s / res)), min(nb, round(a.end_s / res)))
 
-    first_roll = schedule.state_in.roll_deg
+    first = p.initial_state()  # the attitude state held before anything happens
     for a in sorted(schedule.activities, key=lambda x: x.start_s):
         if a.kind == "scan" and a.roll_deg is not None:
             scan[span(a)] = True
-            scan_roll[span(a)] = p.roll_index(a.roll_deg)
-            first_roll = a.roll_deg if first_roll is None else first_roll
+            scan_roll[span(a)] = p.roll_index(a.roll_deg, a.source)
+            first = int(scan_roll[span(a)][0]) if first is None else first
         elif a.kind == "link" and a.station is not None:
             station[span(a)] = p.station_index(a.station)
         elif a.kind == "desaturation":
@@ -388,10 +388,10 @@ def decisions_of(schedule: Schedule, p: PlanProblem) -> Decisions:
             slew[span(a)] = True
             if a.roll_deg is not None:
                 after_slew[span(a).stop] = p.roll_index(a.roll_deg)
-            if first_roll is None and a.from_roll_deg is not None:
-                first_roll = a.from_roll_deg
+            if first is None and a.from_roll_deg is not None:
+                first = p.roll_index(a.from_roll_deg)
     roll = np.full(nb, -1, dtype=np.int64)
-    held = p.roll_index(first_roll) if first_roll is not None else 0
+    held = first if first is not None else 0
     for b in range(nb):
         held = after_slew.get(b, held)
         if scan_roll[b] >= 0:
