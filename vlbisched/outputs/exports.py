@@ -11,7 +11,11 @@
 - VEX 2.0 (:func:`export_vex`): each spacecraft an ``earth_orbit`` site with the osculating
   elements and state of the planned orbit at the horizon start, the ground sites with ITRF
   positions, one mode with every link a correlator follows ($FREQ to $BBC to $IF, phase
-  cal, data streams), clocks, EOP, and ``$SCHED`` with each scan and its stations.
+  cal, data streams), clocks, EOP, a ``$SOURCE`` def per observed source, and ``$SCHED``
+  with each scan, its source and its stations.
+
+A schedule of several sources gives each VEX scan the source of the spacecraft scans in it
+(a scan never spans a change of source) and times every telescope towards that source.
 
 Statement names follow the VEX 2.0 definition. Its ``semi-major_axis`` is spelt with a
 hyphen; ``mean_motion`` is left out because the definition fixes no unit for it and the
@@ -44,6 +48,7 @@ from vlbisched.core.intervals import IntervalSet
 from vlbisched.core.orbit import GM_EARTH, state_to_elements
 from vlbisched.core.search import find_windows
 from vlbisched.core.vectors import dot
+from vlbisched.errors import ScheduleFileError
 from vlbisched.io import write_atomic, write_text
 from vlbisched.scenario import Scenario
 from vlbisched.schedules.files import package_version
@@ -85,19 +90,32 @@ CSV_TIME = "%Y-%m-%dT%H:%M:%SZ"
 
 
 # --- geometry and plans --------------------------------------------------------------------
-def _geometry(schedule: Schedule) -> Geometry:
+def _geometry(schedule: Schedule, source: str | None = None) -> Geometry:
+    """The schedule's geometry towards ``source`` (default its first): the orbit and the
+    stations are the same whichever source it is built for."""
     sc = schedule.scenario
     craft = sc.craft(schedule.spacecraft)
-    return Geometry(sc, sc.source(schedule.source), schedule.horizon(), craft)
+    return Geometry(sc, sc.source(source or schedule.sources[0]), schedule.horizon(), craft)
 
 
 def _plans(schedules: Schedule | Sequence[Schedule]) -> list[Schedule]:
     return [schedules] if isinstance(schedules, Schedule) else list(schedules)
 
 
-def _scan_set(schedule: Schedule) -> IntervalSet:
-    scans = schedule.of_kind("scan")
+def _scan_set(schedule: Schedule, source: str | None = None) -> IntervalSet:
+    """The schedule's scans, or those of ``source`` alone (a scan naming none is of the
+    schedule's first source)."""
+    scans = [
+        a
+        for a in schedule.of_kind("scan")
+        if source is None or (a.source or schedule.sources[0]) == source
+    ]
     return IntervalSet([s.start_s for s in scans], [s.end_s for s in scans])
+
+
+def _plan_sources(plans: list[Schedule]) -> list[str]:
+    """Every source of the plans, in the order the schedules name them, each once."""
+    return list(dict.fromkeys(name for s in plans for name in s.sources))
 
 
 def _enu(lat_deg: float, lon_deg: float) -> tuple[FloatArray, FloatArray]:
@@ -189,13 +207,14 @@ def vex_scans(
 
 @dataclass(frozen=True)
 class VexScan:
-    """One scan of the VEX ``$SCHED``: its id, span (s since the horizon start) and the
-    interval of each station taking part."""
+    """One scan of the VEX ``$SCHED``: its id, span (s since the horizon start), source
+    and the interval of each station taking part."""
 
     scan_id: str
     start_s: float
     end_s: float
     entries: dict[str, tuple[float, float]]
+    source: str
 
 
 def _radio_spans(geo: Geometry, tel: Any, scans: IntervalSet) -> IntervalSet:
@@ -218,15 +237,31 @@ def _radio_spans(geo: Geometry, tel: Any, scans: IntervalSet) -> IntervalSet:
     return IntervalSet(starts, ends)
 
 
-def _plan_scans(plans: list[Schedule], geo: Geometry) -> list[VexScan]:
+def _plan_scans(plans: list[Schedule], geos: dict[str, Geometry]) -> list[VexScan]:
     """The VEX scans of a plan: every spacecraft over its scans, every telescope of the
-    array over where it records. Station tables and the VEX file share them."""
-    taking_part = {s.spacecraft: _scan_set(s) for s in plans}
-    scans_any = IntervalSet.union_all(taking_part.values())
-    for tel in plans[0].scenario.array:
-        taking_part[tel.name] = _radio_spans(geo, tel, scans_any)
-    scans = vex_scans(taking_part, [s.spacecraft for s in plans])
-    return [VexScan(f"No{k:04d}", a, b, e) for k, (a, b, e) in enumerate(scans, start=1)]
+    array over where it records; a source at a time (``geos`` holds the geometry towards
+    each), as a VEX scan has one source. Station tables and the VEX file share them."""
+    found: list[tuple[float, float, dict[str, tuple[float, float]], str]] = []
+    for name in _plan_sources(plans):
+        taking_part = {s.spacecraft: _scan_set(s, name) for s in plans}
+        scans_any = IntervalSet.union_all(taking_part.values())
+        if not len(scans_any):
+            continue
+        for tel in plans[0].scenario.array:
+            taking_part[tel.name] = _radio_spans(geos[name], tel, scans_any)
+        found += [
+            (a, b, e, name) for a, b, e in vex_scans(taking_part, [s.spacecraft for s in plans])
+        ]
+    found.sort(key=lambda x: x[0])
+    for (_, b0, _, n0), (a1, _, _, n1) in itertools.pairwise(found):
+        if a1 < b0 - 1e-6 and n0 != n1:
+            raise ScheduleFileError(
+                f"the schedules scan {n0} and {n1} at once (from {plans[0].horizon().iso(a1)}); "
+                "a ground telescope observes one source at a time: export them separately"
+            )
+    return [
+        VexScan(f"No{k:04d}", a, b, e, name) for k, (a, b, e, name) in enumerate(found, start=1)
+    ]
 
 
 # --- station tables ------------------------------------------------------------------------
@@ -282,6 +317,7 @@ def station_tables(schedules: Schedule | Sequence[Schedule]) -> dict[str, pd.Dat
     """
     plans = _plans(schedules)
     geos = {s.spacecraft: _geometry(s) for s in plans}
+    towards = _source_geometries(plans)
     h = plans[0].horizon()
     sc = plans[0].scenario
     out: dict[str, pd.DataFrame] = {}
@@ -293,9 +329,7 @@ def station_tables(schedules: Schedule | Sequence[Schedule]) -> dict[str, pd.Dat
         out[st.name] = _frame(rows, st.name, "optical", h)
     codes = station_codes(sc)
     spacecraft = [s.spacecraft for s in plans]
-    geo = geos[plans[0].spacecraft]
-    scans = _plan_scans(plans, geo)
-    source = plans[0].source
+    scans = _plan_scans(plans, towards)
     for tel in sc.array:
         rows = []
         for scan in scans:
@@ -304,7 +338,8 @@ def station_tables(schedules: Schedule | Sequence[Schedule]) -> dict[str, pd.Dat
             a, b = scan.entries[tel.name]
             with_ = [c for c in spacecraft if _overlaps(scan.entries.get(c), a, b)]
             t = np.append(np.arange(a, b, RADIO_SAMPLE_S), b)
-            el = geo.at(t).source_elevation_deg(tel.name)
+            el = towards[scan.source].at(t).source_elevation_deg(tel.name)
+            source = scan.source
             rows.append(
                 {
                     "spacecraft": ", ".join(with_),
@@ -321,6 +356,12 @@ def station_tables(schedules: Schedule | Sequence[Schedule]) -> dict[str, pd.Dat
             )
         out[tel.name] = _frame(rows, tel.name, "radio", h)
     return out
+
+
+def _source_geometries(plans: list[Schedule]) -> dict[str, Geometry]:
+    """The geometry towards each source of the plans (of the first spacecraft: a source's
+    elevation at a telescope does not depend on the spacecraft)."""
+    return {name: _geometry(plans[0], name) for name in _plan_sources(plans)}
 
 
 def _overlaps(span: tuple[float, float] | None, a: float, b: float) -> bool:
@@ -344,7 +385,7 @@ def _optical_rows(schedule: Schedule, geo: Geometry, st: Any) -> list[dict[str, 
                     "kind": "link",
                     "start_s": lk.start_s,
                     "end_s": lk.end_s,
-                    "source": lk.source or schedule.source,
+                    "source": lk.source or schedule.sources[0],
                     "detail": f"real-time downlink, roll {lk.roll_deg:g} deg",
                 }
             )
@@ -544,7 +585,8 @@ def _events(table: pd.DataFrame, station: Any, plan: Schedule) -> list[_Event]:
     """
     where = f"{station.name} ({station.latitude_deg:.4f}, {station.longitude_deg:.4f}, "
     where += f"{station.height_m:.0f} m)"
-    plan_label = f"{plan.scenario.name} {plan.source} from {plan.horizon().iso(0.0)}"
+    several = len(plan.sources) > 1
+    plan_label = f"{plan.scenario.name} {', '.join(plan.sources)} from {plan.horizon().iso(0.0)}"
     out = []
     r: Any  # a row of the table, read by column name
     for r in table.itertuples(index=False):
@@ -556,6 +598,8 @@ def _events(table: pd.DataFrame, station: Any, plan: Schedule) -> list[_Event]:
             for x in (plan.scenario.name, craft, station.name, r.kind, _stamp(r.start_utc))
         )
         summary, description = _describe(r, plan_label)
+        if several and r.kind == "link" and isinstance(r.source, str):
+            summary += f", {r.source}"  # which source the downlink carries
         props = [
             f"DTSTART:{_stamp(r.start_utc)}",
             f"DTEND:{_stamp(r.end_utc)}",
@@ -869,18 +913,25 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
     crafts = [sc.craft(s.spacecraft) for s in plans]
     h = plans[0].horizon()
     geos = [_geometry(s) for s in plans]
-    exper = _vex_name(f"{sc.name}_{plans[0].source}_{h.iso(0.0)[:10].replace('-', '')}".lower())
+    towards = _source_geometries(plans)
+    scans = _plan_scans(plans, towards)
+    # The sources the scans observe (all the plan's when none does), in the plan's order.
+    observed = {x.source for x in scans}
+    names_of = [n for n in towards if n in observed] or list(towards)
+    srcs = [sc.source(n) for n in names_of]
+    # A VEX name takes no comma: several sources are joined with "+", as the plan folder is.
+    exper = _vex_name(f"{sc.name}_{'+'.join(names_of)}_{h.iso(0.0)[:10].replace('-', '')}".lower())
     all_codes = station_codes(sc)
     names = [c.name for c in crafts] + [t.name for t in sc.array]
     codes = {n: all_codes[n] for n in names}
     stations = list(codes.values())
-    src = sc.source(plans[0].source)
+    observing = ", ".join(x.name for x in srcs)
     freq_mhz = sc.mission.frequency_ghz * 1e3
     edge_mhz = freq_mhz - BANDWIDTH_MHZ / 2  # the channel is centred on the mission frequency
     mode = _vex_name(f"{sc.name}_{sc.mission.frequency_ghz:g}GHz")
     lines = [
         "VEX_rev = 2.0;",
-        f"* {sc.name}: {src.name} with {' and '.join(c.name for c in crafts)} (vlbisched)",
+        f"* {sc.name}: {observing} with {' and '.join(c.name for c in crafts)} (vlbisched)",
         "*",
         "$GLOBAL;",
         f"    ref $EXPER = {exper};",
@@ -890,7 +941,7 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
         *_def(
             exper,
             f"exper_name = {exper}",
-            f'exper_description = "{sc.name}: {src.name} with '
+            f'exper_description = "{sc.name}: {observing} with '
             f'{" and ".join(c.name for c in crafts)}"',
             f"exper_nominal_start = {_vex_time(h, 0.0)}",
             f"exper_nominal_stop = {_vex_time(h, h.duration_s)}",
@@ -950,7 +1001,9 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
     lines += ["*", "$CLOCK;", "* Clock offsets are unknown before the observation: 0 usec."]
     for code in stations:
         lines += _def(code, f"clock_early = {_vex_time(h, 0.0)} : 0.000 usec")
-    lines += ["*", "$EOP;", *_eop(h), "*", "$SOURCE;", *_source_lines(src)]
+    lines += ["*", "$EOP;", *_eop(h), "*", "$SOURCE;"]
+    for src in srcs:
+        lines += _source_lines(src)
     on_all = " : ".join(stations)
     lines += [
         "*",
@@ -993,12 +1046,12 @@ def export_vex(schedules: Schedule | Sequence[Schedule], out_dir: str | Path) ->
         "*",
         "$SCHED;",
     ]
-    for scan in _plan_scans(plans, geo):
+    for scan in scans:
         lines += [
             f"scan {scan.scan_id};",
             f"    start = {_vex_time(h, scan.start_s)};",
             f"    mode = {mode};",
-            f"    source = {src.name};",
+            f"    source = {sc.source(scan.source).name};",
         ]
         for name, (s0, s1) in scan.entries.items():
             a, b = s0 - scan.start_s, s1 - scan.start_s

@@ -99,6 +99,15 @@ class Schedule:
     def of_kind(self, kind: str) -> list[Activity]:
         return [a for a in self.activities if a.kind == kind]
 
+    def scan_hours_by_source(self) -> dict[str, float]:
+        """Hours of scans on each of the plan's sources, in their order (0 for one the plan
+        leaves out); a scan naming no source is of the first."""
+        hours = dict.fromkeys(self.sources, 0.0)
+        for a in self.of_kind("scan"):
+            key = a.source or self.sources[0]
+            hours[key] = hours.get(key, 0.0) + a.duration_s / 3600
+        return {k: round(v, 4) for k, v in hours.items()}
+
     def horizon(self) -> Horizon:
         return Horizon(parse_iso_utc(self.start_utc), self.days * 86400.0)
 
