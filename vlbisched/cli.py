@@ -232,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot",
         action="store_true",
         help="also write each spacecraft's timeline.png, uv.png and battery.png "
-        "(a joint plan: one uv.png of all)",
+        "(a joint plan: one uv.png of all; several sources: timeline-SOURCE.png and "
+        "uv-SOURCE.png of each)",
     )
     p.set_defaults(func=cmd_plan)
 
@@ -686,14 +687,24 @@ def _plan_figures(plan: Any, out: Path) -> list[Path]:
         title = plan_title(plan.schedules, "(u,v) coverage")
         uv = plot_uv_joint(layers, plan.scenario.mission, title=title)
         written.append(save_figure(uv, out / "uv.png"))
-    for s, tl in zip(plan.schedules, plan.timelines, strict=True):
+    by_source = plan.source_timelines or [[tl] for tl in plan.timelines]
+    for s, tls in zip(plan.schedules, by_source, strict=True):
         folder = out / s.spacecraft
-        written.append(save_figure(plot_schedule_timeline(tl, s), folder / "timeline.png"))
-        if not joint:
-            written.append(save_figure(plot_uv_schedule(tl, s), folder / "uv.png"))
+        for tl in tls:
+            # Several sources: a figure of each, as each has windows and an image of its own.
+            tail = f"-{_file_part(tl.source.name)}" if len(tls) > 1 else ""
+            timeline = plot_schedule_timeline(tl, s)
+            written.append(save_figure(timeline, folder / f"timeline{tail}.png"))
+            if not joint:
+                written.append(save_figure(plot_uv_schedule(tl, s), folder / f"uv{tail}.png"))
         if s.soc is not None:
             written.append(save_figure(plot_soc(s), folder / "battery.png"))
     return written
+
+
+def _file_part(name: str) -> str:
+    """A source name as part of a file name (SgrA* -> SgrA_)."""
+    return "".join(ch if ch.isalnum() or ch in "+-." else "_" for ch in name)
 
 
 def cmd_power(args: argparse.Namespace) -> int:

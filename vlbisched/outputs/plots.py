@@ -105,7 +105,7 @@ def plan_title(schedules: Any, what: str) -> str:
     sc = first.scenario
     days = f" + {first.days:g} d" if first.days != 1 else ""
     return (
-        f"{sc.name} {', '.join(s.spacecraft for s in schedules)}: {first.source}, "
+        f"{sc.name} {', '.join(s.spacecraft for s in schedules)}: {' + '.join(first.sources)}, "
         f"{first.start_utc[:10]}{days}, {sc.mission.frequency_ghz:g} GHz: {what}"
     )
 
@@ -348,11 +348,22 @@ def plot_activities(
     (``stations``, as :func:`vlbisched.outputs.exports.station_tables` gives): an optical
     station's passes (light) and link sessions (dark), a radio telescope's VEX scans."""
     rows: list[tuple[str, list[tuple[str, list[tuple[float, float]]]]]] = []
+    several = len(schedule.sources) > 1
     for kind in ("scan", "slew", "desaturation", "handover", "blackout"):
         acts = schedule.of_kind(kind)
-        if acts:
-            bars = [(a.start_s / 3600, a.duration_s / 3600) for a in acts]
-            rows.append((f"{schedule.spacecraft} {kind}", [(kind, bars)]))
+        # Several sources: a row of scans per source, so the figure shows which is observed.
+        groups = (
+            [
+                (f" {n}", [a for a in acts if (a.source or schedule.sources[0]) == n])
+                for n in schedule.sources
+            ]
+            if several and kind == "scan"
+            else [("", acts)]
+        )
+        for suffix, group in groups:
+            if group:
+                bars = [(a.start_s / 3600, a.duration_s / 3600) for a in group]
+                rows.append((f"{schedule.spacecraft} {kind}{suffix}", [(kind, bars)]))
     start = schedule.horizon().start_utc
     if stations is None:  # no station tables: the link sessions, a row per station
         links: dict[str, list[tuple[float, float]]] = {}
@@ -389,7 +400,7 @@ def plot_activities(
         borderaxespad=0,
     )
     ax.set_title(
-        f"{schedule.scenario.name} {schedule.spacecraft}: {schedule.source}, "
+        f"{schedule.scenario.name} {schedule.spacecraft}: {' + '.join(schedule.sources)}, "
         f"{start:%Y-%m-%d}, {schedule.scenario.mission.frequency_ghz:g} GHz: activities "
         "and stations",
         fontsize=10,
@@ -400,9 +411,12 @@ def plot_activities(
 
 def plot_schedule_timeline(tl: Timeline, schedule: Any) -> Axes:
     """The constraint windows (roll plan) over the schedule's spacecraft activities, on one
-    UTC clock axis; returns the upper axes (their figure holds both)."""
+    UTC clock axis; returns the upper axes (their figure holds both). A schedule of several
+    sources takes one figure per source (``tl`` towards it): each source has windows of its
+    own, and the activities below show which source each scan observes."""
     n_rows = len(tl.constraints) + 1
-    kinds = {a.kind for a in schedule.activities if a.kind != "link"}
+    kinds = {a.kind for a in schedule.activities if a.kind not in ("link", "scan")}
+    kinds |= {f"scan {a.source}" for a in schedule.of_kind("scan")}
     kinds |= {f"link {a.station}" for a in schedule.of_kind("link")}
     _fig, (top, bottom) = plt.subplots(
         2,
@@ -419,11 +433,12 @@ def plot_schedule_timeline(tl: Timeline, schedule: Any) -> Axes:
 
 
 def plot_uv_schedule(tl: Timeline, schedule: Any, ax: Axes | None = None) -> Axes:
-    """Space-ground (u,v) points the schedule takes against those both ends could see."""
+    """Space-ground (u,v) points the schedule takes against those both ends could see, of
+    the timeline's source (one figure per source: each source is an image of its own)."""
     from vlbisched.core.uv import uv_points
 
     points = uv_points(tl)
-    points.holds["combined"] = schedule.taking_data(points.t)
+    points.holds["combined"] = schedule.taking_data(points.t, tl.source.name)
     return plot_uv(
         points,
         tl.scenario.mission,

@@ -3,10 +3,11 @@ inline, no links out.
 
 Top to bottom: the validator's verdict (read from the plan manifest, or checked again), the
 plan in figures, an activity Gantt with every station on a UTC clock axis, each solver phase,
-each spacecraft's constraint windows, (u,v) coverage, battery and activities, the constraint
-summary that ``vlbisched windows`` prints, each station's passes and scans (the station
-tables of :mod:`vlbisched.outputs.exports`), and the provenance (version, scenario hash,
-command line, creation time). Figures span the page.
+each spacecraft's constraint windows and (u,v) coverage (of each source, for a schedule of
+several), battery and activities, the constraint summary that ``vlbisched windows`` prints,
+each station's passes and scans (the station tables of :mod:`vlbisched.outputs.exports`),
+and the provenance (version, scenario hash, command line, creation time). Figures span the
+page.
 
 The page checks its own images once loaded and records the count on ``<body>``
 (``data-images-loaded``), and where each section lies (``data-layout``, JSON of
@@ -196,7 +197,10 @@ def _plan_summary(manifest: PlanManifest | None, schedules: list[Schedule]) -> s
     rows: list[dict[str, Any]] = [
         {"item": "scenario", "value": sc.name},
         {"item": "spacecraft", "value": ", ".join(s.spacecraft for s in schedules)},
-        {"item": "source", "value": first.source},
+        {
+            "item": "sources" if len(first.sources) > 1 else "source",
+            "value": ", ".join(first.sources),
+        },
         {"item": "start (UTC)", "value": first.start_utc},
         {"item": "days", "value": first.days},
         {"item": "frequency (GHz)", "value": sc.mission.frequency_ghz},
@@ -207,6 +211,11 @@ def _plan_summary(manifest: PlanManifest | None, schedules: list[Schedule]) -> s
         rows += [
             {"item": f"{who}scans", "value": mt.get("scans")},
             {"item": f"{who}scan hours", "value": mt.get("scan_hours")},
+            *(
+                {"item": f"{who}scan hours on {name}", "value": hours}
+                for name, hours in s.scan_hours_by_source().items()
+                if len(s.sources) > 1
+            ),
             {"item": f"{who}data hours", "value": mt.get("data_hours")},
             {"item": f"{who}long-baseline (u,v) cells", "value": mt.get("long_baseline_cells")},
         ]
@@ -271,24 +280,31 @@ def _solver(schedules: list[Schedule]) -> str:
     return _section("solver", "Solver phases", "".join(parts))
 
 
-def _timeline(schedule: Schedule) -> Timeline:
+def _timelines(schedule: Schedule) -> list[Timeline]:
+    """A timeline towards each of the schedule's sources."""
     sc = schedule.scenario
     craft = sc.craft(schedule.spacecraft)
     start = parse_iso_utc(schedule.start_utc)
-    return compute_timeline(sc, sc.source(schedule.source), start, schedule.days, spacecraft=craft)
+    return [
+        compute_timeline(sc, sc.source(name), start, schedule.days, spacecraft=craft)
+        for name in schedule.sources
+    ]
 
 
-def _spacecraft(schedule: Schedule, tl: Timeline, joint: bool) -> str:
-    figures = {
-        "constraint windows (roll plan) over the scheduled activities": _png(
+def _spacecraft(schedule: Schedule, tls: list[Timeline], joint: bool) -> str:
+    """Windows over the activities and (u,v) coverage, a pair of figures per source (each
+    has windows and an image of its own), then the battery and the activity table."""
+    figures: dict[str, str] = {}
+    square: list[str] = []
+    for tl in tls:
+        of = f" of {tl.source.name}" if len(tls) > 1 else ""
+        figures[f"constraint windows{of} (roll plan) over the scheduled activities"] = _png(
             plot_schedule_timeline(tl, schedule)
         )
-    }
-    square: tuple[str, ...] = ()
-    if not joint:
-        title = "(u,v) coverage: scheduled against what both ends could see"
-        figures[title] = _png(plot_uv_schedule(tl, schedule))
-        square = (title,)
+        if not joint:
+            title = f"(u,v) coverage{of}: scheduled against what both ends could see"
+            figures[title] = _png(plot_uv_schedule(tl, schedule))
+            square.append(title)
     if schedule.soc is not None:
         figures["battery"] = _png(plot_soc(schedule))
     table = schedule.activity_table()
@@ -299,7 +315,7 @@ def _spacecraft(schedule: Schedule, tl: Timeline, joint: bool) -> str:
     notes = "".join(f"<li>{html.escape(x)}</li>" for x in schedule.explanation)
     body = (
         (f"<ul>{notes}</ul>" if notes else "")
-        + _figures(figures, square)
+        + _figures(figures, tuple(square))
         + f"<h3>Activities</h3>{_table(acts, cols)}"
     )
     return _section(f"spacecraft-{_ident(schedule.spacecraft)}", schedule.spacecraft, body)
@@ -390,7 +406,8 @@ def render_report(
     the manifest's when it has one, else (or with ``revalidate``) checked again."""
     first = schedules[0]
     sc = first.scenario
-    timelines = [_timeline(s) for s in schedules]
+    by_source = [_timelines(s) for s in schedules]
+    timelines = [tls[0] for tls in by_source]
     tables = station_tables(schedules)
     joint = len(schedules) > 1
     body = _verdict(manifest, schedules, revalidate)
@@ -399,13 +416,13 @@ def render_report(
     body += _solver(schedules)
     if joint:
         body += _joint(schedules, timelines)
-    for s, tl in zip(schedules, timelines, strict=True):
-        body += _spacecraft(s, tl, joint)
-    body += _constraints(timelines)
+    for s, tls in zip(schedules, by_source, strict=True):
+        body += _spacecraft(s, tls, joint)
+    body += _constraints([tl for tls in by_source for tl in tls])
     body += _stations(tables, joint)
     body += _provenance(manifest, schedules)
     return _page(
-        f"{sc.name} {', '.join(s.spacecraft for s in schedules)}: {first.source}, "
+        f"{sc.name} {', '.join(s.spacecraft for s in schedules)}: {', '.join(first.sources)}, "
         f"{first.start_utc} for {first.days:g} d at {sc.mission.frequency_ghz:g} GHz",
         body,
     )

@@ -140,7 +140,7 @@ def schedule_text(schedule: Any) -> str:
     sv, mt = schedule.solver, schedule.metrics
     h = schedule.horizon()
     lines = [
-        f"{schedule.scenario.name} / {schedule.spacecraft}: {schedule.source}, "
+        f"{schedule.scenario.name} / {schedule.spacecraft}: {' + '.join(schedule.sources)}, "
         f"{schedule.start_utc} for {schedule.days:g} d ({schedule.planner}, "
         f"{schedule.resolution_s:g} s bins)",
     ]
@@ -156,15 +156,24 @@ def schedule_text(schedule: Any) -> str:
     )
     if "uv_filling_fraction" in mt:
         lines.append(field_metrics_line(mt))
+    several = len(schedule.sources) > 1
+    if several:
+        hours = schedule.scan_hours_by_source()
+        lines.append("scan hours by source: " + ", ".join(f"{k} {v:.2f}" for k, v in hours.items()))
     for line in schedule.explanation:
         lines.append(f"  {line}")
     lines += ["", f"  {'kind':<13} {'start (UTC)':<19}  {'end (UTC)':<19}  {'min':>6}  detail"]
     for a in schedule.activities:
         detail = []
+        # Several sources: a state is (source, roll); a slew names the one it reaches.
+        to = f"{a.source} " if several and a.source is not None else ""
+        left = f"{a.from_source} roll " if several and a.from_source is not None else ""
         if a.roll_deg is not None:
-            detail.append(f"roll {a.roll_deg:g}")
+            detail.append(f"{to}roll {a.roll_deg:g}")
+        elif to:
+            detail.append(to.strip())
         if a.from_roll_deg is not None:
-            detail.append(f"from {a.from_roll_deg:g}")
+            detail.append(f"from {left}{a.from_roll_deg:g}")
         if a.kind == "handover":
             detail.append(f"{a.from_station} -> {a.station}")
         elif a.station:

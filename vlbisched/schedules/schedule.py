@@ -111,11 +111,13 @@ class Schedule:
     def horizon(self) -> Horizon:
         return Horizon(parse_iso_utc(self.start_utc), self.days * 86400.0)
 
-    def taking_data(self, t: np.ndarray) -> np.ndarray:
-        """At times ``t`` (s since the start): whether a link session carries data."""
+    def taking_data(self, t: np.ndarray, source: str | None = None) -> np.ndarray:
+        """At times ``t`` (s since the start): whether a link session carries data (of
+        ``source`` alone, when given; a link naming none is of the first source)."""
         mask = np.zeros(np.shape(t), bool)
         for a in self.of_kind("link"):
-            mask |= (t >= a.start_s) & (t < a.end_s)
+            if source is None or (a.source or self.sources[0]) == source:
+                mask |= (t >= a.start_s) & (t < a.end_s)
         return mask
 
     # --- files ---------------------------------------------------------------------------
