@@ -62,22 +62,24 @@ class Change:
     reason: str
 
 
-def _key(a: Activity) -> tuple[str, str | None, float | None]:
-    return (a.kind, a.station, a.roll_deg)
+def _key(a: Activity) -> tuple[str, str | None, float | None, str | None]:
+    return (a.kind, a.station, a.roll_deg, a.source)
 
 
 def _state_at(schedule: Schedule, kept: list[Activity], t: float) -> PlanState:
-    roll = schedule.state_in.roll_deg
+    roll, source = schedule.state_in.roll_deg, schedule.state_in.source
     for a in sorted(kept, key=lambda x: x.start_s):
         if a.kind == "scan" or (a.kind == "slew" and a.roll_deg is not None):
-            roll = a.roll_deg
+            roll, source = a.roll_deg, a.source or source
     desats = [a.start_s for a in kept if a.kind == "desaturation"]
     since = t - max(desats) if desats else schedule.state_in.since_desat_s + t
     link = next((a.station for a in kept if a.kind == "link" and abs(a.end_s - t) < 1e-3), None)
     soc = None
     if schedule.soc is not None:
         soc = float(np.interp(t, *schedule.soc))
-    return PlanState(roll_deg=roll, since_desat_s=since, link_station=link, soc_wh=soc)
+    # The attitude is a (source, roll) pair only in a plan of several sources.
+    held = source if len(schedule.sources) > 1 else None
+    return PlanState(roll_deg=roll, source=held, since_desat_s=since, link_station=link, soc_wh=soc)
 
 
 def replan(
@@ -214,21 +216,27 @@ def _finish(new: Schedule, events: list[Any]) -> None:
     """Metrics and the battery curve of the merged schedule, over its whole horizon."""
     start = parse_iso_utc(new.start_utc)
     craft = new.scenario.craft(new.spacecraft)
-    tl = compute_timeline(
-        new.scenario, new.scenario.source(new.source), start, new.days, spacecraft=craft
-    )
-    p, _ = apply_events(build_problem(tl, state=new.state_in), events)
+    tls = [
+        compute_timeline(new.scenario, new.scenario.source(n), start, new.days, spacecraft=craft)
+        for n in new.sources
+    ]
+    tl = tls[0]
+    p, _ = apply_events(build_problem(tls, state=new.state_in), events)
     t = p.bin_start_s + 0.5 * p.resolution_s
     data = np.zeros(p.n_bins, bool)
     scan = np.zeros(p.n_bins, bool)
+    idle = Decisions.idle(p.n_bins)
+    roll = idle.roll.copy()
     for a in new.activities:
         sel = (t >= a.start_s) & (t < a.end_s)
         if a.kind == "link":
             data |= sel
         elif a.kind == "scan":
             scan |= sel
-    idle = Decisions.idle(p.n_bins)
-    decisions = Decisions(idle.roll, scan, np.where(data, 0, -1), idle.desat, idle.slew)
+            if p.several_sources and a.roll_deg is not None:
+                # Several sources: the state says which source's baselines a bin gives.
+                roll[sel] = p.roll_index(a.roll_deg, a.source)
+    decisions = Decisions(roll, scan, np.where(data, 0, -1), idle.desat, idle.slew)
     if craft.power is not None:
         from vlbisched.core.power import soc_curve
 
@@ -242,6 +250,11 @@ def _finish(new: Schedule, events: list[Any]) -> None:
             start_roll=new.state_in.roll_deg,
             initial_wh=p.soc0_wh,
             roll_states=list(p.roll_states),
+            sources={x.source.name: x.geometry for x in tls} if p.several_sources else None,
+            states=[(p.sources[p.state_source[i]], r) for i, r in enumerate(p.roll_states)]
+            if p.several_sources
+            else None,
+            start_source=new.state_in.source,
         )
     new.metrics = plan_metrics(
         p, decisions, new.activities, new.soc, fov_uas=new.scenario.mission.field_of_view_uas
@@ -255,12 +268,11 @@ def diff(old: Schedule, new: Schedule, events: list[Any], t_freeze: float) -> li
         return [a for a in s.activities if a.kind != "blackout" and a.start_s >= t_freeze]
 
     olds, news = later(old), later(new)
-    same = {(a.kind, a.station, a.roll_deg, a.start_s, a.end_s) for a in olds} & {
-        (a.kind, a.station, a.roll_deg, a.start_s, a.end_s) for a in news
-    }
 
     def ident(a: Activity) -> tuple[Any, ...]:
-        return (a.kind, a.station, a.roll_deg, a.start_s, a.end_s)
+        return (*_key(a), a.start_s, a.end_s)  # a change of source is a change
+
+    same = {ident(a) for a in olds} & {ident(a) for a in news}
 
     gone = [a for a in olds if ident(a) not in same]
     fresh = [a for a in news if ident(a) not in same]
