@@ -248,7 +248,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     se = _command(sub, "season", "plan day after day, carrying the state (resumable)")
     _common(se)
-    se.add_argument("--source", required=True, help="source name, e.g. M87")
+    se_which = se.add_mutually_exclusive_group(required=True)
+    se_which.add_argument("--source", help="source name, e.g. M87")
+    se_which.add_argument(
+        "--sources",
+        metavar="A,B,...",
+        help="several sources each day, e.g. M87,3C279 (one spacecraft): the source held is "
+        "carried from day to day with the roll",
+    )
     _start(se, "2025-01-01", "first day")
     _end(se, "2025-04-30")
     se.add_argument(
@@ -759,13 +766,17 @@ def cmd_power(args: argparse.Namespace) -> int:
 def cmd_season(args: argparse.Namespace) -> int:
     from vlbisched.operations.season import run_season, season_uv
     from vlbisched.outputs.plots import plot_season_losses, plot_uv_season, save_figure
+    from vlbisched.pipeline import plan_sources
 
     scenario = _load(args)
-    source = scenario.source(args.source)
+    sources = plan_sources(scenario, args.sources or args.source)
     start, end = parse_utc(args.start, "--start"), parse_utc(args.end, "--end")
     if end < start:
         raise UsageError(f"--end {args.end} is before --start {args.start}; swap them")
     craft = _craft(scenario, args.spacecraft) if args.spacecraft else None
+    if len(sources) > 1 and craft is None and len(scenario.spacecraft) > 1:
+        names = ", ".join(c.name for c in scenario.spacecraft)
+        raise UsageError(f"--sources plans one spacecraft; add --spacecraft (one of {names})")
     events = []
     if args.events is not None:
         from vlbisched.planning.events import load_events
@@ -779,7 +790,7 @@ def cmd_season(args: argparse.Namespace) -> int:
             )
     table = run_season(
         scenario,
-        source,
+        sources[0] if len(sources) == 1 else sources,
         start,
         end,
         args.out,
@@ -790,7 +801,7 @@ def cmd_season(args: argparse.Namespace) -> int:
         planner=args.planner,
         restart=args.restart,
     )
-    title = f"{scenario.name}: {source.name}, {args.start} to {args.end}"
+    title = f"{scenario.name}: {' + '.join(s.name for s in sources)}, {args.start} to {args.end}"
     save_figure(plot_season_losses(table), args.out / "losses.png")
     save_figure(
         plot_uv_season(season_uv(args.out), scenario.mission, title=title),
@@ -808,6 +819,9 @@ def cmd_season(args: argparse.Namespace) -> int:
         f"{(table.status == 'OPTIMAL').sum()} days proven optimal; "
         f"{int(table.valid.sum())} of {len(table)} days valid"
     )
+    if len(sources) > 1:
+        hours = ", ".join(f"{s.name} {table[f'scan_hours_{s.name}'].sum():.1f}" for s in sources)
+        print(f"scan hours by source: {hours}")
     print(f"wrote {args.out / 'season.csv'}, losses.png, uv.png and days/")
     return 0
 
@@ -823,6 +837,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError("--sample-days must be at least 1")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: give at least 1, or leave it out")
+    if "," in args.source:
+        from vlbisched.operations.sweep import ONE_SOURCE
+
+        raise UsageError(f"--source {args.source}: {ONE_SOURCE}")
     scenario = load_scenario(args.scenario, expand_overrides(args.overrides)[0])
     scenario.source(args.source)
     _, points = expand_overrides(args.overrides)

@@ -4,7 +4,8 @@ Each day is planned on its own horizon by the one pipeline (one CP-SAT model a d
 closes its gap where a single model of a whole season would not), with the state the
 previous day left: battery charge, roll state, time since the last desaturation, the
 optical station carrying the link. A scenario of several spacecraft is planned jointly each
-day. Every finished day is validated and written at once to ``DIR/days/<date>/`` (a plan
+day; a day of several sources (one spacecraft) carries the source held with the roll, and
+``season.csv`` gains a ``scan_hours_SOURCE`` column per source. Every finished day is validated and written at once to ``DIR/days/<date>/`` (a plan
 folder, its summary row and its (u,v) samples); a rerun reads those back and goes on from
 the first missing day. The folder's ``inputs.json`` records what made it (see
 :mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is refused unless it
@@ -17,7 +18,7 @@ cluster and still give the same days. Seasons of several designs go to a cluster
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -61,9 +62,14 @@ def season_days(start: TimeLike, end: TimeLike) -> list[datetime]:
     return [first + timedelta(days=k) for k in range(n)]
 
 
+def source_names(source: Source | Sequence[Source]) -> str:
+    """The request's ``source``: one name, or several joined by commas (one spacecraft)."""
+    return source.name if isinstance(source, Source) else ",".join(s.name for s in source)
+
+
 def plan_day(
     scenario: Scenario,
-    source: Source,
+    source: Source | Sequence[Source],
     day: TimeLike,
     states: dict[str, PlanState],
     time_limit_s: float | None,
@@ -74,12 +80,13 @@ def plan_day(
 ) -> tuple[Plan, SeasonRow, dict[str, np.ndarray]]:
     """One day of one spacecraft (the named one) or of every spacecraft jointly: its plan,
     its summary row and its (u,v) samples. ``events`` (outages, safe modes, blackouts,
-    forced desaturations) apply where they fall in the day."""
+    forced desaturations) apply where they fall in the day. Several sources (a list) make a
+    day of several for one spacecraft, its (source, roll) state carried in ``states``."""
     day = utc_datetime(day, "day")
     todays = tuple(e for e in events or [] if e.kind in DAY_EVENTS)
     request = PlanRequest(
         scenario=scenario,
-        source=source.name,
+        source=source_names(source),
         start_utc=day,
         days=1.0,
         spacecraft=(spacecraft.name,) if spacecraft is not None else None,
@@ -125,7 +132,18 @@ def season_row(plan: Plan, date: str) -> SeasonRow:
         events="; ".join(plan.event_log),
         losses_percent={k: round(v, 3) for k, v in plan.losses_percent.items()},
         state_in={s.spacecraft: StateRecord(**asdict(s.state_in)) for s in plan.schedules},
+        scan_hours_by_source=_hours_by_source(plan),
     )
+
+
+def _hours_by_source(plan: Plan) -> dict[str, float]:
+    """Scan hours on each source of a day of several (summed over spacecraft); {} for one."""
+    out: dict[str, float] = {}
+    for s in plan.schedules:
+        if len(s.sources) > 1:
+            for name, hours in s.scan_hours_by_source().items():
+                out[name] = round(out.get(name, 0.0) + hours, 4)
+    return out
 
 
 def _day_metrics(plan: Plan) -> dict[str, float | None]:
@@ -175,16 +193,20 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
 
 
 def row_columns(row: SeasonRow) -> dict[str, Any]:
-    """A row of season.csv: the row's fields, each loss a column of its own."""
-    out = row.model_dump(exclude={"format", "version", "losses_percent", "state_in"})
+    """A row of season.csv: the row's fields, each loss a column of its own, and a day of
+    several sources a ``scan_hours_SOURCE`` column per source."""
+    skip = {"format", "version", "losses_percent", "state_in", "scan_hours_by_source"}
+    out = row.model_dump(exclude=skip)
     for name, value in row.losses_percent.items():
         out[f"loss_{name}_percent"] = value
+    for name, hours in row.scan_hours_by_source.items():
+        out[f"scan_hours_{name}"] = hours
     return out
 
 
 def season_inputs(
     scenario: Scenario,
-    source: Source,
+    source: Source | Sequence[Source],
     start: datetime,
     end: datetime,
     time_limit_s: float | None,
@@ -197,7 +219,7 @@ def season_inputs(
     return {
         **base_record("season"),
         "scenario": scenario_record(scenario),
-        "source": source.name,
+        "source": source_names(source),
         "from": date_text(start),
         "to": date_text(end),
         "spacecraft": spacecraft.name if spacecraft is not None else None,
@@ -209,7 +231,7 @@ def season_inputs(
 @holds_output("out_dir")
 def run_season(
     scenario: Scenario,
-    source: Source,
+    source: Source | Sequence[Source],
     start: TimeLike,
     end: TimeLike,
     out_dir: str | Path,
@@ -225,7 +247,9 @@ def run_season(
     """Plan every day from ``start`` to ``end``; returns (and writes) the season table.
 
     The named spacecraft is planned alone; with none named, every spacecraft of the
-    scenario is planned jointly, each spacecraft's state carried on its own. A folder made
+    scenario is planned jointly, each spacecraft's state carried on its own. Several
+    sources (a list) make every day a plan of several for one spacecraft, the source held
+    carried with the roll from day to day. A folder made
     from other inputs is refused (:class:`InputsChangedError`) unless ``restart``, which
     removes the earlier season first.
     """

@@ -70,6 +70,11 @@ __all__ = [
 SWEEP_FILES = ("points", "sweep.json", "sweep.csv", "sweep_*.png")
 #: seconds to wait for a scheduler to answer, and for its first worker
 CONNECT_TIMEOUT_S = 10.0
+#: why a sweep takes one source: its points compare designs on the same days
+ONE_SOURCE = (
+    "a sweep plans one source a day; give one name (a season of several sources: "
+    "vlbisched season --sources A,B)"
+)
 
 
 class ClusterError(VlbischedError):
@@ -149,6 +154,8 @@ def point_tasks(
     planner: str = "cp-sat",
 ) -> tuple[list[str], list[dict[str, Any]], list[PointTask]]:
     """Every point's scenario, validated here, and its task; (fixed, points, tasks)."""
+    if "," in source:
+        raise ScenarioError(f"source {source!r}: {ONE_SOURCE}")
     start, end = utc_datetime(start, "start"), utc_datetime(end, "end")
     fixed, points = expand_overrides(sets)
     tasks = []

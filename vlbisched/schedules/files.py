@@ -234,6 +234,8 @@ class SeasonRow(Record):
     events: str
     losses_percent: dict[str, float]
     state_in: dict[str, StateRecord]
+    #: a day of several sources: scan hours on each (empty for a day of one)
+    scan_hours_by_source: dict[str, float] = Field(default_factory=dict)
 
 
 class ChangeRecord(Record):
