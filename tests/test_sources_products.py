@@ -113,6 +113,7 @@ def test_report_lists_the_sources_and_draws_each(day: tuple[Path, str], tmp_path
     assert "<title>bhex BHEX: M87, 3C279, 2025-03-01" in page
     assert "<td>sources</td><td>M87, 3C279</td>" in page
     assert "<td>scan hours on 3C279</td>" in page
+    assert "<th>source</th>" in page  # the source of each radio telescope's VEX scan
     captions = re.findall(r"<figcaption>(.*?)</figcaption>", page)
     for name in SOURCES:
         assert f"constraint windows of {name} (roll plan) over the scheduled activities" in captions
@@ -163,6 +164,15 @@ def test_a_season_of_several_sources(tmp_path: Path) -> None:
     (first,), (second,) = (load_plan(out / "days" / d)[1] for d in ("2025-03-01", "2025-03-02"))
     assert first.sources == second.sources == SOURCES
     assert second.state_in == first.state_out and second.state_in.source in SOURCES
+    # A (u,v) figure per source, each from that source's samples alone.
+    from vlbisched.operations.season import season_uv
+
+    assert not (out / "uv.png").exists()
+    pooled = season_uv(out)["u_planned"].size
+    apart = [season_uv(out, name)["u_planned"].size for name in SOURCES]
+    assert all(apart) and sum(apart) == pooled
+    for name in SOURCES:
+        assert (out / f"uv-{name}.png").stat().st_size > 0
 
 
 def test_sweep_takes_one_source(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

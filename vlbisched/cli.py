@@ -187,12 +187,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = _command(sub, "plan", "plan scans, slews, desaturations and links (CP-SAT)")
     _common(p)
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--source", help="source name, e.g. M87")
+    which.add_argument(
+        "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
+    )
     which.add_argument(
         "--sources",
         metavar="A,B,...",
         help="several sources, e.g. M87,SgrA,3C279: the planner picks one bin by bin, "
-        "changing source by an eigen-axis slew (one spacecraft)",
+        "changing source by an eigen-axis slew (one spacecraft; no default: give --source "
+        "or --sources)",
     )
     p.add_argument(
         "--spacecraft",
@@ -249,12 +252,14 @@ def build_parser() -> argparse.ArgumentParser:
     se = _command(sub, "season", "plan day after day, carrying the state (resumable)")
     _common(se)
     se_which = se.add_mutually_exclusive_group(required=True)
-    se_which.add_argument("--source", help="source name, e.g. M87")
+    se_which.add_argument(
+        "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
+    )
     se_which.add_argument(
         "--sources",
         metavar="A,B,...",
-        help="several sources each day, e.g. M87,3C279 (one spacecraft): the source held is "
-        "carried from day to day with the roll",
+        help="several sources each day, e.g. M87,3C279, the source held carried from day to "
+        "day with the roll (one spacecraft; no default: give --source or --sources)",
     )
     _start(se, "2025-01-01", "first day")
     _end(se, "2025-04-30")
@@ -803,10 +808,13 @@ def cmd_season(args: argparse.Namespace) -> int:
     )
     title = f"{scenario.name}: {' + '.join(s.name for s in sources)}, {args.start} to {args.end}"
     save_figure(plot_season_losses(table), args.out / "losses.png")
-    save_figure(
-        plot_uv_season(season_uv(args.out), scenario.mission, title=title),
-        args.out / "uv.png",
-    )
+    # Several sources: a (u,v) figure of each, as each is an image of its own.
+    for name in [s.name for s in sources] if len(sources) > 1 else [None]:
+        of = f" (u,v) of {name}" if name else ""
+        save_figure(
+            plot_uv_season(season_uv(args.out, name), scenario.mission, title=title + of),
+            args.out / (f"uv-{_file_part(name)}.png" if name else "uv.png"),
+        )
     space_space = (
         f", {table.space_space_cells.sum():g} space-space cells"
         if len(scenario.spacecraft) > 1 and craft is None
@@ -822,7 +830,12 @@ def cmd_season(args: argparse.Namespace) -> int:
     if len(sources) > 1:
         hours = ", ".join(f"{s.name} {table[f'scan_hours_{s.name}'].sum():.1f}" for s in sources)
         print(f"scan hours by source: {hours}")
-    print(f"wrote {args.out / 'season.csv'}, losses.png, uv.png and days/")
+    figures = (
+        "uv.png"
+        if len(sources) == 1
+        else ", ".join(f"uv-{_file_part(s.name)}.png" for s in sources)
+    )
+    print(f"wrote {args.out / 'season.csv'}, losses.png, {figures} and days/")
     return 0
 
 

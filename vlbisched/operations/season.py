@@ -4,12 +4,13 @@ Each day is planned on its own horizon by the one pipeline (one CP-SAT model a d
 closes its gap where a single model of a whole season would not), with the state the
 previous day left: battery charge, roll state, time since the last desaturation, the
 optical station carrying the link. A scenario of several spacecraft is planned jointly each
-day; a day of several sources (one spacecraft) carries the source held with the roll, and
-``season.csv`` gains a ``scan_hours_SOURCE`` column per source. Every finished day is validated and written at once to ``DIR/days/<date>/`` (a plan
-folder, its summary row and its (u,v) samples); a rerun reads those back and goes on from
-the first missing day. The folder's ``inputs.json`` records what made it (see
-:mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is refused unless it
-restarts the folder.
+day. A day of several sources (one spacecraft) carries the source held with the roll;
+``season.csv`` gains a ``scan_hours_SOURCE`` column per source and the (u,v) samples keep
+each source apart too. Every finished day is validated and written at once to
+``DIR/days/<date>/`` (a plan folder, its summary row and its (u,v) samples); a rerun reads
+those back and goes on from the first missing day. The folder's ``inputs.json`` records
+what made it (see :mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is
+refused unless it restarts the folder.
 
 A season runs in one process: no day is independent of the one before (each starts from the
 state it left), so a season does not split into blocks that could be planned at once on a
@@ -45,7 +46,7 @@ __all__ = ["plan_day", "run_season", "season_days", "season_inputs", "season_row
 UV_STRIDE = 5  # keep every 5th bin of (u,v) samples for the season plots
 DAY_EVENTS = ("station_outage", "safe_mode", "blackout", "forced_desaturation")
 #: what a season writes in its folder (and ``restart`` removes)
-SEASON_FILES = ("days", "season.csv", "losses.png", "uv.png")
+SEASON_FILES = ("days", "season.csv", "losses.png", "uv.png", "uv-*.png")
 
 
 def season_days(start: TimeLike, end: TimeLike) -> list[datetime]:
@@ -169,6 +170,7 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
     all_u, all_v, used_u, used_v = [], [], [], []
     keep = np.zeros(plan.problems[0].n_bins, bool)
     keep[::UV_STRIDE] = True
+    apart: dict[str, np.ndarray] = {}
     for p, d in zip(plan.problems, plan.result.plans, strict=True):
         assert p.u_glambda is not None and p.v_glambda is not None
         seen = p.visible & keep[None, :]
@@ -176,6 +178,15 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
         all_v.append(p.v_glambda[seen])
         used_u.append(p.u_glambda[seen & p.taken(d)])
         used_v.append(p.v_glambda[seen & p.taken(d)])
+        if p.several_sources:
+            # Each source is an image of its own: its samples apart, as KEY__SOURCE.
+            assert p.row_source is not None
+            for k, name in enumerate(p.sources):
+                rows = p.row_source == k
+                used = (seen & p.taken(d))[rows]
+                u, v = p.u_glambda[rows], p.v_glambda[rows]
+                apart[f"u_all__{name}"], apart[f"v_all__{name}"] = u[seen[rows]], v[seen[rows]]
+                apart[f"u_planned__{name}"], apart[f"v_planned__{name}"] = u[used], v[used]
     for c in plan.couplings:
         pa, pb = plan.problems[c.a], plan.problems[c.b]
         could = pa.link_ok.any(axis=(0, 1)) & pb.link_ok.any(axis=(0, 1)) & keep
@@ -189,6 +200,7 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
         "v_all": np.concatenate(all_v),
         "u_planned": np.concatenate(used_u),
         "v_planned": np.concatenate(used_v),
+        **apart,
     }
 
 
@@ -297,8 +309,9 @@ def _npz_writer(samples: dict[str, np.ndarray]) -> Callable[[Path], None]:
     return write
 
 
-def season_uv(out_dir: str | Path) -> dict[str, np.ndarray]:
-    """All the season's (u,v) samples, planned and unconstrained."""
+def season_uv(out_dir: str | Path, source: str | None = None) -> dict[str, np.ndarray]:
+    """All the season's (u,v) samples, planned and unconstrained (of ``source`` alone, for
+    a season of several sources; days without its samples add none)."""
     parts: dict[str, list[np.ndarray]] = {
         "u_all": [],
         "v_all": [],
@@ -308,5 +321,7 @@ def season_uv(out_dir: str | Path) -> dict[str, np.ndarray]:
     for f in sorted(Path(out_dir).glob("days/*/uv.npz")):
         with np.load(f) as data:
             for k in parts:
-                parts[k].append(data[k])
+                key = k if source is None else f"{k}__{source}"
+                if key in data:
+                    parts[k].append(data[key])
     return {k: np.concatenate(v) if v else np.empty(0) for k, v in parts.items()}

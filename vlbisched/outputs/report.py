@@ -101,6 +101,7 @@ OPTICAL_COLUMNS = [
 ]
 RADIO_COLUMNS = [
     "vex_scan",
+    "source",
     "spacecraft",
     "start_utc",
     "end_utc",
@@ -352,7 +353,9 @@ def _constraints(timelines: list[Timeline]) -> str:
     return _section("constraints", "Constraint summary", "".join(texts))
 
 
-def _stations(tables: dict[str, pd.DataFrame], several: bool) -> str:
+def _stations(tables: dict[str, pd.DataFrame], several: bool, sources: int = 1) -> str:
+    """Each station's table; the spacecraft column with several spacecraft, the source
+    column of radio scans with several sources."""
     parts = []
     for name, table in tables.items():
         radio = bool(len(table)) and table.station_type.iloc[0] == "radio"
@@ -363,6 +366,8 @@ def _stations(tables: dict[str, pd.DataFrame], several: bool) -> str:
         cols = RADIO_COLUMNS if radio else OPTICAL_COLUMNS
         if not several:
             cols = [c for c in cols if c != "spacecraft"]
+        if sources < 2:
+            cols = [c for c in cols if c != "source"]
         rows = [{str(k): v for k, v in r.items()} for r in table.to_dict(orient="records")]
         what = "VEX scans" if radio else "passes, links and handovers"
         parts.append(
@@ -419,7 +424,7 @@ def render_report(
     for s, tls in zip(schedules, by_source, strict=True):
         body += _spacecraft(s, tls, joint)
     body += _constraints([tl for tls in by_source for tl in tls])
-    body += _stations(tables, joint)
+    body += _stations(tables, joint, len(first.sources))
     body += _provenance(manifest, schedules)
     return _page(
         f"{sc.name} {', '.join(s.spacecraft for s in schedules)}: {', '.join(first.sources)}, "
