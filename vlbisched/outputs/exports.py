@@ -253,12 +253,17 @@ def _plan_scans(plans: list[Schedule], geos: dict[str, Geometry]) -> list[VexSca
             (a, b, e, name) for a, b, e in vex_scans(taking_part, [s.spacecraft for s in plans])
         ]
     found.sort(key=lambda x: x[0])
-    for (_, b0, _, n0), (a1, _, _, n1) in itertools.pairwise(found):
-        if a1 < b0 - 1e-6 and n0 != n1:
+    # Scans of one source never overlap; two sources at once cannot share the array.
+    reach: dict[str, float] = {}
+    for a, b, _, name in found:
+        clash = [n for n, end in reach.items() if n != name and a < end - 1e-6]
+        if clash:
             raise ScheduleFileError(
-                f"the schedules scan {n0} and {n1} at once (from {plans[0].horizon().iso(a1)}); "
-                "a ground telescope observes one source at a time: export them separately"
+                f"the schedules scan {clash[0]} and {name} at once (from "
+                f"{plans[0].horizon().iso(a)}); a ground telescope observes one source at a "
+                "time: export them separately"
             )
+        reach[name] = max(reach.get(name, b), b)
     return [
         VexScan(f"No{k:04d}", a, b, e, name) for k, (a, b, e, name) in enumerate(found, start=1)
     ]
