@@ -187,12 +187,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = _command(sub, "plan", "plan scans, slews, desaturations and links (CP-SAT)")
     _common(p)
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--source", help="source name, e.g. M87 (no default: this or --sources)")
+    which.add_argument(
+        "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
+    )
     which.add_argument(
         "--sources",
         metavar="A,B,...",
         help="several sources, e.g. M87,SgrA,3C279: the planner picks one bin by bin, "
-        "changing source by an eigen-axis slew (one spacecraft; no default: this or --source)",
+        "changing source by an eigen-axis slew (one spacecraft; no default: give --source "
+        "or --sources)",
     )
     p.add_argument(
         "--spacecraft",
@@ -232,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot",
         action="store_true",
         help="also write each spacecraft's timeline.png, uv.png and battery.png "
-        "(a joint plan: one uv.png of all)",
+        "(a joint plan: one uv.png of all; several sources: timeline-SOURCE.png and "
+        "uv-SOURCE.png of each)",
     )
     p.set_defaults(func=cmd_plan)
 
@@ -247,7 +251,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     se = _command(sub, "season", "plan day after day, carrying the state (resumable)")
     _common(se)
-    se.add_argument("--source", required=True, help="source name, e.g. M87")
+    se_which = se.add_mutually_exclusive_group(required=True)
+    se_which.add_argument(
+        "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
+    )
+    se_which.add_argument(
+        "--sources",
+        metavar="A,B,...",
+        help="several sources each day, e.g. M87,3C279, the source held carried from day to "
+        "day with the roll (one spacecraft; no default: give --source or --sources)",
+    )
     _start(se, "2025-01-01", "first day")
     _end(se, "2025-04-30")
     se.add_argument(
@@ -693,14 +706,24 @@ def _plan_figures(plan: Any, out: Path) -> list[Path]:
         title = plan_title(plan.schedules, "(u,v) coverage")
         uv = plot_uv_joint(layers, plan.scenario.mission, title=title)
         written.append(save_figure(uv, out / "uv.png"))
-    for s, tl in zip(plan.schedules, plan.timelines, strict=True):
+    by_source = plan.source_timelines or [[tl] for tl in plan.timelines]
+    for s, tls in zip(plan.schedules, by_source, strict=True):
         folder = out / s.spacecraft
-        written.append(save_figure(plot_schedule_timeline(tl, s), folder / "timeline.png"))
-        if not joint:
-            written.append(save_figure(plot_uv_schedule(tl, s), folder / "uv.png"))
+        for tl in tls:
+            # Several sources: a figure of each, as each has windows and an image of its own.
+            tail = f"-{_file_part(tl.source.name)}" if len(tls) > 1 else ""
+            timeline = plot_schedule_timeline(tl, s)
+            written.append(save_figure(timeline, folder / f"timeline{tail}.png"))
+            if not joint:
+                written.append(save_figure(plot_uv_schedule(tl, s), folder / f"uv{tail}.png"))
         if s.soc is not None:
             written.append(save_figure(plot_soc(s), folder / "battery.png"))
     return written
+
+
+def _file_part(name: str) -> str:
+    """A source name as part of a file name (SgrA* -> SgrA_)."""
+    return "".join(ch if ch.isalnum() or ch in "+-." else "_" for ch in name)
 
 
 def cmd_power(args: argparse.Namespace) -> int:
@@ -755,13 +778,17 @@ def cmd_power(args: argparse.Namespace) -> int:
 def cmd_season(args: argparse.Namespace) -> int:
     from vlbisched.operations.season import run_season, season_uv
     from vlbisched.outputs.plots import plot_season_losses, plot_uv_season, save_figure
+    from vlbisched.pipeline import plan_sources
 
     scenario = _load(args)
-    source = scenario.source(args.source)
+    sources = plan_sources(scenario, args.sources or args.source)
     start, end = parse_utc(args.start, "--start"), parse_utc(args.end, "--end")
     if end < start:
         raise UsageError(f"--end {args.end} is before --start {args.start}; swap them")
     craft = _craft(scenario, args.spacecraft) if args.spacecraft else None
+    if len(sources) > 1 and craft is None and len(scenario.spacecraft) > 1:
+        names = ", ".join(c.name for c in scenario.spacecraft)
+        raise UsageError(f"--sources plans one spacecraft; add --spacecraft (one of {names})")
     events = []
     if args.events is not None:
         from vlbisched.planning.events import load_events
@@ -775,7 +802,7 @@ def cmd_season(args: argparse.Namespace) -> int:
             )
     table = run_season(
         scenario,
-        source,
+        sources[0] if len(sources) == 1 else sources,
         start,
         end,
         args.out,
@@ -786,12 +813,15 @@ def cmd_season(args: argparse.Namespace) -> int:
         planner=args.planner,
         restart=args.restart,
     )
-    title = f"{scenario.name}: {source.name}, {args.start} to {args.end}"
+    title = f"{scenario.name}: {' + '.join(s.name for s in sources)}, {args.start} to {args.end}"
     save_figure(plot_season_losses(table), args.out / "losses.png")
-    save_figure(
-        plot_uv_season(season_uv(args.out), scenario.mission, title=title),
-        args.out / "uv.png",
-    )
+    # Several sources: a (u,v) figure of each, as each is an image of its own.
+    for name in [s.name for s in sources] if len(sources) > 1 else [None]:
+        of = f" (u,v) of {name}" if name else ""
+        save_figure(
+            plot_uv_season(season_uv(args.out, name), scenario.mission, title=title + of),
+            args.out / (f"uv-{_file_part(name)}.png" if name else "uv.png"),
+        )
     space_space = (
         f", {table.space_space_cells.sum():g} space-space cells"
         if len(scenario.spacecraft) > 1 and craft is None
@@ -804,7 +834,15 @@ def cmd_season(args: argparse.Namespace) -> int:
         f"{(table.status == 'OPTIMAL').sum()} days proven optimal; "
         f"{int(table.valid.sum())} of {len(table)} days valid"
     )
-    print(f"wrote {args.out / 'season.csv'}, losses.png, uv.png and days/")
+    if len(sources) > 1:
+        hours = ", ".join(f"{s.name} {table[f'scan_hours_{s.name}'].sum():.1f}" for s in sources)
+        print(f"scan hours by source: {hours}")
+    figures = (
+        "uv.png"
+        if len(sources) == 1
+        else ", ".join(f"uv-{_file_part(s.name)}.png" for s in sources)
+    )
+    print(f"wrote {args.out / 'season.csv'}, losses.png, {figures} and days/")
     return 0
 
 
@@ -819,6 +857,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError("--sample-days must be at least 1")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: give at least 1, or leave it out")
+    if "," in args.source:
+        from vlbisched.operations.sweep import ONE_SOURCE
+
+        raise UsageError(f"--source {args.source}: {ONE_SOURCE}")
     scenario = load_scenario(args.scenario, expand_overrides(args.overrides)[0])
     scenario.source(args.source)
     _, points = expand_overrides(args.overrides)

@@ -4,11 +4,13 @@ Each day is planned on its own horizon by the one pipeline (one CP-SAT model a d
 closes its gap where a single model of a whole season would not), with the state the
 previous day left: battery charge, roll state, time since the last desaturation, the
 optical station carrying the link. A scenario of several spacecraft is planned jointly each
-day. Every finished day is validated and written at once to ``DIR/days/<date>/`` (a plan
-folder, its summary row and its (u,v) samples); a rerun reads those back and goes on from
-the first missing day. The folder's ``inputs.json`` records what made it (see
-:mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is refused unless it
-restarts the folder.
+day. A day of several sources (one spacecraft) carries the source held with the roll;
+``season.csv`` gains a ``scan_hours_SOURCE`` column per source and the (u,v) samples keep
+each source apart too. Every finished day is validated and written at once to
+``DIR/days/<date>/`` (a plan folder, its summary row and its (u,v) samples); a rerun reads
+those back and goes on from the first missing day. The folder's ``inputs.json`` records
+what made it (see :mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is
+refused unless it restarts the folder.
 
 A season runs in one process: no day is independent of the one before (each starts from the
 state it left), so a season does not split into blocks that could be planned at once on a
@@ -17,7 +19,7 @@ cluster and still give the same days. Seasons of several designs go to a cluster
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -44,7 +46,7 @@ __all__ = ["plan_day", "run_season", "season_days", "season_inputs", "season_row
 UV_STRIDE = 5  # keep every 5th bin of (u,v) samples for the season plots
 DAY_EVENTS = ("station_outage", "safe_mode", "blackout", "forced_desaturation")
 #: what a season writes in its folder (and ``restart`` removes)
-SEASON_FILES = ("days", "season.csv", "losses.png", "uv.png")
+SEASON_FILES = ("days", "season.csv", "losses.png", "uv.png", "uv-*.png")
 
 
 def season_days(start: TimeLike, end: TimeLike) -> list[datetime]:
@@ -61,9 +63,14 @@ def season_days(start: TimeLike, end: TimeLike) -> list[datetime]:
     return [first + timedelta(days=k) for k in range(n)]
 
 
+def source_names(source: Source | Sequence[Source]) -> str:
+    """The request's ``source``: one name, or several joined by commas (one spacecraft)."""
+    return source.name if isinstance(source, Source) else ",".join(s.name for s in source)
+
+
 def plan_day(
     scenario: Scenario,
-    source: Source,
+    source: Source | Sequence[Source],
     day: TimeLike,
     states: dict[str, PlanState],
     time_limit_s: float | None,
@@ -74,12 +81,13 @@ def plan_day(
 ) -> tuple[Plan, SeasonRow, dict[str, np.ndarray]]:
     """One day of one spacecraft (the named one) or of every spacecraft jointly: its plan,
     its summary row and its (u,v) samples. ``events`` (outages, safe modes, blackouts,
-    forced desaturations) apply where they fall in the day."""
+    forced desaturations) apply where they fall in the day. Several sources (a list) make a
+    day of several for one spacecraft, its (source, roll) state carried in ``states``."""
     day = utc_datetime(day, "day")
     todays = tuple(e for e in events or [] if e.kind in DAY_EVENTS)
     request = PlanRequest(
         scenario=scenario,
-        source=source.name,
+        source=source_names(source),
         start_utc=day,
         days=1.0,
         spacecraft=(spacecraft.name,) if spacecraft is not None else None,
@@ -125,7 +133,18 @@ def season_row(plan: Plan, date: str) -> SeasonRow:
         events="; ".join(plan.event_log),
         losses_percent={k: round(v, 3) for k, v in plan.losses_percent.items()},
         state_in={s.spacecraft: StateRecord(**asdict(s.state_in)) for s in plan.schedules},
+        scan_hours_by_source=_hours_by_source(plan),
     )
+
+
+def _hours_by_source(plan: Plan) -> dict[str, float]:
+    """Scan hours on each source of a day of several (summed over spacecraft); {} for one."""
+    out: dict[str, float] = {}
+    for s in plan.schedules:
+        if len(s.sources) > 1:
+            for name, hours in s.scan_hours_by_source().items():
+                out[name] = round(out.get(name, 0.0) + hours, 4)
+    return out
 
 
 def _day_metrics(plan: Plan) -> dict[str, float | None]:
@@ -151,6 +170,7 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
     all_u, all_v, used_u, used_v = [], [], [], []
     keep = np.zeros(plan.problems[0].n_bins, bool)
     keep[::UV_STRIDE] = True
+    apart: dict[str, np.ndarray] = {}
     for p, d in zip(plan.problems, plan.result.plans, strict=True):
         assert p.u_glambda is not None and p.v_glambda is not None
         seen = p.visible & keep[None, :]
@@ -158,6 +178,15 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
         all_v.append(p.v_glambda[seen])
         used_u.append(p.u_glambda[seen & p.taken(d)])
         used_v.append(p.v_glambda[seen & p.taken(d)])
+        if p.several_sources:
+            # Each source is an image of its own: its samples apart, as KEY__SOURCE.
+            assert p.row_source is not None
+            for k, name in enumerate(p.sources):
+                rows = p.row_source == k
+                used = (seen & p.taken(d))[rows]
+                u, v = p.u_glambda[rows], p.v_glambda[rows]
+                apart[f"u_all__{name}"], apart[f"v_all__{name}"] = u[seen[rows]], v[seen[rows]]
+                apart[f"u_planned__{name}"], apart[f"v_planned__{name}"] = u[used], v[used]
     for c in plan.couplings:
         pa, pb = plan.problems[c.a], plan.problems[c.b]
         could = pa.link_ok.any(axis=(0, 1)) & pb.link_ok.any(axis=(0, 1)) & keep
@@ -171,20 +200,25 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
         "v_all": np.concatenate(all_v),
         "u_planned": np.concatenate(used_u),
         "v_planned": np.concatenate(used_v),
+        **apart,
     }
 
 
 def row_columns(row: SeasonRow) -> dict[str, Any]:
-    """A row of season.csv: the row's fields, each loss a column of its own."""
-    out = row.model_dump(exclude={"format", "version", "losses_percent", "state_in"})
+    """A row of season.csv: the row's fields, each loss a column of its own, and a day of
+    several sources a ``scan_hours_SOURCE`` column per source."""
+    skip = {"format", "version", "losses_percent", "state_in", "scan_hours_by_source"}
+    out = row.model_dump(exclude=skip)
     for name, value in row.losses_percent.items():
         out[f"loss_{name}_percent"] = value
+    for name, hours in row.scan_hours_by_source.items():
+        out[f"scan_hours_{name}"] = hours
     return out
 
 
 def season_inputs(
     scenario: Scenario,
-    source: Source,
+    source: Source | Sequence[Source],
     start: datetime,
     end: datetime,
     time_limit_s: float | None,
@@ -197,7 +231,7 @@ def season_inputs(
     return {
         **base_record("season"),
         "scenario": scenario_record(scenario),
-        "source": source.name,
+        "source": source_names(source),
         "from": date_text(start),
         "to": date_text(end),
         "spacecraft": spacecraft.name if spacecraft is not None else None,
@@ -209,7 +243,7 @@ def season_inputs(
 @holds_output("out_dir")
 def run_season(
     scenario: Scenario,
-    source: Source,
+    source: Source | Sequence[Source],
     start: TimeLike,
     end: TimeLike,
     out_dir: str | Path,
@@ -225,7 +259,9 @@ def run_season(
     """Plan every day from ``start`` to ``end``; returns (and writes) the season table.
 
     The named spacecraft is planned alone; with none named, every spacecraft of the
-    scenario is planned jointly, each spacecraft's state carried on its own. A folder made
+    scenario is planned jointly, each spacecraft's state carried on its own. Several
+    sources (a list) make every day a plan of several for one spacecraft, the source held
+    carried with the roll from day to day. A folder made
     from other inputs is refused (:class:`InputsChangedError`) unless ``restart``, which
     removes the earlier season first.
     """
@@ -273,8 +309,9 @@ def _npz_writer(samples: dict[str, np.ndarray]) -> Callable[[Path], None]:
     return write
 
 
-def season_uv(out_dir: str | Path) -> dict[str, np.ndarray]:
-    """All the season's (u,v) samples, planned and unconstrained."""
+def season_uv(out_dir: str | Path, source: str | None = None) -> dict[str, np.ndarray]:
+    """All the season's (u,v) samples, planned and unconstrained (of ``source`` alone, for
+    a season of several sources; days without its samples add none)."""
     parts: dict[str, list[np.ndarray]] = {
         "u_all": [],
         "v_all": [],
@@ -284,5 +321,7 @@ def season_uv(out_dir: str | Path) -> dict[str, np.ndarray]:
     for f in sorted(Path(out_dir).glob("days/*/uv.npz")):
         with np.load(f) as data:
             for k in parts:
-                parts[k].append(data[k])
+                key = k if source is None else f"{k}__{source}"
+                if key in data:
+                    parts[k].append(data[key])
     return {k: np.concatenate(v) if v else np.empty(0) for k, v in parts.items()}
