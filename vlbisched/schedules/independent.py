@@ -56,7 +56,8 @@ from __future__ import annotations
 import itertools
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields, replace
 from datetime import UTC, datetime
 from functools import cache
 from importlib import resources
@@ -227,20 +228,27 @@ def sky_at(
     )
 
 
-def _take(sky: Sky, idx: npt.NDArray[np.int64] | slice) -> Sky:
-    def st(x: StationSky) -> StationSky:
-        return StationSky(x.position_km[:, idx], x.up[:, idx])
+def _fieldwise(f: Callable[..., FloatArray], skies: Sequence[Sky]) -> Sky:
+    """The sky whose every array, station arrays too, is ``f`` of that array of each of
+    ``skies`` (the stations are those of the first)."""
 
-    return Sky(
-        t_s=sky.t_s[idx],
-        sun_km=sky.sun_km[:, idx],
-        moon_km=sky.moon_km[:, idx],
-        craft_km=sky.craft_km[:, idx],
-        craft_km_s=sky.craft_km_s[:, idx],
-        sun_seen_km=sky.sun_seen_km[:, idx],
-        radio={k: st(v) for k, v in sky.radio.items()},
-        optical={k: st(v) for k, v in sky.optical.items()},
-    )
+    def station(xs: Sequence[StationSky]) -> StationSky:
+        return StationSky(
+            **{k.name: f(*(getattr(x, k.name) for x in xs)) for k in fields(StationSky)}
+        )
+
+    out: dict[str, Any] = {}
+    for k in fields(Sky):
+        parts = [getattr(s, k.name) for s in skies]
+        if isinstance(parts[0], dict):
+            out[k.name] = {n: station([p[n] for p in parts]) for n in parts[0]}
+        else:
+            out[k.name] = f(*parts)
+    return Sky(**out)
+
+
+def _take(sky: Sky, idx: npt.NDArray[np.int64] | slice) -> Sky:
+    return _fieldwise(lambda x: x[..., idx], [sky])
 
 
 def _merge(a: Sky, b: Sky, in_a: BoolArray) -> Sky:
@@ -252,19 +260,7 @@ def _merge(a: Sky, b: Sky, in_a: BoolArray) -> Sky:
         out[..., ~in_a] = y
         return out
 
-    def st(x: StationSky, y: StationSky) -> StationSky:
-        return StationSky(put(x.position_km, y.position_km), put(x.up, y.up))
-
-    return Sky(
-        t_s=put(a.t_s, b.t_s),
-        sun_km=put(a.sun_km, b.sun_km),
-        moon_km=put(a.moon_km, b.moon_km),
-        craft_km=put(a.craft_km, b.craft_km),
-        craft_km_s=put(a.craft_km_s, b.craft_km_s),
-        sun_seen_km=put(a.sun_seen_km, b.sun_seen_km),
-        radio={k: st(v, b.radio[k]) for k, v in a.radio.items()},
-        optical={k: st(v, b.optical[k]) for k, v in a.optical.items()},
-    )
+    return _fieldwise(put, [a, b])
 
 
 @dataclass(frozen=True)
@@ -329,28 +325,8 @@ class SkyGrid:
         else:
             grid = _take(self.sky, kk)
         if on.all():
-            return Sky(
-                t_s=t,
-                sun_km=grid.sun_km,
-                moon_km=grid.moon_km,
-                craft_km=grid.craft_km,
-                craft_km_s=grid.craft_km_s,
-                sun_seen_km=grid.sun_seen_km,
-                radio=grid.radio,
-                optical=grid.optical,
-            )
-        rest = self._points(t[~on])
-        merged = _merge(grid, rest, on)
-        return Sky(
-            t_s=t,
-            sun_km=merged.sun_km,
-            moon_km=merged.moon_km,
-            craft_km=merged.craft_km,
-            craft_km_s=merged.craft_km_s,
-            sun_seen_km=merged.sun_seen_km,
-            radio=merged.radio,
-            optical=merged.optical,
-        )
+            return replace(grid, t_s=t)
+        return replace(_merge(grid, self._points(t[~on]), on), t_s=t)
 
 
 #: the last few grids (a day at 1 s with a dozen stations is some 60 MB)
