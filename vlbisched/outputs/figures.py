@@ -46,14 +46,33 @@ FloatArray = npt.NDArray[np.float64]
 REFERENCE_SEASONS = {"M87": (1, 1, 4, 30), "SgrA": (6, 1, 9, 30)}
 
 
-def _geometry(scenario: Scenario, craft: Spacecraft, start: datetime, days: float) -> Geometry:
-    horizon = Horizon(start, days * 86400.0)
-    return Geometry(scenario, scenario.sources[0], horizon, craft, SolarSystem(horizon))
-
-
 def _new_axes(figsize: tuple[float, float], projection: str | None = None) -> Axes:
     fig = plt.figure(figsize=figsize)
     return fig.add_subplot(projection=projection)
+
+
+def _sampled(
+    scenario: Scenario, craft: Spacecraft, start: datetime, days: float, step_s: float
+) -> tuple[Geometry, FloatArray]:
+    """The geometry over ``days`` and its epochs every ``step_s``, both ends included."""
+    horizon = Horizon(start, days * 86400.0)
+    geo = Geometry(scenario, scenario.sources[0], horizon, craft, SolarSystem(horizon))
+    return geo, np.arange(0.0, days * 86400.0 + step_s / 2, step_s)
+
+
+def _legend_below(ax: Axes, y: float) -> None:
+    """A light grid and the legend in three columns under the axes, ``y`` below them."""
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, y), ncol=3, fontsize=8, frameon=False)
+
+
+def _cube(a3: Any, half: float, label: str) -> None:
+    """Equal 3-D axes from ``-half`` to ``half``, each labelled ``label`` with its letter."""
+    for setter in (a3.set_xlim, a3.set_ylim, a3.set_zlim):
+        setter(-half, half)
+    a3.set_box_aspect((1, 1, 1))
+    for letter, set_label in zip("xyz", (a3.set_xlabel, a3.set_ylabel, a3.set_zlabel), strict=True):
+        set_label(label.format(letter))
 
 
 # --- ground track ----------------------------------------------------------------------------
@@ -113,8 +132,7 @@ def plot_ground_track(
     station's minimum elevation (at the track's mean distance; spherical Earth)."""
     if ax is None:
         ax = _new_axes((12, 6.4))
-    geo = _geometry(scenario, craft, start, days)
-    t = np.arange(0.0, days * 86400.0 + step_s / 2, step_s)
+    geo, t = _sampled(scenario, craft, start, days, step_s)
     lat, lon, dist = ground_track_deg(geo, t)
     _coast(ax)
     colours = ["tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:cyan", "tab:olive"]
@@ -147,8 +165,7 @@ def plot_ground_track(
     ax.set_yticks(range(-90, 91, 30))
     ax.set_xlabel("longitude (deg)")
     ax.set_ylabel("geocentric latitude (deg)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, fontsize=8, frameon=False)
+    _legend_below(ax, -0.12)
     ax.set_title(
         f"{scenario.name} {craft.name}: ground track from {start:%Y-%m-%d %H:%M} UTC for "
         f"{days:g} d, optical stations' visibility (orbit radius {radius_km:,.0f} km)",
@@ -170,8 +187,7 @@ def plot_orbit_3d(
     telescopes and optical stations where they are at the start."""
     ax = ax if ax is not None else _new_axes((8, 8), projection="3d")
     a3: Any = ax  # mplot3d's Axes3D
-    geo = _geometry(scenario, craft, start, days)
-    t = np.arange(0.0, days * 86400.0 + step_s / 2, step_s)
+    geo, t = _sampled(scenario, craft, start, days, step_s)
     r = geo.at(t).r_sc
     earth = scenario.mission.earth.radius_km
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 37), np.linspace(0, np.pi, 19))
@@ -193,13 +209,7 @@ def plot_orbit_3d(
         pos = np.concatenate([snap.station(s.name)[0] for s in group], axis=1) if group else None
         if pos is not None:
             a3.scatter(pos[0], pos[1], pos[2], marker=marker, color=colour, s=25, label=label)
-    lim = float(np.max(np.abs(r))) * 1.05
-    for setter in (a3.set_xlim, a3.set_ylim, a3.set_zlim):
-        setter(-lim, lim)
-    a3.set_box_aspect((1, 1, 1))
-    a3.set_xlabel("x GCRS (km)")
-    a3.set_ylabel("y GCRS (km)")
-    a3.set_zlabel("z GCRS (km)")
+    _cube(a3, float(np.max(np.abs(r))) * 1.05, "{} GCRS (km)")
     a3.legend(loc="upper left", fontsize=8)
     a3.set_title(
         f"{scenario.name} {craft.name}: orbit from {start:%Y-%m-%d %H:%M} UTC for {days:g} d, "
@@ -260,12 +270,7 @@ def plot_body_frame(craft: Spacecraft, ax: Axes | None = None) -> Axes:
         a3.quiver(0, 0, 0, *v, color=colour, lw=2, arrow_length_ratio=0.08, label=what)
     for name, tip in {"+X": (1.2, 0, 0), "+Y": (0, 1.2, 0), "+Z": (0, 0, 1.2)}.items():
         a3.text(*tip, name, fontsize=9)
-    for setter in (a3.set_xlim, a3.set_ylim, a3.set_zlim):
-        setter(-1.2, 1.2)
-    a3.set_box_aspect((1, 1, 1))
-    a3.set_xlabel("body x")
-    a3.set_ylabel("body y")
-    a3.set_zlabel("body z")
+    _cube(a3, 1.2, "body {}")
     a3.legend(loc="upper center", bbox_to_anchor=(0.5, -0.02), fontsize=7, ncol=2, frameon=False)
     a3.set_title(f"{craft.name}: body-frame configuration", fontsize=10)
     return ax
@@ -337,8 +342,7 @@ def plot_panel_incidence_year(
     ax.set_yticks(range(0, 181, 30))
     ax.set_ylabel("Sun from the panel normal (deg)")
     ax.set_xlabel(f"{year} (00:00 UTC each day)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=8, frameon=False)
+    _legend_below(ax, -0.16)
     ax.set_title(
         f"{scenario.name} {craft.name}: solar-panel incidence over {year}, pointing at "
         f"{', '.join(sources)} (roll {craft.attitude.roll_states_deg[0]:g} deg)",
