@@ -126,6 +126,14 @@ def _common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _sky_map(p: argparse.ArgumentParser, step_flag: str, step_s: float, files: str) -> None:
+    """The options of the commands that sample the sky over a span (place, allsky): the
+    scenario and its overrides, the sampling step, and a folder for the ``files`` written."""
+    _common(p)
+    p.add_argument(step_flag, type=positive(step_flag), default=step_s, help="sampling step in s")
+    _out(p, f"write {files} to this directory (default: print only)")
+
+
 def _run_flags(p: argparse.ArgumentParser, unit: str) -> None:
     """Planner, restart and progress flags of the resumable runs (season, sweep)."""
     p.add_argument(
@@ -314,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=cmd_sweep)
 
     pl = _command(sub, "place", "rank body-frame directions for a component")
-    _common(pl)
+    _sky_map(pl, "--step", 600.0, "placement.csv and sphere.png")
     pl.add_argument(
         "--component",
         required=True,
@@ -337,7 +345,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _start(pl, "2025-01-01", "first day")
     _end(pl, "2025-12-31")
-    pl.add_argument("--step", type=positive("--step"), default=600.0, help="sampling step in s")
     pl.add_argument(
         "--candidates", type=int, default=3072, help="candidate directions on the sphere"
     )
@@ -353,11 +360,10 @@ def build_parser() -> argparse.ArgumentParser:
         default="paper",
         help="paper: star trackers in -Z, radiator normals in the body XY plane; anywhere",
     )
-    _out(pl, "write placement.csv and sphere.png to this directory (default: print only)")
     pl.set_defaults(func=cmd_place)
 
     al = _command(sub, "allsky", "map the (u,v) loss to each constraint over the sky")
-    _common(al)
+    _sky_map(al, "--sample", 300.0, "allsky.csv and allsky.png")
     al.add_argument(
         *START_FLAGS,
         dest="start",
@@ -368,9 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
     al.add_argument(
         "--step-deg", type=positive("--step-deg"), default=10.0, help="grid step in degrees"
     )
-    al.add_argument("--sample", type=positive("--sample"), default=300.0, help="sampling step in s")
     al.add_argument("--downlink", action="store_true", help="count the downlink in combined")
-    _out(al, "write allsky.csv and allsky.png to this directory (default: print only)")
     al.set_defaults(func=cmd_allsky)
 
     ex = _command(
