@@ -264,6 +264,26 @@ def replan(*extra: str) -> Build:
     return build
 
 
+def key(table: str, name: str, value: str, nth: int = 0, text: str = TEXT) -> Build:
+    """``windows`` on the scenario with ``name = value`` in the ``nth`` table ``table``."""
+    return scenario_text(with_key(table, name, value, nth, text))
+
+
+def days(value: str) -> Build:
+    """``windows`` over ``--days value``."""
+    return args(*windows(BHEX)[:-2], "--days", value)
+
+
+def outaged(**fields: str) -> Build:
+    """A one-day ``season`` replaying one station outage with these fields changed."""
+    return events(outage(**fields))
+
+
+def changed(path: str, value: Any, command: str = "validate") -> Build:
+    """``command`` on the reference plan with the field ``path`` of its schedule set."""
+    return schedule(put(path, value), command)
+
+
 def _missing_oem(tmp: Path) -> list[Any]:
     argv = oem_orbit("")(tmp)
     (tmp / "orbit.oem").unlink()
@@ -304,72 +324,72 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ("scenario-empty", scenario_text(""), ["name: required field is missing", "add it"]),
     (
         "raan-nan",
-        scenario_text(with_key("spacecraft.orbit", "raan_deg", "nan")),
+        key("spacecraft.orbit", "raan_deg", "nan"),
         ["spacecraft.0.orbit.raan_deg = nan", "finite number"],
     ),
     (
         "raan-inf",
-        scenario_text(with_key("spacecraft.orbit", "raan_deg", "inf")),
+        key("spacecraft.orbit", "raan_deg", "inf"),
         ["spacecraft.0.orbit.raan_deg = inf", "finite number"],
     ),
     (
         "gimbal-true",
-        scenario_text(with_key("spacecraft.terminal", "gimbal_deg", "true")),
+        key("spacecraft.terminal", "gimbal_deg", "true"),
         ["spacecraft.0.terminal.gimbal_deg = true", "not a number", "write the value"],
     ),
     (
         "required-trackers-false",
-        scenario_text(with_key("spacecraft.star_trackers", "required", "false")),
+        key("spacecraft.star_trackers", "required", "false"),
         ["spacecraft.0.star_trackers.required = false", "not a number"],
     ),
     (
         "axis-inf",
-        scenario_text(with_key("spacecraft.terminal", "axis", "[inf, 0.0, 0.0]")),
+        key("spacecraft.terminal", "axis", "[inf, 0.0, 0.0]"),
         ["spacecraft.0.terminal.axis.0 = inf", "finite number"],
     ),
     (
         "axis-nan",
-        scenario_text(with_key("spacecraft.star_trackers.units", "axis", "[0.0, nan, -0.7]", 1)),
+        key("spacecraft.star_trackers.units", "axis", "[0.0, nan, -0.7]", 1),
         ["star_trackers.units.1.axis.1 = nan", "finite number"],
     ),
     (
         "axis-bool",
-        scenario_text(with_key("spacecraft.solar_panel", "normal", "[0.0, 0.0, true]")),
+        key("spacecraft.solar_panel", "normal", "[0.0, 0.0, true]"),
         ["spacecraft.0.solar_panel.normal = [0.0, 0.0, true]", "not a number"],
     ),
     (
         "axis-two-numbers",
-        scenario_text(with_key("spacecraft.terminal", "axis", "[1.0, 0.0]")),
+        key("spacecraft.terminal", "axis", "[1.0, 0.0]"),
         ["spacecraft.0.terminal.axis = [1.0, 0.0]", "3 numbers [x, y, z]", "give all three"],
     ),
     (
         "axis-four-numbers",
-        scenario_text(with_key("spacecraft.radiator", "normal", "[-0.8, -0.6, 0.0, 1.0]")),
+        key("spacecraft.radiator", "normal", "[-0.8, -0.6, 0.0, 1.0]"),
         ["spacecraft.0.radiator.normal", "3 numbers", "got 4"],
     ),
     (
         "axis-zero",
-        scenario_text(with_key("spacecraft.radiator", "normal", "[0, 0, 0]")),
+        key("spacecraft.radiator", "normal", "[0, 0, 0]"),
         ["spacecraft.0.radiator.normal", "non-zero 3-vector"],
     ),
     (
         "roll-states-repeated",
-        scenario_text(with_key("spacecraft.attitude", "roll_states_deg", "[0.0, 0.0]")),
+        key("spacecraft.attitude", "roll_states_deg", "[0.0, 0.0]"),
         ["spacecraft.0.attitude.roll_states_deg", "list each roll state once"],
     ),
     (
         "roll-states-modulo-360",
-        scenario_text(with_key("spacecraft.attitude", "roll_states_deg", "[0.0, 180.0, 360.0]")),
+        key("spacecraft.attitude", "roll_states_deg", "[0.0, 180.0, 360.0]"),
         ["roll_states_deg", "equal modulo 360", "once"],
     ),
     (
         "roll-states-empty",
-        scenario_text(with_key("spacecraft.attitude", "roll_states_deg", "[]")),
+        key("spacecraft.attitude", "roll_states_deg", "[]"),
         ["spacecraft.0.attitude.roll_states_deg", "at least 1"],
     ),
     (
         "telescope-and-optical-same-name",
-        scenario_text(with_key("optical_stations", "name", '"ALMA"')),
+        key("optical_stations", "name", '"ALMA"'),
         [
             "station name(s) ALMA used by both a radio telescope and an optical station",
             "rename one",
@@ -377,7 +397,7 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "telescope-and-optical-case",
-        scenario_text(with_key("optical_stations", "name", '"alma"')),
+        key("optical_stations", "name", '"alma"'),
         ["alma used by both a radio telescope and an optical station", "rename one"],
     ),
     (
@@ -387,9 +407,7 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "terminal-true",
-        scenario_text(
-            with_key("spacecraft", "terminal", "true", text=without("spacecraft.terminal"))
-        ),
+        key("spacecraft", "terminal", "true", text=without("spacecraft.terminal")),
         ["spacecraft.0.terminal", "or false to fly without one"],
     ),
     (
@@ -399,7 +417,7 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "orbit-epoch-1900",
-        scenario_text(with_key("spacecraft.orbit", "epoch_utc", "1900-01-01T00:00:00Z")),
+        key("spacecraft.orbit", "epoch_utc", "1900-01-01T00:00:00Z"),
         [
             "spacecraft.0.orbit.epoch_utc = 1900-01-01",
             "epoch is outside the shipped JPL DE421",
@@ -408,17 +426,17 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "orbit-epoch-2060",
-        scenario_text(with_key("spacecraft.orbit", "epoch_utc", "2060-01-01T00:00:00Z")),
+        key("spacecraft.orbit", "epoch_utc", "2060-01-01T00:00:00Z"),
         ["orbit.epoch_utc = 2060-01-01", "epoch"],
     ),
     (
         "orbit-kind",
-        scenario_text(with_key("spacecraft.orbit", "kind", '"sgp8"')),
+        key("spacecraft.orbit", "kind", '"sgp8"'),
         ["spacecraft.0.orbit", "'sgp8'", "kepler"],
     ),
     (
         "orbit-perigee",
-        scenario_text(with_key("spacecraft.orbit", "eccentricity", "0.9")),
+        key("spacecraft.orbit", "eccentricity", "0.9"),
         ["spacecraft.0.orbit", "inside the Earth", "raise semi_major_axis_km"],
     ),
     (
@@ -428,17 +446,17 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "unknown-field",
-        scenario_text(with_key("mission", "frequency_hz", "3.2e11")),
+        key("mission", "frequency_hz", "3.2e11"),
         ["mission.frequency_hz", "check its spelling and unit suffix"],
     ),
     (
         "number-as-text",
-        scenario_text(with_key("mission", "frequency_ghz", '"high"')),
+        key("mission", "frequency_ghz", '"high"'),
         ["mission.frequency_ghz = 'high'", "valid number"],
     ),
     (
         "integer-as-fraction",
-        scenario_text(with_key("planner", "workers", "1.5")),
+        key("planner", "workers", "1.5"),
         ["planner.workers = 1.5", "valid integer"],
     ),
     (
@@ -456,32 +474,24 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "telescopes-repeated",
-        scenario_text(with_key("radio_telescopes", "name", '"ALMA"', 1)),
+        key("radio_telescopes", "name", '"ALMA"', 1),
         ["radio_telescopes names must be unique", "ALMA", "rename"],
     ),
-    (
-        "sources-empty",
-        scenario_text(with_key("", "sources", "[]", text=without("sources"))),
-        ["sources", "at least 1"],
-    ),
-    (
-        "source-ra",
-        scenario_text(with_key("sources", "ra_deg", "400.0")),
-        ["sources.0.ra_deg = 400.0", "less than 360"],
-    ),
+    ("sources-empty", key("", "sources", "[]", text=without("sources")), ["sources", "at least 1"]),
+    ("source-ra", key("sources", "ra_deg", "400.0"), ["sources.0.ra_deg = 400.0", "less than 360"]),
     (
         "station-latitude-nan",
-        scenario_text(with_key("optical_stations", "latitude_deg", "nan")),
+        key("optical_stations", "latitude_deg", "nan"),
         ["optical_stations.0.latitude_deg = nan", "finite number"],
     ),
     (
         "timeline-step-zero",
-        scenario_text(with_key("timeline", "step_s", "0")),
+        key("timeline", "step_s", "0"),
         ["timeline.step_s = 0", "greater than 0"],
     ),
     (
         "spacecraft-not-a-table",
-        scenario_text(with_key("", "spacecraft", "5", text=without("spacecraft"))),
+        key("", "spacecraft", "5", text=without("spacecraft")),
         ["spacecraft = 5", "valid list"],
     ),
     ("oem-missing", _missing_oem, ["orbit.oem: no such OEM file"]),
@@ -544,28 +554,12 @@ CASES: list[tuple[str, Build, list[str]]] = [
         ["spacecraft.0.terminal.gimbal_deg = -5", "greater than or equal to 0"],
     ),
     # --- command-line arguments ---------------------------------------------------------------
-    ("days-1e9", args(*windows(BHEX)[:-2], "--days", "1e9"), ["--days 1e9", "at most", "DE421"]),
-    (
-        "days-inf",
-        args(*windows(BHEX)[:-2], "--days", "inf"),
-        ["--days must be a finite number", "--help"],
-    ),
-    (
-        "days-nan",
-        args(*windows(BHEX)[:-2], "--days", "nan"),
-        ["--days must be a finite number", "--help"],
-    ),
-    ("days-0", args(*windows(BHEX)[:-2], "--days", "0"), ["--days must be positive", "--help"]),
-    (
-        "days-negative",
-        args(*windows(BHEX)[:-2], "--days", "-1"),
-        ["--days must be positive", "--help"],
-    ),
-    (
-        "days-text",
-        args(*windows(BHEX)[:-2], "--days", "two"),
-        ["--days must be a number, got 'two'", "--help"],
-    ),
+    ("days-1e9", days("1e9"), ["--days 1e9", "at most", "DE421"]),
+    ("days-inf", days("inf"), ["--days must be a finite number", "--help"]),
+    ("days-nan", days("nan"), ["--days must be a finite number", "--help"]),
+    ("days-0", days("0"), ["--days must be positive", "--help"]),
+    ("days-negative", days("-1"), ["--days must be positive", "--help"]),
+    ("days-text", days("two"), ["--days must be a number, got 'two'", "--help"]),
     ("plan-days-1e9", args(*PLAN, "--days", "1e9"), ["--days 1e9", "at most"]),
     ("plan-days-inf", args(*PLAN, "--days", "inf"), ["--days must be a finite number"]),
     (
@@ -710,7 +704,7 @@ CASES: list[tuple[str, Build, list[str]]] = [
     # --- events files -------------------------------------------------------------------------
     (
         "event-without-station",
-        events(outage(station="DROP")),
+        outaged(station="DROP"),
         ["events.0.station: required field is missing", "add it"],
     ),
     (
@@ -730,30 +724,26 @@ CASES: list[tuple[str, Build, list[str]]] = [
         ["expected a list 'events'", "[[events]] tables"],
     ),
     ("events-json-list", events('[{"kind": "safe_mode"}]', ".json"), ["expected a list 'events'"]),
-    ("event-kind", events(outage(kind='"outage"')), ["events.0", "'outage'", "station_outage"]),
+    ("event-kind", outaged(kind='"outage"'), ["events.0", "'outage'", "station_outage"]),
     (
         "event-reversed",
-        events(outage(end_utc="2025-01-01T05:00:00Z")),
+        outaged(end_utc="2025-01-01T05:00:00Z"),
         ["events.0", "end_utc must be after start_utc"],
     ),
-    (
-        "event-not-a-time",
-        events(outage(start_utc='"soon"')),
-        ["events.0.start_utc = 'soon'", "datetime"],
-    ),
+    ("event-not-a-time", outaged(start_utc='"soon"'), ["events.0.start_utc = 'soon'", "datetime"]),
     (
         "event-station-unknown",
-        events(outage(station='"Mars"')),
+        outaged(station='"Mars"'),
         ["events.0.station", "unknown station 'Mars'", "ALMA"],
     ),
     (
         "event-spacecraft-unknown",
-        events(outage(kind='"safe_mode"', station="DROP", spacecraft='"X"')),
+        outaged(kind='"safe_mode"', station="DROP", spacecraft='"X"'),
         ["events.0.spacecraft", "unknown spacecraft 'X'", "BHEX"],
     ),
     (
         "event-outside-horizon",
-        events(outage(start_utc="2025-03-01T00:00:00Z", end_utc="2025-03-01T01:00:00Z")),
+        outaged(start_utc="2025-03-01T00:00:00Z", end_utc="2025-03-01T01:00:00Z"),
         ["events.0", "outside the horizon", "drop it or move it inside"],
     ),
     (
@@ -779,23 +769,23 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "schedule-start-not-a-time",
-        schedule(put("start_utc", "yesterday")),
+        changed("start_utc", "yesterday"),
         ["schedule.json: start_utc = 'yesterday'", "not an ISO 8601 date or datetime"],
     ),
-    ("schedule-days-0", schedule(put("days", 0)), ["schedule.json: days = 0", "greater than 0"]),
+    ("schedule-days-0", changed("days", 0), ["schedule.json: days = 0", "greater than 0"]),
     (
         "schedule-activities-null",
-        schedule(put("activities", None)),
+        changed("activities", None),
         ["schedule.json: activities = None", "valid list"],
     ),
     (
         "schedule-state-in-unknown",
-        schedule(put("state_in.since_reboot_s", 5)),
+        changed("state_in.since_reboot_s", 5),
         ["state_in.since_reboot_s = 5", "unknown field; check its spelling"],
     ),
     (
         "schedule-activity-kind",
-        schedule(put("activities.0.kind", "dance")),
+        changed("activities.0.kind", "dance"),
         ["activities.0.kind = 'dance'", "'scan'"],
     ),
     (
@@ -805,34 +795,34 @@ CASES: list[tuple[str, Build, list[str]]] = [
     ),
     (
         "schedule-outside-de421",
-        schedule(put("start_utc", "1800-01-01T00:00:00Z")),
+        changed("start_utc", "1800-01-01T00:00:00Z"),
         ["schedule.json: start_utc and days", "outside the shipped JPL DE421"],
     ),
     (
         "schedule-days-1e9",
-        schedule(put("days", 1e9)),
+        changed("days", 1e9),
         ["schedule.json: start_utc and days", "lasting 1e+09 days"],
     ),
     (
         "schedule-format",
-        schedule(put("format", "vlbisched-plan")),
+        changed("format", "vlbisched-plan"),
         ["format 'vlbisched-plan', expected 'vlbisched-schedule'", "write it again"],
     ),
-    ("schedule-version", schedule(put("version", 99)), ["version = 99", "Input should be 2"]),
+    ("schedule-version", changed("version", 99), ["version = 99", "Input should be 2"]),
     (
         "schedule-embedded-scenario",
-        schedule(put("scenario.mission", DROP)),
+        changed("scenario.mission", DROP),
         ["(embedded scenario)", "mission: required field is missing"],
     ),
     (
         "schedule-embedded-source",
-        schedule(put("source", "SgrB")),
+        changed("source", "SgrB"),
         ["unknown source 'SgrB'", "(its embedded scenario)"],
     ),
-    ("schedule-for-report", schedule(put("days", -1), "report"), ["days = -1", "greater than 0"]),
+    ("schedule-for-report", changed("days", -1, "report"), ["days = -1", "greater than 0"]),
     (
         "schedule-for-export",
-        schedule(put("activities", None), "export"),
+        changed("activities", None, "export"),
         ["activities = None", "valid list"],
     ),
     ("schedule-not-json", raw_schedule(b'{"format": '), ["schedule.json: not valid JSON"]),
