@@ -9,6 +9,7 @@ a roll state can have, and check the timeline agrees.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from datetime import UTC, datetime
 
 import numpy as np
@@ -18,7 +19,9 @@ from vlbisched.core.attitude import Pointing, source_vector
 from vlbisched.core.ephemeris import Horizon, kernel
 from vlbisched.core.geometry import Geometry, angle_deg
 from vlbisched.core.timeline import compute_timeline
+from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.scenario import Scenario
+from vlbisched.schedules.validate import validate
 
 degree = 1.0
 MARGIN = 1 * degree  # the Sun's motion in a day, so that a prediction holds all day
@@ -140,5 +143,24 @@ def test_sgra_needs_its_own_rolls_for_the_downlink(bhex: Scenario) -> None:
 
 @pytest.mark.parametrize("name", ["M87", "3C273", "3C279"])
 def test_sources_near_m87_fly_the_spacecraft_rolls(bhex: Scenario, name: str) -> None:
+    """They give no rolls of their own, so they fly the spacecraft's 0/180: in January both
+    rolls have hours of combined window, the plan scans at both and at no other roll and
+    validates, and the validator refuses a scan turned a quarter, to a roll not theirs."""
     assert bhex.source(name).roll_states_deg is None
     assert bhex.spacecraft[0].attitude_for(bhex.source(name)).roll_states_deg == [0.0, 180.0]
+    day = datetime(2025, 1, 29, tzinfo=UTC)
+    plan = plan_horizon(PlanRequest(bhex, name, day, 0.5, planner="greedy"))
+    assert plan.valid, plan.violations
+    (problem,) = plan.problems
+    assert problem.roll_states == (0.0, 180.0)
+    # About 12 h of combined window a day in January (6 h in these 12 h), half at each roll.
+    hours = problem.scan_ok.sum(axis=1) * problem.resolution_s / 3600
+    assert min(hours) > 2.5 and sum(hours) > 5.5, hours
+    (schedule,) = plan.schedules
+    scans = schedule.of_kind("scan")
+    assert {a.roll_deg for a in scans} == {0.0, 180.0}
+    assert {a.roll_deg for a in schedule.activities if a.roll_deg is not None} <= {0.0, 180.0}
+    turned = replace(scans[0], roll_deg=90.0)
+    others = [a for a in schedule.activities if a is not scans[0]]
+    acts = sorted([*others, turned], key=lambda a: a.start_s)
+    assert "roll" in {v.rule for v in validate(replace(schedule, activities=acts))}
