@@ -25,11 +25,9 @@ centimetre_per_second = 1e-5  # km/s
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("export")
-    args = ["export", str(REFERENCE), "--station-tables", "--oem", "--vex", "--oem-step", "300"]
-    assert main([*args, "--out", str(out)]) == 0
-    return out
+def exported(reference_export: Path) -> Path:
+    """The reference day's export, shared with the other file of exports (conftest)."""
+    return reference_export
 
 
 def _geometry() -> Geometry:

@@ -81,11 +81,9 @@ REFS_ONLY = {"GLOBAL", "STATION", "MODE"}  # blocks of ref statements
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("vex")
-    args = ["export", str(REFERENCE), "--oem", "--vex", "--oem-step", "300", "--out", str(out)]
-    assert main(args) == 0
-    return out
+def exported(reference_export: Path) -> Path:
+    """The reference day's export, shared with the other file of exports (conftest)."""
+    return reference_export
 
 
 def _statements(text: str) -> list[tuple[str, str, str]]:
