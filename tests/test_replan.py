@@ -16,9 +16,8 @@ from vlbisched.schedules.files import ReplanFile, read_model
 from vlbisched.schedules.schedule import load_plan, load_schedule
 from vlbisched.schedules.validate import validate
 
-from .conftest import ROOT
+from .conftest import REFERENCE, SHORT_LIMIT_S
 
-REFERENCE = ROOT / "schedules" / "bhex" / "M87-2025-01-01"
 NOW = datetime(2025, 1, 1, 8, 0, tzinfo=UTC)
 OUTAGE = (
     '{kind="station_outage", station="Achaea", start_utc=2025-01-01T14:00:00Z, '
@@ -34,7 +33,7 @@ def frozen(schedule, until_s: float) -> list:  # type: ignore[no-untyped-def]
 def outage_replan():  # type: ignore[no-untyped-def]
     s = load_schedule(REFERENCE)
     events = [parse_event(OUTAGE, s.scenario, (s.horizon().start_utc, s.horizon().end_utc))]
-    return s, events, replan(s, events, NOW, 2 * 3600, time_limit_s=6.0)
+    return s, events, replan(s, events, NOW, 2 * 3600, time_limit_s=SHORT_LIMIT_S)
 
 
 def test_outage_moves_the_link_and_the_plan_stays_valid(outage_replan) -> None:  # type: ignore[no-untyped-def]
@@ -65,7 +64,7 @@ def test_frozen_activities_are_kept_exactly(outage_replan) -> None:  # type: ign
 
 def test_replanning_is_deterministic_and_no_events_change_nothing(outage_replan) -> None:  # type: ignore[no-untyped-def]
     old, events, (new, _, _) = outage_replan
-    again, _, _ = replan(old, events, NOW, 2 * 3600, time_limit_s=6.0)
+    again, _, _ = replan(old, events, NOW, 2 * 3600, time_limit_s=SHORT_LIMIT_S)
     assert again.activities == new.activities
     same, changes, log = replan(old, [], NOW, 2 * 3600)
     assert same.activities == old.activities and changes == []
@@ -82,7 +81,7 @@ def test_a_new_orbit_shifts_the_windows(tmp_path: Path) -> None:
         "raan_deg = 247.7\narg_perigee_deg = 0.0\ntrue_anomaly_deg = 40.0\n"
     )
     events = load_events(ev, s.scenario, (s.horizon().start_utc, s.horizon().end_utc))
-    new, changes, _ = replan(s, events, NOW, 3600, time_limit_s=6.0)
+    new, changes, _ = replan(s, events, NOW, 3600, time_limit_s=SHORT_LIMIT_S)
     assert new.scenario.spacecraft[0].orbit.true_anomaly_deg == 40.0
     assert changes  # the windows moved, so did the plan
     assert new.geometry_valid_from_s > 0
@@ -136,7 +135,7 @@ def test_replan_command_writes_the_diff_and_log(
             "--out",
             str(tmp_path / "out"),
             "--time-limit",
-            "4",
+            str(SHORT_LIMIT_S),
         ]
     )
     assert code == 0
@@ -156,7 +155,7 @@ def test_replan_command_writes_the_diff_and_log(
     assert "outside the schedule's horizon" in capsys.readouterr().err
 
 
-def test_season_replays_outages(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_season_replays_outages(bhex, m87_season, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     from vlbisched.operations.season import run_season
 
     d = datetime(2025, 1, 1, tzinfo=UTC)
@@ -165,9 +164,16 @@ def test_season_replays_outages(bhex, tmp_path: Path) -> None:  # type: ignore[n
         "start_utc=2025-01-01T00:00:00Z, end_utc=2025-01-02T00:00:00Z}",
         bhex,
     )
-    clear = run_season(bhex, bhex.source("M87"), d, d, tmp_path / "a", 3.0, progress=False)
+    _, clear = m87_season  # its first day, planned with no events at the same limit
     cloudy = run_season(
-        bhex, bhex.source("M87"), d, d, tmp_path / "b", 3.0, progress=False, events=[outage]
+        bhex,
+        bhex.source("M87"),
+        d,
+        d,
+        tmp_path / "b",
+        SHORT_LIMIT_S,
+        progress=False,
+        events=[outage],
     )
     assert "Achaea outage" in cloudy.events[0]
     assert cloudy.weighted_cells[0] <= clear.weighted_cells[0]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +25,9 @@ from vlbisched.operations.sweep import expand_overrides, point_tasks, run_sweep
 from vlbisched.scenario import load_scenario
 from vlbisched.schedules.files import SweepFile, SweepPointFile, read_model
 
-from .conftest import BHEX, THEZA
+from .conftest import BHEX, DAY0, DAY1, SHORT_LIMIT_S, THEZA
 
-D0 = datetime(2025, 1, 1, tzinfo=UTC)
-D1 = datetime(2025, 1, 2, tzinfo=UTC)
+D0, D1 = DAY0, DAY1
 VOLATILE = ["solve_time_s"]
 
 
@@ -47,8 +45,8 @@ def stable(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns=[c for c in VOLATILE if c in table.columns]).reset_index(drop=True)
 
 
-def test_season_carries_state_and_resumes(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    table = run_season(bhex, bhex.source("M87"), D0, D1, tmp_path, 3.0, progress=False)
+def test_season_carries_state_and_resumes(bhex, m87_season, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    season, table = m87_season
     assert list(table.date) == ["2025-01-01", "2025-01-02"]
     for col in (
         "scan_hours",
@@ -65,26 +63,28 @@ def test_season_carries_state_and_resumes(bhex, tmp_path: Path) -> None:  # type
     ):
         assert col in table.columns
     # A one-spacecraft day pools only its own points: the season row repeats its schedule.
-    metrics = json.loads((tmp_path / "days" / "2025-01-01" / "BHEX" / "schedule.json").read_text())[
+    metrics = json.loads((season / "days" / "2025-01-01" / "BHEX" / "schedule.json").read_text())[
         "metrics"
     ]
     for col in ("uv_filling_fraction", "largest_gap_metric", "beam_minor_uas"):
         assert table[col].iloc[0] == metrics[col]
-    day1 = json.loads((tmp_path / "days" / "2025-01-01" / "BHEX" / "schedule.json").read_text())
-    day2 = json.loads((tmp_path / "days" / "2025-01-02" / "row.json").read_text())
+    day1 = json.loads((season / "days" / "2025-01-01" / "BHEX" / "schedule.json").read_text())
+    day2 = json.loads((season / "days" / "2025-01-02" / "row.json").read_text())
     assert day2["state_in"]["BHEX"] == day1["state_out"]  # battery, roll, desaturation, link
     assert table.valid.all() and (table.violations == 0).all()
-    # Interrupted after day 1: a rerun plans only day 2, and the same way.
+    # Interrupted after day 1 (a copy of the shared season): a rerun plans only day 2, and
+    # the same way.
+    shutil.copytree(season, tmp_path, dirs_exist_ok=True)
     first = (tmp_path / "days" / "2025-01-01" / "row.json").stat().st_mtime_ns
     shutil.rmtree(tmp_path / "days" / "2025-01-02")
-    again = run_season(bhex, bhex.source("M87"), D0, D1, tmp_path, 3.0, progress=False)
+    again = run_season(bhex, bhex.source("M87"), D0, D1, tmp_path, SHORT_LIMIT_S, progress=False)
     assert (tmp_path / "days" / "2025-01-01" / "row.json").stat().st_mtime_ns == first
     pd.testing.assert_frame_equal(stable(again), stable(table))
 
 
 def test_joint_season_carries_each_spacecraft_state(tmp_path: Path) -> None:
     theza = load_scenario(THEZA)
-    table = run_season(theza, theza.source("M87"), D0, D1, tmp_path, 2.0, progress=False)
+    table = run_season(theza, theza.source("M87"), D0, D1, tmp_path, SHORT_LIMIT_S, progress=False)
     assert list(table.date) == ["2025-01-01", "2025-01-02"]
     single = run_season(
         theza,
@@ -92,7 +92,7 @@ def test_joint_season_carries_each_spacecraft_state(tmp_path: Path) -> None:
         D0,
         D0,
         tmp_path / "one",
-        2.0,
+        SHORT_LIMIT_S,
         progress=False,
         spacecraft=theza.craft("THEZA-A"),
     )
@@ -105,13 +105,13 @@ def test_joint_season_carries_each_spacecraft_state(tmp_path: Path) -> None:
     assert main(["validate", str(tmp_path / "days" / "2025-01-02")]) == 0
     # A rerun reads the days back: the same table, nothing planned again.
     first = (tmp_path / "days" / "2025-01-02" / "row.json").stat().st_mtime_ns
-    again = run_season(theza, theza.source("M87"), D0, D1, tmp_path, 2.0, progress=False)
+    again = run_season(theza, theza.source("M87"), D0, D1, tmp_path, SHORT_LIMIT_S, progress=False)
     assert (tmp_path / "days" / "2025-01-02" / "row.json").stat().st_mtime_ns == first
     pd.testing.assert_frame_equal(again, table)
     # An outage of a station both spacecraft use is replayed for both.
     events = _perth_outage(tmp_path)
     args = ["season", str(THEZA), "--source", "M87", "--from", "2025-01-01", "--to"]
-    args += ["2025-01-01", "--time-limit", "1", "--no-progress"]
+    args += ["2025-01-01", "--planner", "greedy", "--no-progress"]
     assert main([*args, "--events", str(events), "--out", str(tmp_path / "e")]) == 0
     row = json.loads((tmp_path / "e" / "days" / "2025-01-01" / "row.json").read_text())
     assert "THEZA-A: Perth outage" in row["events"] and "THEZA-B: Perth outage" in row["events"]
@@ -169,7 +169,8 @@ def test_season_command_writes_table_and_plots(
     events = _perth_outage(tmp_path)
     one_day = ["season", str(BHEX), "--source", "M87", "--from", "2025-01-01", "--to"]
     out = tmp_path / "with-events"
-    assert main([*one_day, "2025-01-01", "--events", str(events), "--out", str(out)]) == 0
+    one_day += ["2025-01-01", "--planner", "greedy"]
+    assert main([*one_day, "--events", str(events), "--out", str(out)]) == 0
     assert "Perth" in pd.read_csv(out / "season.csv").events[0]
     assert (
         main(
@@ -227,17 +228,20 @@ def test_point_ids_hash_every_input_of_the_point() -> None:
 @pytest.mark.filterwarnings("ignore::ResourceWarning")
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_sweep_on_a_local_dask_cluster(bhex, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Two points of one day each: a season of several days is test_season_carries_state's."""
+    from dask.distributed import Client, LocalCluster
+
     sets = ["terminal.gimbal_deg=60,90"]
-    table = run_sweep(BHEX, sets, "M87", D0, D1, tmp_path / "sweep", time_limit_s=1.0, workers=2)
+    table = run_sweep(BHEX, sets, "M87", D0, D0, tmp_path / "sweep", time_limit_s=1.0, workers=2)
     assert sorted(set(table["terminal.gimbal_deg"])) == [60, 90]
-    assert len(table) == 4
+    assert len(table) == 2  # a row per point and day
     # Each point equals a season run on its own.
     for gimbal in (60, 90):
         alone = run_season(
             load_scenario(BHEX, [f"terminal.gimbal_deg={gimbal}"]),
             bhex.source("M87"),
             D0,
-            D1,
+            D0,
             tmp_path / f"alone{gimbal}",
             1.0,
             progress=False,
@@ -249,12 +253,19 @@ def test_sweep_on_a_local_dask_cluster(bhex, tmp_path: Path, capsys) -> None:  #
     assert sweep.fixed == [] and len(sweep.points) == 2
     for f in (tmp_path / "sweep" / "points").glob("*/point.json"):
         assert read_model(f, SweepPointFile).point["terminal.gimbal_deg"] in (60, 90)
-    # A rerun redoes nothing; a lost point is redone alone.
+    # A rerun redoes nothing; a lost point is redone alone, the same way (here on a cluster
+    # in this process: starting one of separate processes was the first run's part).
     points = sorted((tmp_path / "sweep" / "points").glob("*/rows.csv"))
     stamps = [p.stat().st_mtime_ns for p in points]
+    lost = pd.read_csv(points[0])
     points[0].unlink()
-    run_sweep(BHEX, sets, "M87", D0, D1, tmp_path / "sweep", time_limit_s=1.0, workers=1)
+    with (
+        LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster,
+        Client(cluster, set_as_default=False) as client,
+    ):
+        run_sweep(BHEX, sets, "M87", D0, D0, tmp_path / "sweep", time_limit_s=1.0, client=client)
     assert points[0].is_file()
+    pd.testing.assert_frame_equal(stable(pd.read_csv(points[0])), stable(lost))
     assert points[1].stat().st_mtime_ns == stamps[1]
     heat_args = [
         "sweep",
@@ -264,7 +275,7 @@ def test_sweep_on_a_local_dask_cluster(bhex, tmp_path: Path, capsys) -> None:  #
         "--from",
         "2025-01-01",
         "--to",
-        "2025-01-02",
+        "2025-01-01",
         "--set",
         "terminal.gimbal_deg=60,90",
         "--out",
