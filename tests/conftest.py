@@ -19,7 +19,7 @@ DAY0 = datetime(2025, 1, 1, tzinfo=UTC)
 DAY1 = datetime(2025, 1, 2, tzinfo=UTC)
 #: the solver limit of the tests that plan to see what a plan carries, not to reproduce the
 #: reference day (which keeps the scenario's own, test_schedule.py)
-SHORT_LIMIT_S = 1.0
+SHORT_LIMIT_S = 0.5
 
 # Named units for tolerances.
 one_second = 1.0
@@ -68,7 +68,7 @@ def theza_joint_day(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     out = tmp_path_factory.mktemp("theza-joint")
     args = ["plan", str(THEZA), "--source", "M87", "--date", "2025-01-01"]
-    assert main([*args, "--time-limit", "4", "--plot", "--out", str(out)]) == 0
+    assert main([*args, "--time-limit", str(SHORT_LIMIT_S), "--plot", "--out", str(out)]) == 0
     return out
 
 

@@ -21,7 +21,7 @@ from vlbisched.scenario import load_scenario
 from vlbisched.schedules.files import FORMATS, PlanManifest, ScheduleFile, read_model
 from vlbisched.schedules.schedule import load_plan
 
-from .conftest import BHEX, THEZA
+from .conftest import BHEX, SHORT_LIMIT_S, THEZA
 from .test_planner import NB, arrays, tiny
 
 
@@ -33,12 +33,14 @@ def test_a_season_day_equals_that_day_planned_alone(bhex, tmp_path: Path) -> Non
     # 2025-01-21 has no link-able M87* time under its own sky; a season that reused the
     # first day's Sun, Moon and Earth rotation planned hours of scans on it.
     d0, d1 = datetime(2025, 1, 20, tzinfo=UTC), datetime(2025, 1, 21, tzinfo=UTC)
-    table = run_season(bhex, bhex.source("M87"), d0, d1, tmp_path, 2.0, progress=False)
+    table = run_season(bhex, bhex.source("M87"), d0, d1, tmp_path, SHORT_LIMIT_S, progress=False)
     assert table.valid.all() and (table.violations == 0).all()
     _, (first,) = load_plan(tmp_path / "days" / "2025-01-20")
     _, (second,) = load_plan(tmp_path / "days" / "2025-01-21")
     alone = plan_horizon(
-        PlanRequest(bhex, "M87", d1, 1.0, states={"BHEX": first.state_out}, time_limit_s=2.0)
+        PlanRequest(
+            bhex, "M87", d1, 1.0, states={"BHEX": first.state_out}, time_limit_s=SHORT_LIMIT_S
+        )
     )
     assert _acts(alone.schedules[0]) == _acts(second)
     assert alone.schedules[0].metrics == second.metrics

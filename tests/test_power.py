@@ -18,7 +18,7 @@ from vlbisched.scenario import Battery, SolarPanel
 from vlbisched.schedules.schedule import load_schedule
 from vlbisched.schedules.validate import validate
 
-from .conftest import BHEX, DAY0, one_second
+from .conftest import BHEX, DAY0, SHORT_LIMIT_S, one_second
 from .test_windows import _custom
 
 Wh = 1.0
@@ -132,7 +132,7 @@ def small_battery(tmp_path_factory: pytest.TempPathFactory) -> Path:
             "--out",
             str(out),
             "--time-limit",
-            "3",
+            str(SHORT_LIMIT_S),
             "--plot",
             "--set",
             "spacecraft.0.power.battery.capacity_wh=600",

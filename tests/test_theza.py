@@ -21,7 +21,7 @@ from vlbisched.core.uv import space_space_uv
 from vlbisched.scenario import ScenarioError, load_scenario
 from vlbisched.schedules.schedule import load_schedule
 
-from .conftest import DAY0, THEZA, km, meter, one_second
+from .conftest import DAY0, SHORT_LIMIT_S, THEZA, km, meter, one_second
 
 
 def test_two_spacecraft_scenario_and_overrides_by_name() -> None:
@@ -254,7 +254,7 @@ def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
     from vlbisched.planning.problem import score
 
     sc = load_scenario(THEZA)
-    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=2.0))
+    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=SHORT_LIMIT_S))
     result = plan.result
     assert all(ph.get("search") == "3 day windows" for ph in result.phases)
     ground = sum(
@@ -271,7 +271,7 @@ def test_multi_day_plan_of_one_spacecraft_searches_day_windows_deterministically
     tmp_path: Path,
 ) -> None:
     args = ["plan", str(THEZA), "--source", "M87", "--date", "2025-01-01", "--days", "2"]
-    args += ["--spacecraft", "THEZA-A", "--time-limit", "2"]
+    args += ["--spacecraft", "THEZA-A", "--time-limit", str(SHORT_LIMIT_S)]
     runs = []
     for k in range(2):
         assert main([*args, "--out", str(tmp_path / str(k))]) == 0
