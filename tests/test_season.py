@@ -95,8 +95,9 @@ def test_joint_season_carries_each_spacecraft_state(tmp_path: Path) -> None:
         SHORT_LIMIT_S,
         progress=False,
         spacecraft=theza.craft("THEZA-A"),
+        planner="greedy",
     )
-    assert list(single.columns) == list(table.columns)  # one row type for N >= 1
+    assert list(single.columns) == list(table.columns)  # one row type for N >= 1, any planner
     assert table.space_space_cells.sum() >= 1 and table.valid.all()
     day2 = json.loads((tmp_path / "days" / "2025-01-02" / "row.json").read_text())
     for name in ("THEZA-A", "THEZA-B"):
@@ -232,7 +233,8 @@ def test_sweep_on_a_local_dask_cluster(bhex, tmp_path: Path, capsys) -> None:  #
     from dask.distributed import Client, LocalCluster
 
     sets = ["terminal.gimbal_deg=60,90"]
-    table = run_sweep(BHEX, sets, "M87", D0, D0, tmp_path / "sweep", time_limit_s=1.0, workers=2)
+    # One worker: two of them writing one folder side by side are test_cluster.py's.
+    table = run_sweep(BHEX, sets, "M87", D0, D0, tmp_path / "sweep", time_limit_s=1.0, workers=1)
     assert sorted(set(table["terminal.gimbal_deg"])) == [60, 90]
     assert len(table) == 2  # a row per point and day
     # Each point equals a season run on its own.
