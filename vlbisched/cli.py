@@ -113,6 +113,19 @@ def _out(p: argparse.ArgumentParser, text: str, *aliases: str, required: bool = 
     )
 
 
+def _sources(p: argparse.ArgumentParser, several: str) -> None:
+    """--source or --sources, one of them required."""
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument(
+        "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
+    )
+    which.add_argument(
+        "--sources",
+        metavar="A,B,...",
+        help=f"{several} (one spacecraft; no default: give --source or --sources)",
+    )
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/bhex.toml")
     p.add_argument(
@@ -194,16 +207,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _command(sub, "plan", "plan scans, slews, desaturations and links (CP-SAT)")
     _common(p)
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument(
-        "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
-    )
-    which.add_argument(
-        "--sources",
-        metavar="A,B,...",
-        help="several sources, e.g. M87,SgrA,3C279: the planner picks one bin by bin, "
-        "changing source by an eigen-axis slew (one spacecraft; no default: give --source "
-        "or --sources)",
+    _sources(
+        p,
+        "several sources, e.g. M87,SgrA,3C279: the planner picks one bin by bin, changing "
+        "source by an eigen-axis slew",
     )
     p.add_argument(
         "--spacecraft",
@@ -259,15 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     se = _command(sub, "season", "plan day after day, carrying the state (resumable)")
     _common(se)
-    se_which = se.add_mutually_exclusive_group(required=True)
-    se_which.add_argument(
-        "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
-    )
-    se_which.add_argument(
-        "--sources",
-        metavar="A,B,...",
-        help="several sources each day, e.g. M87,3C279, the source held carried from day to "
-        "day with the roll (one spacecraft; no default: give --source or --sources)",
+    _sources(
+        se,
+        "several sources each day, e.g. M87,3C279, the source held carried from day to day "
+        "with the roll",
     )
     _start(se, "2025-01-01", "first day")
     _end(se, "2025-04-30")
