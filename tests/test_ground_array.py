@@ -174,8 +174,8 @@ def test_vex_scans_are_the_recording_blocks() -> None:
     ]
     sc = s.scenario.model_copy(update={"radio_telescopes": tels})
     cut = replace(s, activities=sorted(acts, key=lambda a: a.start_s), scenario=sc)
-    before = _plan_scans([s], _geometry(s))
-    after = _plan_scans([cut], _geometry(cut))
+    before = _plan_scans([s], {s.source: _geometry(s)})
+    after = _plan_scans([cut], {cut.source: _geometry(cut)})
     assert "ALMA" in before[0].entries
     assert len(after) == len(before) + 1
     first, next_ = after[0], after[1]
