@@ -1,9 +1,11 @@
 """The one path from a request to a plan, for one spacecraft or several.
 
 ``plan_horizon(request)`` strings the stages together, top to bottom: events applied to the
-scenario, each spacecraft's timeline on one shared Sun and Moon, its planning problem with
-the state it carries in, the space-space couplings, the greedy plan, CP-SAT seeded with it,
-the schedules, what the battery costs, and the validator's verdict. ``plan``, ``replan``,
+scenario, each spacecraft's timeline on one shared Sun and Moon (one per source when the
+request names several), its planning problem with the state it carries in, the space-space
+couplings, the greedy plan, CP-SAT seeded with it (with charge states where the greedy plan
+cannot keep the battery up), the schedules, what the battery costs, and the validator's
+verdict. ``plan``, ``replan``,
 each ``season`` day, each ``sweep`` point and the tools/ scripts all call it.
 """
 

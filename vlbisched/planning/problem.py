@@ -38,18 +38,22 @@ __all__ = [
     "PlanProblem",
     "PlanState",
     "SolverSettings",
+    "add_charge_states",
     "block_bins",
     "build_coupling",
     "build_problem",
     "calibration_mask",
+    "eigen_angle_deg",
     "empty_reasons",
     "ground_rule",
     "legal_scan_bins",
     "rest_mask",
     "runs",
     "score",
+    "slew_matrix_bins",
     "uv_cells",
     "uv_weight_bins",
+    "with_charge_states",
 ]
 
 BoolArray = npt.NDArray[np.bool_]
