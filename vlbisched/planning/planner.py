@@ -1,18 +1,21 @@
 """The CP-SAT planner: a time-indexed model of scans, slews, desaturations and links, for
-one spacecraft or several on one source.
+one spacecraft or several on one source, or one spacecraft on several sources.
 
 Time tick: one bin of ``PlanProblem.resolution_s`` (60 s by default). Per spacecraft and
 bin ``b``:
 
-- ``att[r, b]``: the spacecraft holds roll state ``r``; ``slew[b]``: it is slewing. Exactly
-  one of them holds. The roll can only change through a slew of exactly ``slew_bins``.
-- ``scan[r, b]``: pointing at the source in roll ``r`` (only where ``scan_ok``).
+- ``att[r, b]``: the spacecraft holds attitude state ``r`` (a source and a roll, or a charge
+  state with the array to the Sun); ``slew[b]``: it is slewing. Exactly one of them holds.
+  The state can only change through a slew: of exactly ``slew_bins`` when every change takes
+  that long (one source, two rolls), else of the pair's ``slew_matrix`` entry.
+- ``scan[r, b]``: pointing at the state's source in roll ``r`` (only where ``scan_ok``).
 - ``link[r, s, b]``: taking data through optical station ``s`` (only where ``link_ok``).
 - ``desat[b]``: a reaction-wheel desaturation, runs of exactly ``desat_bins``, at most
   ``desat_max_bins`` from one start to the next.
 
 Families of rules are added in this order, one method each: windows, attitude and slews,
-scans (length and budget), links and handovers, desaturations, blackouts, power. Several
+scans (length and budget), links and handovers, recording blocks, desaturations,
+blackouts, power, the sources' hours and roles. Several
 spacecraft share one model: each has its own rules, and each :class:`Coupling` adds a
 literal per bin that holds only when both take data, which space-space cells need. The
 objective is lexicographic: first the weighted number of distinct long-baseline (u,v)
