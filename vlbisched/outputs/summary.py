@@ -185,6 +185,8 @@ def schedule_text(schedule: Any) -> str:
             detail.append(f"{a.from_station} -> {a.station}")
         elif a.station:
             detail.append(a.station)
+        if a.kind in ("slew", "charge") and a.label:
+            detail.append(a.label)  # to and from the charge attitude
         lines.append(
             f"  {a.kind:<13} {h.iso(a.start_s)[:-1].replace('T', ' '):<19}  "
             f"{h.iso(a.end_s)[:-1].replace('T', ' '):<19}  {a.duration_s / 60:>6.1f}  "
