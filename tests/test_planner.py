@@ -10,7 +10,13 @@ import pytest
 
 from vlbisched.planning.greedy import greedy_result
 from vlbisched.planning.planner import solve, tidy_scale
-from vlbisched.planning.problem import PlanProblem, PlanState, SolverSettings, uv_cells
+from vlbisched.planning.problem import (
+    EnergyUnits,
+    PlanProblem,
+    PlanState,
+    SolverSettings,
+    uv_cells,
+)
 from vlbisched.planning.result import Decisions
 
 NB = 24
@@ -66,6 +72,27 @@ def tiny(a: Arrays, **kw) -> PlanProblem:  # type: ignore[no-untyped-def]
     )
     base.update(kw)
     return PlanProblem(**base)
+
+
+def units(**kw) -> EnergyUnits:  # type: ignore[no-untyped-def]
+    """A battery in integer units for a tiny problem: no generation, no loads, lossless,
+    capacity 1000 full; ``kw`` changes any field."""
+    base = dict(
+        gen=np.zeros((1, NB), dtype=np.int64),
+        bus=0,
+        observing=0,
+        link=0,
+        slew=0,
+        desat=0,
+        cap=1000,
+        floor=0,
+        soc0=1000,
+        eff_in=1000,
+        eff_out=1000,
+        max_in=1000,
+    )
+    base.update(kw)
+    return EnergyUnits(**base)
 
 
 def put_cells(a: Arrays, tel: int, bins: list[int], cells: list[int]) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from ortools.sat.python import cp_model
 
-from tests.test_planner import NB, arrays, assert_optimal, put_cells, tiny
+from tests.test_planner import NB, arrays, assert_optimal, put_cells, tiny, units
 from vlbisched.planning.greedy import greedy_result
 from vlbisched.planning.planner import _Model, cell_upper_bound, solve
 from vlbisched.planning.problem import IntervalSet, legal_scan_bins, runs, thermal_guard
@@ -181,25 +181,10 @@ def test_a_joint_plan_is_never_below_its_hint() -> None:
     assert_optimal(r, 20.0)
 
 
-def _drained(nb: int = NB) -> object:
+def _drained() -> object:
     """One roll, the Sun behind the array all day: pointing at the source, the battery
     drains 10 units a bin from 100 to a floor of 50, so not even idling lasts the horizon."""
-    from vlbisched.planning.problem import EnergyUnits
-
-    e = EnergyUnits(
-        gen=np.zeros((1, nb), dtype=np.int64),
-        bus=10,
-        observing=0,
-        link=0,
-        slew=0,
-        desat=0,
-        cap=1000,
-        floor=50,
-        soc0=100,
-        eff_in=1000,
-        eff_out=1000,
-        max_in=1000,
-    )
+    e = units(bus=10, floor=50, soc0=100)
     return tiny(arrays(), energy=e, soc0_wh=1.0)
 
 

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import importlib.util
 import re
-import subprocess
-import sys
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,6 +18,7 @@ from vlbisched.schedules.schedule import Schedule, load_plan
 from vlbisched.schedules.validate import validate
 
 from .conftest import BHEX
+from .test_vex import pyvexfile_verify
 
 SOURCES = ["M87", "3C279"]
 DAY = ["--start", "2025-03-01", "--set", "planner.time_limit_s=1", "--quiet"]
@@ -82,12 +81,7 @@ def test_exports_give_each_scan_its_source(
         (hit,) = [a for a in schedule.of_kind("scan") if a.start_s - 1 <= t < a.end_s]
         assert hit.source == src
     if importlib.util.find_spec("pyvexfile") is not None:
-        run = subprocess.run(
-            [sys.executable, "-m", "pyvexfile", str(vex), "--verify"],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
+        run = pyvexfile_verify(vex)
         assert run.returncode == 0 and "no problems found" in run.stdout, run.stdout
     # Station tables: a radio row has the source of its VEX scan, elevations towards it.
     table = pd.read_csv(tmp_path / "stations" / "all_stations.csv")

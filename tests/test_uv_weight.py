@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tests.test_planner import NB, arrays, put_cells, tiny
+from tests.test_planner import NB, arrays, put_cells, tiny, units
 from vlbisched.planning.greedy import greedy_result
 from vlbisched.planning.planner import solve
 from vlbisched.planning.problem import curve_weight, runs, score, uv_weight_bins
@@ -140,7 +140,6 @@ def test_the_filled_plan_is_used_only_when_it_obeys_every_rule() -> None:
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import _Couplings, _fill_hint, _Model
-    from vlbisched.planning.problem import EnergyUnits
     from vlbisched.planning.result import Decisions
 
     a = arrays()
@@ -153,20 +152,7 @@ def test_the_filled_plan_is_used_only_when_it_obeys_every_rule() -> None:
         scan=np.isin(np.arange(NB), range(4, 10)),
         station=np.where(np.isin(np.arange(NB), [4, 7, 9]), 0, -1),
     )
-    battery = EnergyUnits(
-        gen=np.zeros((1, NB), dtype=np.int64),
-        bus=0,
-        observing=0,
-        link=10,
-        slew=0,
-        desat=0,
-        cap=1000,
-        floor=950,
-        soc0=1000,
-        eff_in=1000,
-        eff_out=1000,
-        max_in=0,
-    )
+    battery = units(link=10, floor=950, max_in=0)
     for energy, used in ((None, True), (battery, False)):
         p = tiny(a, handover_bins=2, energy=energy)
         m = cp_model.CpModel()

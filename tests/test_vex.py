@@ -149,26 +149,26 @@ def test_every_link_of_the_mode_is_defined(exported: Path) -> None:
             assert value.split(":")[2].strip() in defined  # its IF
 
 
-def test_pyvexfile_verifies_the_file_without_errors_or_warnings(exported: Path) -> None:
-    vex = next(exported.glob("*.vex"))
-    run = subprocess.run(
+def pyvexfile_verify(vex: Path) -> subprocess.CompletedProcess[str]:
+    """pyvexfile's own check of a VEX file (a correlator-side parser)."""
+    return subprocess.run(
         [sys.executable, "-m", "pyvexfile", str(vex), "--verify"],
         capture_output=True,
         text=True,
         check=False,
     )
+
+
+def test_pyvexfile_verifies_the_file_without_errors_or_warnings(exported: Path) -> None:
+    vex = next(exported.glob("*.vex"))
+    run = pyvexfile_verify(vex)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "no problems found" in run.stdout
     assert "warning" not in run.stdout.lower() and "error" not in run.stdout.lower()
     # And it does complain when a link is broken.
     broken = vex.with_name("broken.vex")
     broken.write_text(vex.read_text().replace("BBC_assign = &BBC01", "BBC_assign = &BBC02"))
-    run = subprocess.run(
-        [sys.executable, "-m", "pyvexfile", str(broken), "--verify"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    run = pyvexfile_verify(broken)
     assert run.returncode == 1 and "&BBC01" in run.stdout
 
 
@@ -278,12 +278,7 @@ def test_joint_plan_vex_verifies_with_both_orbiting_sites(
     (vex,) = out.glob("*.vex")
     text = vex.read_text()
     assert _check_keywords(text) == []
-    run = subprocess.run(
-        [sys.executable, "-m", "pyvexfile", str(vex), "--verify"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    run = pyvexfile_verify(vex)
     assert run.returncode == 0 and "no problems found" in run.stdout, run.stdout
     _, plans = load_plan(theza_joint_day)
     for plan in plans:

@@ -84,18 +84,13 @@ def incidence_deg(snap: Snapshot, roll: float | FloatArray, panel: SolarPanel) -
 
 def generation_w(snap: Snapshot, roll: float | FloatArray, panel: SolarPanel) -> FloatArray:
     """Electrical power from the array, W, at the snapshot's epochs."""
-    sun = snap.sun
-    sep = angle_deg(sun.direction, snap.earth.direction)
-    lit = lit_fraction(sun.radius_deg, snap.earth.radius_deg, sep)
-    sun_km = snap.geometry.sun_km(snap.t) - snap.r_sc
-    dist = np.sqrt(dot(sun_km, sun_km))
-    flux = SOLAR_CONSTANT_W_M2 * (AU_KM / dist) ** 2
     cos_i = np.maximum(np.cos(np.radians(incidence_deg(snap, roll, panel))), 0.0)
-    return flux * panel.area_m2 * panel.efficiency * panel.degradation * cos_i * lit
+    return sun_generation_w(snap, panel) * cos_i
 
 
 def sun_generation_w(snap: Snapshot, panel: SolarPanel) -> FloatArray:
-    """Array power with the panel turned to face the Sun (the charge attitude), W."""
+    """Array power with the panel turned to face the Sun (the charge attitude), W: the
+    flux at the spacecraft's distance, the Earth's shadow, the panel's conversion."""
     sun = snap.sun
     sep = angle_deg(sun.direction, snap.earth.direction)
     lit = lit_fraction(sun.radius_deg, snap.earth.radius_deg, sep)

@@ -17,8 +17,10 @@ sample in each window.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
-from datetime import timedelta
+from datetime import datetime, timedelta
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -31,7 +33,7 @@ from vlbisched.core.orbit import make_orbit
 from vlbisched.core.times import TimeLike
 from vlbisched.scenario import Scenario, Source
 
-__all__ = ["AllSky", "allsky", "opposition_days", "plan_roll", "sky_grid"]
+__all__ = ["AllSky", "allsky", "opposition_days", "opposition_snapshots", "plan_roll", "sky_grid"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -48,6 +50,30 @@ def sky_grid(step_deg: float) -> tuple[FloatArray, FloatArray]:
 def _unit(ra_deg: FloatArray, dec_deg: FloatArray) -> FloatArray:
     a, d = np.radians(ra_deg), np.radians(dec_deg)
     return np.stack([np.cos(d) * np.cos(a), np.cos(d) * np.sin(a), np.sin(d)])
+
+
+def opposition_snapshots(
+    scenario: Scenario,
+    craft: Any,
+    system: SolarSystem,
+    orbit: Any,
+    ra: FloatArray,
+    dec: FloatArray,
+    days: npt.NDArray[np.int64],
+    start: datetime,
+    t: FloatArray,
+) -> Iterator[tuple[int, Geometry, Snapshot]]:
+    """Each direction ``k`` (a source of its own) on its day ``start + days[k]`` at times
+    ``t`` of that day, day by day, so that a day's source-independent geometry is computed
+    once and shared by its directions."""
+    base = None
+    for k in np.argsort(days, kind="stable").tolist():
+        day0 = start + timedelta(days=int(days[k]))
+        src = Source(name=f"ra{ra[k]:g}_dec{dec[k]:g}", ra_deg=float(ra[k]), dec_deg=float(dec[k]))
+        geo = Geometry(scenario, src, Horizon(day0, 86400.0), craft, system, orbit)
+        if base is None or base.geometry.horizon.start_utc != day0:
+            base = geo.at(t)
+        yield k, geo, base.for_geometry(geo)
 
 
 def opposition_days(
@@ -109,14 +135,9 @@ def allsky(
     t_day = np.arange(0.0, 86400.0, sample_s)
     by_name = {c.name: c for c in constraints}
     rows = []
-    base = None  # the day's source-independent geometry, shared by its directions
-    for k in np.argsort(days, kind="stable").tolist():
-        day0 = start + timedelta(days=int(days[k]))
-        src = Source(name=f"ra{ra[k]:g}_dec{dec[k]:g}", ra_deg=float(ra[k]), dec_deg=float(dec[k]))
-        geo = Geometry(scenario, src, Horizon(day0, 86400.0), craft, system, orbit)
-        if base is None or base.geometry.horizon.start_utc != day0:
-            base = geo.at(t_day)
-        snap = base.for_geometry(geo)
+    for k, geo, snap in opposition_snapshots(
+        scenario, craft, system, orbit, ra, dec, days, start, t_day
+    ):
         roll = plan_roll(geo, snap)
         occ = snap.occultation_margin_deg() >= 0
         seen = np.stack([c.margin(snap, roll) >= 0 for c in ground]) & occ[None, :]
@@ -124,7 +145,7 @@ def allsky(
         row: dict[str, float | int | str] = {
             "ra_deg": float(ra[k]),
             "dec_deg": float(dec[k]),
-            "date": f"{day0:%Y-%m-%d}",
+            "date": f"{geo.horizon.start_utc:%Y-%m-%d}",
             "points": n,
         }
         combined = np.ones(t_day.size, bool)

@@ -133,10 +133,14 @@ def allsky_tracks(
     """The paper's all-sky source set: every direction of an RA/Dec grid (cell centres,
     ``step_deg`` apart) over one day, its opposition day in the year from ``start``, under
     the scenario's roll plan. Each direction counts as one source."""
-    from datetime import timedelta
 
     from vlbisched.core.orbit import make_orbit
-    from vlbisched.operations.allsky import opposition_days, plan_roll, sky_grid
+    from vlbisched.operations.allsky import (
+        opposition_days,
+        opposition_snapshots,
+        plan_roll,
+        sky_grid,
+    )
 
     day0 = utc_datetime(start, "start").replace(hour=0, minute=0, second=0, microsecond=0)
     n_days = 366
@@ -150,19 +154,15 @@ def allsky_tracks(
     t = np.arange(0.0, 86400.0, step_s)
     out: dict[str, dict[str, FloatArray]] = {}
     radii: dict[str, list[float]] = {"sun": [], "earth": [], "moon": []}
-    base = None
-    for k in np.argsort(days, kind="stable").tolist():
-        when = day0 + timedelta(days=int(days[k]))
-        src = Source(name=f"ra{ra[k]:g}_dec{dec[k]:g}", ra_deg=float(ra[k]), dec_deg=float(dec[k]))
-        geo = Geometry(scenario, src, Horizon(when, 86400.0), craft, system, orbit)
-        if base is None or base.geometry.horizon.start_utc != when:
-            base = geo.at(t)
-        snap = base.for_geometry(geo)
+    for _, geo, snap in opposition_snapshots(
+        scenario, craft, system, orbit, ra, dec, days, day0, t
+    ):
         a = snap.pointing(plan_roll(geo, snap)).matrix()
-        out[src.name] = {}
+        name = geo.source.name
+        out[name] = {}
         for body in ("sun", "earth", "moon"):
             b = snap.body(body)
-            out[src.name][body] = np.einsum("nij,jn->ni", a, b.direction)
+            out[name][body] = np.einsum("nij,jn->ni", a, b.direction)
             radii[body].append(float(b.radius_deg.mean()))
     return BodyTracks(out, {k: float(np.mean(v)) for k, v in radii.items()}, t.size)
 

@@ -620,15 +620,13 @@ def with_charge_states(p: PlanProblem, tls: Sequence[Timeline]) -> PlanProblem:
     edges = res * np.arange(nb + 1, dtype=np.float64)
     craft = tls[0].spacecraft
     ops, panel = craft.operations, craft.solar_panel
-    width = edges[1] - edges[0]
-    sub = (edges[:-1, None] + width * np.linspace(0.0, 1.0, 7)[None, :]).ravel()
-    snaps = [t.geometry.at(sub) for t in tls]
+    snaps = [t.geometry.at(bin_epochs(edges)) for t in tls]
     turn = np.zeros(nr, dtype=np.int64)
     for i in range(nr):
         snap = snaps[p.state_source[i]]
         worst = float(incidence_deg(snap, p.roll_states[i], panel).max(initial=0.0))
         turn[i] = max(1, math.ceil((worst / ops.slew_rate_deg_s + ops.slew_settle_s) / res - 1e-9))
-    sun_w = sun_generation_w(snaps[0], panel).reshape(-1, 7).min(axis=1)
+    sun_w = sun_generation_w(snaps[0], panel).reshape(-1, BIN_SAMPLES).min(axis=1)
     # In the battery's integer units, rounded down like every generation row.
     charge_gen = np.floor(sun_w * res / 3600.0 * 100 + 1e-9).astype(np.int64)
     return add_charge_states(p, turn, charge_gen)
@@ -921,13 +919,21 @@ class EnergyUnits:
         return soc
 
 
-def bin_generation_w(tl: Timeline, edges: FloatArray, samples: int = 7) -> FloatArray:
+#: epochs a bin is sampled at for the array's output (its least counts) and the turn to the Sun
+BIN_SAMPLES = 7
+
+
+def bin_epochs(edges: FloatArray, samples: int = BIN_SAMPLES) -> FloatArray:
+    """``samples`` epochs across each bin, both edges included, bin by bin."""
+    width = edges[1] - edges[0]
+    return (edges[:-1, None] + width * np.linspace(0.0, 1.0, samples)[None, :]).ravel()
+
+
+def bin_generation_w(tl: Timeline, edges: FloatArray, samples: int = BIN_SAMPLES) -> FloatArray:
     """Least array power over each bin, per roll state, (rolls, bins), W."""
     from vlbisched.core.power import generation_w
 
-    width = edges[1] - edges[0]
-    sub = (edges[:-1, None] + width * np.linspace(0.0, 1.0, samples)[None, :]).ravel()
-    snap = tl.geometry.at(sub)
+    snap = tl.geometry.at(bin_epochs(edges, samples))
     panel = tl.spacecraft.solar_panel
     out = np.empty((len(tl.roll_states), edges.size - 1))
     for i, r in enumerate(tl.roll_states):
