@@ -219,6 +219,23 @@ def test_greedy_follows_the_same_rules_and_cp_sat_beats_it() -> None:
     assert r.objective >= g.objective  # both in weighted cells
 
 
+def test_greedy_spends_the_budget_where_cells_are_new() -> None:
+    # One window 0-11 whose track stays in cell 0 for six bins, then in cell 1; budget 4.
+    # The longest window first would take 0-3 (cell 0 alone); the most new cells per bin
+    # takes a scan across the boundary, both cells, and CP-SAT has nothing left to prove.
+    a = arrays()
+    a.scan_ok[0, :12] = a.link_ok[0, 0, :12] = True
+    put_cells(a, 0, list(range(12)), [0] * 6 + [1] * 6)
+    p = tiny(a, budget_bins=4)
+    g = greedy_result([p])
+    assert g.objective == 2.0
+    d = g.plans[0]
+    assert d.scan[5] and d.scan[6] and d.scan.sum() <= 4
+    r = solve(p, hints=g.plans)
+    assert_optimal(r, 2.0)
+    assert r.phases[0]["proof"] == "the hint reaches the reachable-cell bound"
+
+
 def test_uv_cells_fold_conjugates() -> None:
     u, v = np.array([0.0, 0.0, 21.0, -21.0, 5.0]), np.array([21.0, -21.0, 0.0, 0.0, 5.0])
     cells = uv_cells(u, v, 20.0, 1.0, 10.0)

@@ -3,6 +3,8 @@ eigen-axis angle, and a validator that checks each scan against its own source."
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -75,6 +77,22 @@ def test_greedy_plans_several_sources_under_the_same_rules() -> None:
     g = greedy_result([p]).plans[0]
     assert g.scan[:10].all() and g.scan[12:].all()
     assert runs(g.slew) == [(10, 12)]
+
+
+def test_greedy_shares_the_budget_between_sources() -> None:
+    # A's track crosses cells 0 and 1 in 0-11, B's cells 100 and 101 in 12-23; budget 8.
+    # The longest window first spends it all on A (2 cells); the most new cells per bin
+    # takes both boundaries, A's and then B's after a 2-bin slew: all 4 cells.
+    p = two_sources(range(12), range(12, NB), budget_bins=8)
+    half = np.arange(NB) // 6  # 0, 1 on A's bins, 2, 3 on B's
+    cell = np.stack([np.where(half < 2, half, -1), np.where(half >= 2, 98 + half, -1)])
+    p = replace(p, cell=cell)
+    g = greedy_result([p])
+    assert g.objective == 4.0
+    d = g.plans[0]
+    assert d.scan[5] and d.scan[6] and d.scan[17] and d.scan[18]
+    assert d.scan.sum() <= 8 and len(runs(d.slew)) == 1
+    assert_optimal(solve(p, hints=g.plans), 4.0)
 
 
 def test_state_labels_and_unknown_state_source() -> None:

@@ -706,6 +706,9 @@ class PlannerSettings(Model):
         | None
     ) = None
     time_limit_s: Annotated[float, Field(gt=0)] = 30.0
+    #: the second phase (weighted data, among plans of the best cells) stops once its plan
+    #: is proven within this share of its bound; 0 searches to the time limit
+    tie_break_gap: Annotated[float, Field(ge=0, lt=1)] = 0.005
     workers: Annotated[int, Field(ge=1, le=64)] = 1
     seed: int = 1
     #: in a plan with calibrators: no target data more than this many hours after the

@@ -21,7 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from vlbisched.errors import ScenarioError
-from vlbisched.planning.problem import Coupling, PlanProblem, runs, score
+from vlbisched.planning.problem import Coupling, PlanProblem, legal_scan_bins, runs, score
 from vlbisched.planning.result import (
     Decisions,
     PlanResult,
@@ -71,9 +71,9 @@ def greedy_plan(p: PlanProblem) -> Decisions:
     """Longest windows first, under every rule of the CP-SAT model. With several sources,
     the better of that over every source's states and each source's alone (by weighted
     cells, then weighted long-baseline minutes, a plan the battery carries first)."""
+    plans = [_longest_first(p), _complete(p, _coverage_scans(p))]
     if not p.several_sources:
-        return _longest_first(p)
-    plans = [_longest_first(p)]
+        return max(plans, key=lambda d: _rank(p, d))
     for s in range(len(p.sources)):
         other = np.asarray(p.state_source) != s
         alone = replace(
@@ -81,15 +81,21 @@ def greedy_plan(p: PlanProblem) -> Decisions:
         )
         plans.append(_longest_first(alone))
 
-    def rank(d: Decisions) -> tuple[bool, bool, float, float]:
-        f = score(p, d)
-        ok = power_ok(p, d) and source_rules_ok(p, d)
-        return ok, minimums_met(p, d), f["weighted_cells"], f["weighted_long_baseline_minutes"]
+    return max(plans, key=lambda d: _rank(p, d))
 
-    return max(plans, key=rank)
+
+def _rank(p: PlanProblem, d: Decisions) -> tuple[bool, bool, float, float]:
+    f = score(p, d)
+    ok = power_ok(p, d) and source_rules_ok(p, d)
+    return ok, minimums_met(p, d), f["weighted_cells"], f["weighted_long_baseline_minutes"]
 
 
 def _longest_first(p: PlanProblem) -> Decisions:
+    return _complete(p, _longest_scans(p))
+
+
+def _longest_scans(p: PlanProblem) -> np.ndarray:
+    """The state of the scan holding each bin (-1: none), longest windows first."""
     nb, nr = p.n_bins, len(p.roll_states)
     scan_roll = np.full(nb, -1, dtype=np.int64)  # roll of the scan holding the bin, or -1
     busy = p.blocked.copy()  # bins no new scan may take (blackouts, slews kept free)
@@ -139,6 +145,147 @@ def _longest_first(p: PlanProblem) -> Decisions:
                     by_source[(src, int(p.day[k]))] -= 1
                 continue
             scan_roll[a:keep] = r
+    return scan_roll
+
+
+def _coverage_scans(p: PlanProblem) -> np.ndarray:
+    """The state of the scan holding each bin (-1: none), chosen as budgeted maximum
+    coverage: again and again the window of a legal scan run that adds the most weighted
+    long-baseline cells per scan bin to those already taken. Cells repeat along a (u,v)
+    track, so a long scan adds ever fewer; this spends the budget where cells are new, on
+    whichever source. Then, while budget is left, the windows of most data weight
+    (``uv_weight``) per bin. Runs are re-scored lazily: a run's best ratio can only fall."""
+    nb, nr = p.n_bins, len(p.roll_states)
+    scan_roll = np.full(nb, -1, dtype=np.int64)
+    fixed_roll = p.initial_state()
+    legal = legal_scan_bins(p)
+    state_source = np.asarray(p.state_source)
+    every = np.arange(len(p.telescopes))
+    rows_of = [
+        every if p.row_source is None else np.flatnonzero(np.asarray(p.row_source) == s)
+        for s in range(len(p.sources))
+    ]
+    long = p.long & (p.cell >= 0)
+    # The previous bin of each row with the same cell: bin j is the first of its cell in a
+    # window starting at a exactly when prev[k, j] < a.
+    prev = np.full(p.cell.shape, -1, dtype=np.int64)
+    for k in range(len(p.telescopes)):
+        idx = np.flatnonzero(long[k])
+        order = idx[np.lexsort((idx, p.cell[k][idx]))]
+        same = p.cell[k][order[1:]] == p.cell[k][order[:-1]]
+        prev[k, order[1:][same]] = order[:-1][same]
+    best = np.zeros(int(p.cell.max(initial=-1)) + 2, dtype=np.int64)
+    weights = np.asarray(p.weights, np.int64)
+    days = [int(d) for d in np.unique(p.day)]
+    left = {d: p.budget_for(d) for d in days}
+    n_src = len(p.sources)
+    by_source = {(s, d): 0 for s in range(n_src) for d in days}
+    step = max(1, p.min_scan_bins // 6)
+
+    def room(src: int, a: int, b: int, first_pass: bool) -> int:
+        """How far from a a scan may run in [a, b) within the budgets of its days."""
+        hi = p.max_bins(src)
+        hi = hi if hi >= 0 else nb
+        cap = min(hi, p.min_bins(src)) if first_pass else hi
+        end = a
+        while end < b:
+            day = int(p.day[end])
+            n = min(left[day], cap - by_source[(src, day)])
+            stop = end + int(np.count_nonzero(p.day[end:b] == day))
+            if n < stop - end:
+                return end + max(n, 0)
+            end = stop
+        return end
+
+    def best_window(
+        r: int, a: int, b: int, first_pass: bool, cells_first: bool
+    ) -> tuple[float, int, int, int]:
+        """(gain per bin, gain, start, end) of the best window in the free run [a, b):
+        new weighted cells, or (``cells_first`` false) weighted data."""
+        src = int(state_source[r])
+        a, b = _trim_for_slews(p, scan_roll, p.blocked, a, b, r, fixed_roll)
+        none = (0.0, 0, a, a)
+        if b <= a:
+            return none
+        before = scan_roll[a - 1] == r if a > 0 else False
+        after = scan_roll[b] == r if b < nb else False
+        joined = 0
+        if before:
+            lo = a
+            while lo > 0 and scan_roll[lo - 1] == r:
+                lo -= 1
+            joined += a - lo
+        rows = rows_of[src]
+        starts = np.unique(np.append(np.arange(a, b, step), [a, max(a, b - p.min_scan_bins)]))
+        if cells_first:
+            cells = p.cell[rows, a:b]
+            marg = np.where(
+                long[rows, a:b], np.maximum(weights[rows, None] - best[np.maximum(cells, 0)], 0), 0
+            )
+            bins = np.arange(a, b)
+            fresh = prev[rows, a:b][None, :, :] < starts[:, None, None]
+            fresh &= (bins[None, :] >= starts[:, None])[:, None, :]
+            gain = np.cumsum((marg[None] * fresh).sum(axis=1), axis=1)  # (starts, bins)
+        else:
+            data = np.cumsum(p.uv_weight[rows, a:b].sum(axis=0))
+            gain = np.repeat(data[None, :], starts.size, axis=0)
+            gain -= np.where(starts > a, data[np.maximum(starts - a - 1, 0)], 0)[:, None]
+        choice = none
+        for i, st in enumerate(starts.tolist()):
+            end = room(src, st, b, first_pass)
+            shortest = 1 if st == a and before else p.min_scan_bins
+            lengths = np.arange(1, end - st + 1)
+            ok = (lengths >= shortest) | ((st + lengths == b) & after)
+            ok &= lengths + (joined if st == a else 0) <= p.max_scan_bins
+            if not ok.any():
+                continue
+            g = gain[i, st - a : end - a]
+            ratio = np.where(ok, g / lengths, -1.0)
+            j = int(np.argmax(ratio))
+            if g[j] > 0 and (ratio[j], g[j]) > (choice[0], choice[1]):
+                choice = (float(ratio[j]), int(g[j]), st, st + j + 1)
+        return choice
+
+    minimums = any(p.min_bins(s) > 0 for s in range(n_src))
+    passes = [(True, True)] if minimums else []
+    passes += [(False, True), (False, False)]
+    for first_pass, cells_first in passes:
+        bounds: dict[tuple[int, int, int], float] = {}
+        while True:
+            free = legal & (scan_roll < 0)[None, :] & ~p.blocked[None, :]
+            current = {(r, a, b) for r in range(nr) for a, b in runs(free[r])}
+            if first_pass:
+                current = {c for c in current if p.min_bins(int(state_source[c[0]])) > 0}
+            # Lazy: score the run with the highest last known ratio until one stays on top.
+            order = sorted(current, key=lambda c: -bounds.get(c, np.inf))
+            top: tuple[float, int, int, int, int] | None = None
+            for c in order:
+                if top is not None and bounds.get(c, np.inf) <= top[0]:
+                    break
+                ratio, g, st, end = best_window(c[0], c[1], c[2], first_pass, cells_first)
+                bounds[c] = ratio
+                if g > 0 and (top is None or ratio > top[0]):
+                    top = (ratio, g, st, end, c[0])
+            if top is None:
+                break
+            _, _, st, end, r = top
+            scan_roll[st:end] = r
+            src = int(state_source[r])
+            for k in range(st, end):
+                left[int(p.day[k])] -= 1
+                by_source[(src, int(p.day[k]))] += 1
+            rows = rows_of[src]
+            for k in rows.tolist():
+                hit = np.flatnonzero(long[k, st:end]) + st
+                np.maximum.at(best, p.cell[k, hit], int(weights[k]))
+    return scan_roll
+
+
+def _complete(p: PlanProblem, scan_roll: np.ndarray) -> Decisions:
+    """The plan around chosen scans: roles, slews, desaturations, links, recording blocks
+    and the battery, each trimming the scans where it must."""
+    nb = p.n_bins
+    fixed_roll = p.initial_state()
     _obey_roles(p, scan_roll)
 
     slew = _slews(p, scan_roll, fixed_roll)

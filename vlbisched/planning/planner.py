@@ -735,6 +735,8 @@ def solve(
     pairs = _Couplings(m, models, couplings)
     _share_stations(m, models)
     cells_phase = settings.objective == "cells"
+    # The tie-break may stop short of a proof; the main objective never does.
+    gap = settings.tie_break_gap if cells_phase else 0.0
     objectives: list[tuple[str, Any]] = []
     cap = 0  # hundredths of a weighted cell
     if cells_phase:
@@ -810,7 +812,7 @@ def solve(
             start = hint_cells if is_cells else None
             work: dict[str, float] = {}
             value, window_values, n, capped = window_search(
-                m, models, window_values, expr, start, share, work
+                m, models, window_values, expr, start, share, work, 0.0 if is_cells else gap
             )
             wall_stop |= capped
             phases.append(
@@ -832,9 +834,15 @@ def solve(
             continue
         m.maximize(expr)
         solver = _solver(settings, share)
+        if not is_cells:
+            solver.parameters.relative_gap_limit = gap
         status = solver.status_name(solver.solve(m))
         wall_stop |= _wall_capped(solver, status)
         ok = status in ("OPTIMAL", "FEASIBLE")
+        within = status == "OPTIMAL" and solver.objective_value < solver.best_objective_bound
+        if within:
+            # Stopped by the gap limit, not by a proof: say so.
+            status = "FEASIBLE"
         scale = WEIGHT_SCALE if is_cells else 1
         phases.append(
             {
@@ -847,6 +855,8 @@ def solve(
                 "branches": solver.num_branches,
             }
         )
+        if within:
+            phases[-1]["note"] = f"stopped within planner.tie_break_gap = {gap:g} of its bound"
         if k > 0 and fill:
             phases[-1]["start"] = fill
         if not ok:
@@ -1199,6 +1209,7 @@ def window_search(
     value: float | None,
     limit_s: float,
     work: dict[str, float] | None = None,
+    gap: float = 0.0,
 ) -> tuple[float, dict[int, int], int, bool]:
     """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
     plan (``values`` by proto index, every decision included): a time-window neighbourhood
@@ -1206,7 +1217,8 @@ def window_search(
     equal share of ``limit_s`` (deterministic). A window's plan is kept when it improves on
     ``value`` (any feasible plan when None). Returns the objective, the plan, the number of
     windows and whether a wall-clock cap stopped any of them; ``work`` (if given) gathers
-    their deterministic time and branches."""
+    their deterministic time and branches. ``gap``: a window stops once proven within this
+    share of its own bound."""
     p = models[0].p
     day = max(1, round(86400.0 / p.resolution_s))
     starts = window_starts(p.n_bins, day)
@@ -1226,6 +1238,7 @@ def window_search(
         for i, x in values.items():
             sub.add_hint(sub.get_int_var_from_proto_index(i), x)
         window = _solver(p.settings, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)
+        window.parameters.relative_gap_limit = gap
         st = window.status_name(window.solve(sub))
         capped |= _wall_capped(window, st)
         if work is not None:

@@ -85,10 +85,17 @@ class SolverSettings:
     time_limit_s: float = 30.0  # deterministic time, split over the phases
     workers: int = 1
     seed: int = 1
+    tie_break_gap: float = 0.0  # the second phase stops within this share of its bound
 
     @classmethod
     def of(cls, planner: Any) -> SolverSettings:
-        return cls(planner.objective, planner.time_limit_s, planner.workers, planner.seed)
+        return cls(
+            planner.objective,
+            planner.time_limit_s,
+            planner.workers,
+            planner.seed,
+            planner.tie_break_gap,
+        )
 
     @property
     def objective_unit(self) -> str:
