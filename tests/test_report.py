@@ -20,6 +20,7 @@ import pytest
 
 from vlbisched.cli import main
 from vlbisched.outputs.report import _verdict
+from vlbisched.outputs.summary import field_metrics_line
 from vlbisched.schedules.files import PlanManifest, Verdict, read_model, scenario_sha256
 from vlbisched.schedules.schedule import load_plan
 
@@ -83,6 +84,10 @@ def test_report_sections_in_reading_order(report: Path) -> None:
     assert solver.count("<tr>") == 1 + len(manifest.solver.phases) + 1
     for phase in manifest.solver.phases:
         assert html_text(phase["objective"]) in solver
+    # The field's (u,v) metrics of the plan's one source, as the plan text has them.
+    _, (one,) = load_plan(REFERENCE)
+    line = html_text(field_metrics_line(one.metrics))
+    assert f"<td>(u,v) field</td><td>{line}</td>" in _section(text, "plan")
     # The constraint summary is the one `windows` prints.
     constraints = _section(text, "constraints")
     assert "bhex / BHEX: M87 from 2025-01-01T00:00:00Z" in constraints

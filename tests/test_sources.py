@@ -3,6 +3,8 @@ eigen-axis angle, and a validator that checks each scan against its own source."
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -75,6 +77,41 @@ def test_greedy_plans_several_sources_under_the_same_rules() -> None:
     g = greedy_result([p]).plans[0]
     assert g.scan[:10].all() and g.scan[12:].all()
     assert runs(g.slew) == [(10, 12)]
+
+
+def test_field_metrics_are_of_each_source_not_pooled() -> None:
+    # A's (u,v) points lie along u, B's along v: each alone is a line, whose beam is
+    # unbounded across it, while pooled they would make a cross of one bounded beam.
+    from vlbisched.core.uv import field_metrics
+    from vlbisched.schedules.schedule import plan_metrics
+
+    r = np.linspace(1.0, 10.0, NB)
+    u, v = np.zeros((2, NB)), np.zeros((2, NB))
+    u[0], v[1] = r, r
+    p = two_sources(range(10), range(12, NB), u_glambda=u, v_glambda=v)
+    d = solve(p).plans[0]
+    m = plan_metrics(p, d, [], None, fov_uas=100.0)
+    taken = p.taken(d)
+    assert taken[0].any() and taken[1].any()
+    assert list(m["by_source"]) == ["A", "B"]
+    for k, name in enumerate(("A", "B")):
+        own = field_metrics(u[k][taken[k]], v[k][taken[k]], 100.0)
+        assert m["by_source"][name] == own
+        assert own["beam_major_uas"] is None
+    pooled = field_metrics(u[taken], v[taken], 100.0)
+    assert pooled["beam_major_uas"] is not None
+    for name in ("A", "B"):
+        assert pooled["uv_filling_fraction"] != m["by_source"][name]["uv_filling_fraction"]
+    # Several images: no pooled figure at the top as if they were one.
+    assert "uv_filling_fraction" not in m and "beam_major_uas" not in m
+    # One source keeps the top-level keys, and no by_source.
+    one = two_sources(range(10), range(0), u_glambda=u, v_glambda=v)
+    one = replace(one, sources=("A",), state_source=(0, 0, 0), row_source=np.array([0, 0]))
+    d1 = solve(one).plans[0]
+    m1 = plan_metrics(one, d1, [], None, fov_uas=100.0)
+    assert "by_source" not in m1
+    t1 = one.taken(d1)
+    assert {k: m1[k] for k in pooled} == field_metrics(u[t1], v[t1], 100.0)
 
 
 def test_state_labels_and_unknown_state_source() -> None:

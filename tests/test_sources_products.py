@@ -58,6 +58,13 @@ def test_the_plan_observes_both_and_draws_each(day: tuple[Path, str], schedule: 
     assert sum(hours.values()) == pytest.approx(schedule.metrics["scan_hours"], abs=1e-3)
     assert f"scan hours by source: M87 {hours['M87']:.2f}, 3C279 {hours['3C279']:.2f}" in text
     assert "BHEX: M87 + 3C279" in text
+    # Each source is an image of its own: its field metrics apart, none pooled.
+    mt = schedule.metrics
+    assert list(mt["by_source"]) == SOURCES and "uv_filling_fraction" not in mt
+    for name in SOURCES:
+        fm = mt["by_source"][name]
+        assert f"{name}: (u,v) filling fraction {fm['uv_filling_fraction']:.3f}" in text
+    assert "\n(u,v) filling fraction" not in text
     for name in SOURCES:  # a timeline and an image per source
         assert (out / "BHEX" / f"timeline-{name}.png").stat().st_size > 0
         assert (out / "BHEX" / f"uv-{name}.png").stat().st_size > 0
@@ -107,6 +114,8 @@ def test_report_lists_the_sources_and_draws_each(day: tuple[Path, str], tmp_path
     assert "<title>bhex BHEX: M87, 3C279, 2025-03-01" in page
     assert "<td>sources</td><td>M87, 3C279</td>" in page
     assert "<td>scan hours on 3C279</td>" in page
+    assert "<td>(u,v) field of M87</td><td>(u,v) filling fraction" in page
+    assert "<td>(u,v) field of 3C279</td>" in page and "<td>(u,v) field</td>" not in page
     assert "<th>source</th>" in page  # the source of each radio telescope's VEX scan
     captions = re.findall(r"<figcaption>(.*?)</figcaption>", page)
     for name in SOURCES:
@@ -156,6 +165,13 @@ def test_a_season_of_several_sources(tmp_path: Path) -> None:
     by_source = table.scan_hours_M87 + table.scan_hours_3C279
     assert by_source.to_numpy() == pytest.approx(table.scan_hours.to_numpy(), abs=1e-3)
     (first,), (second,) = (load_plan(out / "days" / d)[1] for d in ("2025-03-01", "2025-03-02"))
+    # The field's metrics of each source, as its day's schedule has them; no pooled column.
+    fields = ("uv_filling_fraction", "largest_gap_metric", "beam_major_uas", "beam_minor_uas")
+    assert not set(fields) & set(table.columns)
+    for name in SOURCES:
+        for key in ("uv_filling_fraction", "largest_gap_metric", "beam_minor_uas"):
+            assert table[f"{key}_{name}"].iloc[0] == first.metrics["by_source"][name][key]
+        assert f"beam_major_uas_{name}" in table.columns
     assert first.sources == second.sources == SOURCES
     assert second.state_in == first.state_out and second.state_in.source in SOURCES
     # A (u,v) figure per source, each from that source's samples alone.

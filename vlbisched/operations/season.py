@@ -5,12 +5,15 @@ closes its gap where a single model of a whole season would not), with the state
 previous day left: battery charge, roll state, time since the last desaturation, the
 optical station carrying the link. A scenario of several spacecraft is planned jointly each
 day. A day of several sources (one spacecraft) carries the source held with the roll;
-``season.csv`` gains a ``scan_hours_SOURCE`` column per source and the (u,v) samples keep
-each source apart too. Every finished day is validated and written at once to
-``DIR/days/<date>/`` (a plan folder, its summary row and its (u,v) samples); a rerun reads
-those back and goes on from the first missing day. The folder's ``inputs.json`` records
-what made it (see :mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is
-refused unless it restarts the folder.
+``season.csv`` gains a ``scan_hours_SOURCE`` column per source, the field's (u,v) metrics
+per source (``uv_filling_fraction_SOURCE``, ``largest_gap_metric_SOURCE``,
+``beam_major_uas_SOURCE``, ``beam_minor_uas_SOURCE``, in place of the pooled columns: each
+source is an image of its own) and the (u,v) samples keep each source apart too. Every
+finished day is validated and written at once to ``DIR/days/<date>/`` (a plan folder, its
+summary row and its (u,v) samples); a rerun reads those back and goes on from the first
+missing day. The folder's ``inputs.json`` records what made it (see
+:mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is refused unless it
+restarts the folder.
 
 A season runs in one process: no day is independent of the one before (each starts from the
 state it left), so a season does not split into blocks that could be planned at once on a
@@ -43,6 +46,8 @@ from vlbisched.schedules.schedule import load_plan
 
 __all__ = ["plan_day", "run_season", "season_days", "season_inputs", "season_row"]
 
+#: the field's (u,v) metrics a season row keeps, each a column of season.csv
+FIELD_COLUMNS = ("uv_filling_fraction", "largest_gap_metric", "beam_major_uas", "beam_minor_uas")
 UV_STRIDE = 5  # keep every 5th bin of (u,v) samples for the season plots
 DAY_EVENTS = ("station_outage", "safe_mode", "blackout", "forced_desaturation")
 #: what a season writes in its folder (and ``restart`` removes)
@@ -105,7 +110,8 @@ def season_row(plan: Plan, date: str) -> SeasonRow:
     sv = plan.schedules[0].solver
     mts = [s.metrics for s in plan.schedules]
     socs = [m["min_soc_wh"] for m in mts if m.get("min_soc_wh") is not None]
-    fm = _day_metrics(plan)
+    by_source = _field_by_source(plan)
+    fm = dict.fromkeys(FIELD_COLUMNS) if by_source else _day_metrics(plan)
     return SeasonRow(
         date=date,
         status=sv.status,
@@ -134,6 +140,7 @@ def season_row(plan: Plan, date: str) -> SeasonRow:
         losses_percent={k: round(v, 3) for k, v in plan.losses_percent.items()},
         state_in={s.spacecraft: StateRecord(**asdict(s.state_in)) for s in plan.schedules},
         scan_hours_by_source=_hours_by_source(plan),
+        field_metrics_by_source=by_source,
     )
 
 
@@ -147,9 +154,19 @@ def _hours_by_source(plan: Plan) -> dict[str, float]:
     return out
 
 
+def _field_by_source(plan: Plan) -> dict[str, dict[str, float | None]]:
+    """A day of several sources (one spacecraft, no space-space baselines): the field's
+    metrics of each source, as its schedule has them; {} for a day of one."""
+    out: dict[str, dict[str, float | None]] = {}
+    for s in plan.schedules:
+        for name, fm in s.metrics.get("by_source", {}).items():
+            out[name] = {k: fm[k] for k in FIELD_COLUMNS}
+    return out
+
+
 def _day_metrics(plan: Plan) -> dict[str, float | None]:
-    """Filling fraction, largest gap and beam of every (u,v) point the day's plan takes:
-    space-ground of each spacecraft, and space-space where both take data (mid-bin)."""
+    """Filling fraction, largest gap and beam of every (u,v) point a day of one source
+    takes: space-ground of each spacecraft, and space-space where both take data (mid-bin)."""
     us, vs = [], []
     for p, d in zip(plan.problems, plan.result.plans, strict=True):
         assert p.u_glambda is not None and p.v_glambda is not None
@@ -206,13 +223,28 @@ def _samples(plan: Plan) -> dict[str, np.ndarray]:
 
 def row_columns(row: SeasonRow) -> dict[str, Any]:
     """A row of season.csv: the row's fields, each loss a column of its own, and a day of
-    several sources a ``scan_hours_SOURCE`` column per source."""
-    skip = {"format", "version", "losses_percent", "state_in", "scan_hours_by_source"}
+    several sources a ``scan_hours_SOURCE`` column per source and its field's (u,v) metrics
+    per source (``uv_filling_fraction_SOURCE`` ...) instead of pooled ones."""
+    skip = {
+        "format",
+        "version",
+        "losses_percent",
+        "state_in",
+        "scan_hours_by_source",
+        "field_metrics_by_source",
+    }
+    if row.scan_hours_by_source:
+        # Several sources are several images: no pooled column (a row written before the
+        # metrics were kept per source holds pooled values there).
+        skip |= set(FIELD_COLUMNS)
     out = row.model_dump(exclude=skip)
     for name, value in row.losses_percent.items():
         out[f"loss_{name}_percent"] = value
     for name, hours in row.scan_hours_by_source.items():
         out[f"scan_hours_{name}"] = hours
+    for name, fm in row.field_metrics_by_source.items():
+        for key in FIELD_COLUMNS:
+            out[f"{key}_{name}"] = fm.get(key)
     return out
 
 

@@ -2,8 +2,9 @@
 inline, no links out.
 
 Top to bottom: the validator's verdict (read from the plan manifest, or checked again), the
-plan in figures, an activity Gantt with every station on a UTC clock axis, each solver phase,
-each spacecraft's constraint windows and (u,v) coverage (of each source, for a schedule of
+plan in figures (the field's (u,v) metrics of each source apart, for a schedule of several),
+an activity Gantt with every station on a UTC clock axis, each solver phase, each
+spacecraft's constraint windows and (u,v) coverage (of each source, for a schedule of
 several), battery and activities, the constraint summary that ``vlbisched windows`` prints,
 each station's passes and scans (the station tables of :mod:`vlbisched.outputs.exports`),
 and the provenance (version, scenario hash, command line, creation time). Figures span the
@@ -41,7 +42,7 @@ from vlbisched.outputs.plots import (
     plot_uv_joint,
     plot_uv_schedule,
 )
-from vlbisched.outputs.summary import windows_text
+from vlbisched.outputs.summary import field_metrics_line, windows_text
 from vlbisched.schedules.files import PlanManifest, package_version, scenario_sha256
 from vlbisched.schedules.schedule import Schedule, load_plan
 from vlbisched.schedules.validate import validate_plan
@@ -219,6 +220,7 @@ def _plan_summary(manifest: PlanManifest | None, schedules: list[Schedule]) -> s
             ),
             {"item": f"{who}data hours", "value": mt.get("data_hours")},
             {"item": f"{who}long-baseline (u,v) cells", "value": mt.get("long_baseline_cells")},
+            *_field_rows(who, s),
         ]
     if manifest is not None:
         for pair in manifest.pairs:
@@ -233,6 +235,21 @@ def _plan_summary(manifest: PlanManifest | None, schedules: list[Schedule]) -> s
         for line in manifest.events:
             rows.append({"item": "event", "value": line})
     return _section("plan", "Plan", _table(rows, ["item", "value"]))
+
+
+def _field_rows(who: str, s: Schedule) -> list[dict[str, Any]]:
+    """The field's (u,v) metrics of a schedule: of each source apart when it has several (a
+    file of several written before they were kept per source holds pooled ones, which
+    describe no image: left out)."""
+    mt = s.metrics
+    if len(s.sources) > 1:
+        return [
+            {"item": f"{who}(u,v) field of {name}", "value": field_metrics_line(fm)}
+            for name, fm in mt.get("by_source", {}).items()
+        ]
+    if "uv_filling_fraction" in mt:
+        return [{"item": f"{who}(u,v) field", "value": field_metrics_line(mt)}]
+    return []
 
 
 def _gantt(schedules: list[Schedule], tables: dict[str, pd.DataFrame]) -> str:

@@ -161,9 +161,14 @@ def schedule_text(schedule: Any) -> str:
             f"(weighted by |uv| {mt['weighted_data_minutes']:g})"
         )
     lines.append(line)
-    if "uv_filling_fraction" in mt:
-        lines.append(field_metrics_line(mt))
     several = len(schedule.sources) > 1
+    if several:
+        # Each source is an image of its own; a schedule of several written before its
+        # metrics were kept per source holds them pooled, which describe no image: not shown.
+        for name, fm in mt.get("by_source", {}).items():
+            lines.append(f"{name}: {field_metrics_line(fm)}")
+    elif "uv_filling_fraction" in mt:
+        lines.append(field_metrics_line(mt))
     if several:
         hours = schedule.scan_hours_by_source()
         lines.append("scan hours by source: " + ", ".join(f"{k} {v:.2f}" for k, v in hours.items()))

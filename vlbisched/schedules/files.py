@@ -130,7 +130,9 @@ class ScheduleFile(Record):
     days: Annotated[float, Field(gt=0)]
     resolution_s: Annotated[float, Field(gt=0)]
     solver: SolverRecord
-    metrics: dict[str, Number | bool | None]
+    #: a plan of several sources holds its field's (u,v) metrics per source, under
+    #: ``by_source`` (source name -> metric -> value)
+    metrics: dict[str, Number | bool | dict[str, dict[str, Number | None]] | None]
     explanation: list[str]
     state_in: StateRecord
     state_out: StateRecord
@@ -226,7 +228,8 @@ class SeasonRow(Record):
     greedy_objective: float
     min_soc_wh: float | None
     #: the field's (u,v) metrics of every point the day takes, pooled over spacecraft and
-    #: space-space baselines (None in rows written before they were reported)
+    #: space-space baselines (None in rows written before they were reported, and for a day
+    #: of several sources, which has them per source in ``field_metrics_by_source``)
     uv_filling_fraction: float | None = None
     largest_gap_metric: float | None = None
     beam_major_uas: float | None = None
@@ -238,6 +241,9 @@ class SeasonRow(Record):
     state_in: dict[str, StateRecord]
     #: a day of several sources: scan hours on each (empty for a day of one)
     scan_hours_by_source: dict[str, float] = Field(default_factory=dict)
+    #: a day of several sources: the field's (u,v) metrics of each, from its own points
+    #: (source -> metric -> value; empty for a day of one)
+    field_metrics_by_source: dict[str, dict[str, float | None]] = Field(default_factory=dict)
 
 
 class ChangeRecord(Record):

@@ -500,12 +500,18 @@ def plan_metrics(
 ) -> dict[str, Any]:
     """A schedule's figures: coverage by the problem's own scoring, the field's (u,v)
     metrics of the space-ground points it takes (mid-bin samples; image field of view
-    ``fov_uas`` for the filling fraction), and activity counts."""
+    ``fov_uas`` for the filling fraction), and activity counts.
+
+    Several sources are several images: their field metrics go under ``by_source``, one
+    entry per source from its own rows, and none are pooled at the top level."""
     res = problem.resolution_s
     metrics: dict[str, Any] = score(problem, plan)
     if problem.u_glambda is not None and problem.v_glambda is not None:
-        taken = problem.taken(plan)
-        metrics.update(field_metrics(problem.u_glambda[taken], problem.v_glambda[taken], fov_uas))
+        by_source = source_field_metrics(problem, plan, fov_uas)
+        if problem.several_sources:
+            metrics["by_source"] = by_source
+        else:
+            metrics.update(by_source[problem.sources[0]])
     if soc is not None:
         metrics["min_soc_wh"] = round(float(soc[1].min()), 2)
     metrics["scan_hours"] = float(plan.scan.sum() * res / 3600)
@@ -520,6 +526,21 @@ def plan_metrics(
     if problem.record_block_bins:  # only with blocks, so that other plans' figures stay
         metrics["calibrations"] = sum(1 for x in acts if x.kind == "calibration")
     return metrics
+
+
+def source_field_metrics(
+    problem: PlanProblem, plan: Decisions, fov_uas: float
+) -> dict[str, dict[str, float | None]]:
+    """Per source, in the plan's order: the field's (u,v) metrics of the space-ground points
+    the plan takes on that source's telescope rows alone."""
+    assert problem.u_glambda is not None and problem.v_glambda is not None
+    assert problem.row_source is not None
+    taken = problem.taken(plan)
+    out = {}
+    for k, name in enumerate(problem.sources):
+        on = taken & (problem.row_source == k)[:, None]
+        out[name] = field_metrics(problem.u_glambda[on], problem.v_glambda[on], fov_uas)
+    return out
 
 
 def _stationruns(stations: np.ndarray) -> list[tuple[int, int]]:
