@@ -76,6 +76,33 @@ def test_windows_json_out_and_plots(capsys: pytest.CaptureFixture[str], tmp_path
     assert not list(out_dir.glob(".*.tmp"))
 
 
+def test_windows_of_several_sources(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    # What a station acts on is a source's own windows: a table of each, a source column.
+    out_dir = tmp_path / "w"
+    args = ["--sources", "M87,3C279", "--start", "2025-03-01", "--days", "0.25", "--step", "300"]
+    code, out, _ = run(capsys, "windows", BHEX, *args, "--json", "--out", out_dir, "--plot")
+    assert code == 0
+    doc = json.loads(out)
+    assert [(s["spacecraft"], s["source"]) for s in doc["sources"]] == [
+        ("BHEX", "M87"),
+        ("BHEX", "3C279"),
+    ]
+    table = pd.read_csv(out_dir / "windows.csv")
+    assert list(table.columns[:3]) == ["spacecraft", "source", "constraint"]
+    assert list(table.source.unique()) == ["M87", "3C279"]
+    parquet = pd.read_parquet(out_dir / "windows.parquet")
+    assert len(parquet) == len(table)
+    for name in ("M87", "3C279"):
+        for png in (f"timeline-{name}.png", f"uv-{name}.png"):
+            assert (out_dir / png).read_bytes()[:4] == b"\x89PNG"
+            assert str(out_dir / png) in doc["files"]
+    assert not (out_dir / "timeline.png").exists()
+    code, out, _ = run(capsys, "windows", BHEX, *args)
+    assert code == 0
+    assert "BHEX: M87 from" in out and "BHEX: 3C279 from" in out
+    assert out.count("combined windows (roll plan)") == 2
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

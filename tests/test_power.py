@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from vlbisched.cli import main
@@ -116,6 +117,26 @@ def test_power_command(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "incidence_min_deg" in out and "eclipse_min" in out and "array_h" in out
     assert out.count("2025-01-0") == 3
+
+
+def test_power_command_of_several_sources(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # A table of each source, as if pointed at it all day; one source keeps its own columns.
+    args = ["power", str(BHEX), "--start", "2025-01-01", "--days", "2"]
+    assert main([*args, "--source", "M87", "--out", str(tmp_path / "one")]) == 0
+    one = pd.read_csv(tmp_path / "one" / "power.csv")
+    assert "source" not in one.columns
+    capsys.readouterr()
+    assert main([*args, "--sources", "M87,3C279", "--out", str(tmp_path / "two")]) == 0
+    out = capsys.readouterr().out
+    assert "BHEX: M87, panel" in out and "BHEX: 3C279, panel" in out
+    assert out.count("2025-01-0") == 4
+    two = pd.read_csv(tmp_path / "two" / "power.csv")
+    assert list(two.columns) == ["spacecraft", "source", *one.columns[1:]]
+    assert list(two.source) == ["M87", "M87", "3C279", "3C279"]
+    m87 = two[two.source == "M87"].drop(columns="source").reset_index(drop=True)
+    pd.testing.assert_frame_equal(m87, one)
 
 
 @pytest.fixture(scope="module")

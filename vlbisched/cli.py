@@ -113,16 +113,18 @@ def _out(p: argparse.ArgumentParser, text: str, *aliases: str, required: bool = 
     )
 
 
-def _sources(p: argparse.ArgumentParser, several: str) -> None:
-    """--source or --sources, one of them required."""
+def _sources(p: argparse.ArgumentParser, several: str, one_craft: bool = True) -> None:
+    """--source or --sources, one of them required (``one_craft``: several sources are
+    planned for one spacecraft)."""
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument(
         "--source", help="source name, e.g. M87 (no default: give --source or --sources)"
     )
+    craft = "one spacecraft; " if one_craft else ""
     which.add_argument(
         "--sources",
         metavar="A,B,...",
-        help=f"{several} (one spacecraft; no default: give --source or --sources)",
+        help=f"{several} ({craft}no default: give --source or --sources)",
     )
 
 
@@ -183,7 +185,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     w = _command(sub, "windows", "windows of every constraint, combined, and (u,v) loss")
     _common(w)
-    w.add_argument("--source", required=True, help="source name, e.g. M87")
+    _sources(
+        w,
+        "several sources, e.g. M87,3C279: each one's windows in turn, a source column in "
+        "windows.csv, timeline-SOURCE.png and uv-SOURCE.png",
+        one_craft=False,
+    )
     w.add_argument("--spacecraft", default=None, help="one spacecraft (default: each in turn)")
     _start(w, "2025-01-01 or 2025-01-01T06:00")
     w.add_argument("--days", type=DAYS, default=1.0, help="length in days")
@@ -257,7 +264,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     pw = _command(sub, "power", "daily solar power, eclipses and sustainable observing")
     _common(pw)
-    pw.add_argument("--source", required=True, help="source name, e.g. M87")
+    _sources(
+        pw,
+        "several sources, e.g. M87,3C279: a table of each, as if pointed at it all day (a "
+        "source column in power.csv); a plan that shares a day between them draws on each "
+        "for the time it spends there, and plan --sources gives that plan's battery",
+        one_craft=False,
+    )
     _start(pw, "2025-01-01")
     pw.add_argument("--days", type=DAYS, default=30.0, help="number of days")
     pw.add_argument("--spacecraft", default=None, help="one spacecraft (default: each in turn)")
@@ -548,47 +561,59 @@ def cmd_windows(args: argparse.Namespace) -> int:
     from vlbisched.core.timeline import compute_timeline
     from vlbisched.core.uv import loss_percent, uv_points
     from vlbisched.outputs.summary import windows_summary, windows_text
+    from vlbisched.pipeline import plan_sources
 
     scenario = _load(args)
-    source = scenario.source(args.source)
+    sources = plan_sources(scenario, args.sources or args.source)
     start = parse_utc(args.start, "--start")
     crafts = [_craft(scenario, args.spacecraft)] if args.spacecraft else scenario.spacecraft
     system = SolarSystem(Horizon(start, args.days * 86400.0))
     several = len(crafts) > 1
+    many = len(sources) > 1  # a source column and figures of each
     out_dir = args.out
     if args.plot and out_dir is None:
-        out_dir = Path(f"windows-{scenario.name}-{source.name}-{start:%Y%m%d}")
+        names = "+".join(s.name for s in sources)
+        out_dir = Path(f"windows-{scenario.name}-{names}-{start:%Y%m%d}")
     written: list[Path] = []
     summaries, texts, tables = [], [], []
     for craft in crafts:
-        tl = compute_timeline(
-            scenario,
-            source,
-            start,
-            args.days,
-            step_s=args.step,
-            spacecraft=craft,
-            solar_system=system,
-        )
-        points = uv_points(tl)
-        loss = loss_percent(points)
-        table = tl.table()
-        summaries.append(windows_summary(tl, table, loss))
-        texts.append(windows_text(tl, table, loss))
-        tables.append(table.assign(spacecraft=craft.name))
-        if args.plot:
-            from vlbisched.outputs.plots import plot_timeline, plot_uv, save_figure, timeline_title
+        for source in sources:
+            tl = compute_timeline(
+                scenario,
+                source,
+                start,
+                args.days,
+                step_s=args.step,
+                spacecraft=craft,
+                solar_system=system,
+            )
+            points = uv_points(tl)
+            loss = loss_percent(points)
+            table = tl.table()
+            summaries.append(windows_summary(tl, table, loss))
+            texts.append(windows_text(tl, table, loss))
+            table = table.assign(spacecraft=craft.name)
+            tables.append(table.assign(source=source.name) if many else table)
+            if args.plot:
+                from vlbisched.outputs.plots import (
+                    plot_timeline,
+                    plot_uv,
+                    save_figure,
+                    timeline_title,
+                )
 
-            suffix = f"-{craft.name}" if several else ""
-            written.append(save_figure(plot_timeline(tl), out_dir / f"timeline{suffix}.png"))
-            title = timeline_title(tl, "space-ground (u,v) coverage")
-            uv = plot_uv(points, scenario.mission, title=title)
-            written.append(save_figure(uv, out_dir / f"uv{suffix}.png"))
+                suffix = f"-{craft.name}" if several else ""
+                suffix += f"-{_file_part(source.name)}" if many else ""
+                written.append(save_figure(plot_timeline(tl), out_dir / f"timeline{suffix}.png"))
+                title = timeline_title(tl, "space-ground (u,v) coverage")
+                uv = plot_uv(points, scenario.mission, title=title)
+                written.append(save_figure(uv, out_dir / f"uv{suffix}.png"))
     if args.out is not None:
         from vlbisched.io import write_csv, write_parquet
 
         table = pd.concat(tables, ignore_index=True)
-        table = table[["spacecraft", *[c for c in table.columns if c != "spacecraft"]]]
+        first = ["spacecraft", "source"] if many else ["spacecraft"]
+        table = table[[*first, *[c for c in table.columns if c not in first]]]
         frame = table.assign(
             start_utc=table.start_utc.dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ").str[:-4] + "Z",
             end_utc=table.end_utc.dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ").str[:-4] + "Z",
@@ -598,9 +623,12 @@ def cmd_windows(args: argparse.Namespace) -> int:
 
     if args.json:
         files = [str(p) for p in written]
-        doc = {"spacecraft": summaries, "files": files} if several else summaries[0]
-        if not several:
-            doc["files"] = files
+        if many:  # each summary names its spacecraft and source
+            doc = {"sources": summaries, "files": files}
+        elif several:
+            doc = {"spacecraft": summaries, "files": files}
+        else:
+            doc = {**summaries[0], "files": files}
         print(json.dumps(doc, indent=2))
     else:
         print("\n\n".join(texts))
@@ -738,9 +766,10 @@ def cmd_power(args: argparse.Namespace) -> int:
     from vlbisched.core.ephemeris import Horizon, SolarSystem
     from vlbisched.core.geometry import Geometry
     from vlbisched.core.power import daily_power
+    from vlbisched.pipeline import plan_sources
 
     scenario = _load(args)
-    source = scenario.source(args.source)
+    sources = plan_sources(scenario, args.sources or args.source)
     start = parse_utc(args.start, "--start")
     if args.days < 1 or args.days != round(args.days):
         raise UsageError(f"--days {args.days:g}: power is tabulated by whole days; give 1 or more")
@@ -748,6 +777,7 @@ def cmd_power(args: argparse.Namespace) -> int:
     crafts = [_craft(scenario, args.spacecraft)] if args.spacecraft else scenario.spacecraft
     horizon = Horizon(start, days * 86400.0)
     system = SolarSystem(horizon)
+    many = len(sources) > 1  # a table of each source, as if pointed at it all day
     tables = []
     for craft in crafts:
         if craft.power is None:
@@ -755,28 +785,31 @@ def cmd_power(args: argparse.Namespace) -> int:
                 f"{args.scenario}: spacecraft {craft.name} has no [spacecraft.power] section "
                 "(loads and battery); add one to model power"
             )
-        geo = Geometry(scenario, source, horizon, craft, solar_system=system)
-        table = daily_power(
-            geo,
-            craft.power,
-            craft.solar_panel,
-            days,
-            roll_deg=craft.attitude_for(source).roll_states_deg[0],
-        )
-        loads = craft.power.loads
-        print(
-            f"{scenario.name} / {craft.name}: {source.name}, panel "
-            f"{craft.solar_panel.area_m2:g} m2, bus {loads.bus_w:g} W, observing + link "
-            f"{loads.observing_w + loads.link_w:g} W, battery "
-            f"{craft.power.battery.capacity_wh:g} Wh (min {craft.power.battery.min_soc:g})"
-        )
-        print(table.to_string(index=False))
-        tables.append(table.assign(spacecraft=craft.name))
+        for source in sources:
+            geo = Geometry(scenario, source, horizon, craft, solar_system=system)
+            table = daily_power(
+                geo,
+                craft.power,
+                craft.solar_panel,
+                days,
+                roll_deg=craft.attitude_for(source).roll_states_deg[0],
+            )
+            loads = craft.power.loads
+            print(
+                f"{scenario.name} / {craft.name}: {source.name}, panel "
+                f"{craft.solar_panel.area_m2:g} m2, bus {loads.bus_w:g} W, observing + link "
+                f"{loads.observing_w + loads.link_w:g} W, battery "
+                f"{craft.power.battery.capacity_wh:g} Wh (min {craft.power.battery.min_soc:g})"
+            )
+            print(table.to_string(index=False))
+            table = table.assign(spacecraft=craft.name)
+            tables.append(table.assign(source=source.name) if many else table)
     if args.out is not None:
         from vlbisched.io import write_csv
 
         combined = pd.concat(tables, ignore_index=True)
-        combined = combined[["spacecraft", *[c for c in combined.columns if c != "spacecraft"]]]
+        first = ["spacecraft", "source"] if many else ["spacecraft"]
+        combined = combined[[*first, *[c for c in combined.columns if c not in first]]]
         write_csv(args.out / "power.csv", combined)
     return 0
 
