@@ -174,12 +174,50 @@ def test_desaturations_are_spaced_and_never_during_a_scan() -> None:
     r = solve(tiny(a, desat_bins=2, desat_max_bins=10, min_scan_bins=1))
     d = r.plans[0]
     starts = [b for b in range(NB) if d.desat[b] and (b == 0 or not d.desat[b - 1])]
-    assert starts and starts[0] <= 9
+    assert starts and starts[0] <= 10  # 10 bins after the start carried in, at bin 0
     assert all(b - a <= 10 for a, b in itertools.pairwise(starts))
     assert not (d.desat & d.scan).any()
     # 24 bins, each desaturation takes 2 and one is due in every 10: at least 2 of them.
     assert r.objective == NB - 2 * len(starts)
     assert_optimal(r, r.objective)
+
+
+def desat_starts(d: Decisions) -> list[int]:
+    return [b for b in range(NB) if d.desat[b] and (b == 0 or not d.desat[b - 1])]
+
+
+@pytest.mark.parametrize(
+    ("gap", "since_bins", "window", "objective", "starts"),
+    [
+        # The deadline (gap bins after the last start, carried in at bin -since) is the
+        # horizon end: none is due here, the next horizon carries the clock.
+        (24, 0, NB, 24.0, []),
+        (30, 6, NB, 24.0, []),
+        # The deadline is the last bin, outside the scan window: a start there is on time
+        # and costs no cell; one bin earlier would cost one.
+        (23, 0, NB - 1, 23.0, [23]),
+        (27, 4, NB - 1, 23.0, [23]),
+        # From that start, 12 more bins reach the horizon end: one suffices.
+        (12, 0, NB, 23.0, [12]),
+    ],
+)
+def test_a_desaturation_is_due_only_where_its_deadline_falls_in_the_horizon(
+    gap: int, since_bins: int, window: int, objective: float, starts: list[int]
+) -> None:
+    # Every bin of the scan window has a cell of its own; a desaturation takes one bin.
+    a = arrays()
+    a.scan_ok[0, :window] = a.link_ok[0, 0, :window] = True
+    put_cells(a, 0, list(range(window)), list(range(window)))
+    state = PlanState(since_desat_s=60.0 * since_bins)
+    p = tiny(a, min_scan_bins=1, desat_bins=1, desat_max_bins=gap, state=state)
+    r = solve(p)
+    assert_optimal(r, objective)
+    assert desat_starts(r.plans[0]) == starts
+    # The greedy plan keeps the same deadline, and CP-SAT accepts it with every bin pinned.
+    g = greedy_result([p])
+    assert desat_starts(g.plans[0]) == starts and g.objective == objective
+    pinned = solve(p, hints=g.plans, fixed=NB)
+    assert pinned.feasible and pinned.objective == objective
 
 
 def test_blackouts_and_the_carried_state() -> None:

@@ -85,8 +85,9 @@ def test_no_back_to_back_slews() -> None:
 
 
 def test_only_the_needed_slews_and_desaturations() -> None:
-    # Everything observable at roll 0, a desaturation (1 bin) due every 12 bins of 24: two
-    # are needed (starts within 0-11 and then 12 more), and no slew.
+    # Everything observable at roll 0, a desaturation (1 bin) due every 12 bins of 24: one
+    # is needed (at bin 12, 12 bins after the start carried in and 12 before the end),
+    # and no slew.
     a = arrays(n_rolls=2)
     a.scan_ok[:, :] = a.link_ok[:, 0, :] = True
     put_cells(a, 0, list(range(NB)), list(range(NB)))
@@ -94,8 +95,8 @@ def test_only_the_needed_slews_and_desaturations() -> None:
     d = r.plans[0]
     assert r.phases[-1]["status"] == "OPTIMAL"
     assert not d.slew.any()
-    assert int(d.desat.sum()) == 2
-    assert_optimal(r, NB - 2)
+    assert np.flatnonzero(d.desat).tolist() == [12]
+    assert_optimal(r, NB - 1)
 
 
 def test_thermal_recovery_is_carried_across_days() -> None:
@@ -223,3 +224,32 @@ def test_greedy_charges_in_idle_stretches() -> None:
     # A complete hint the model accepts as it is.
     r = solve(charged, hints=[plan], time_limit_s=0.01)
     assert r.feasible and r.phases[0].get("note") is None
+
+
+def test_a_half_day_ends_on_its_desaturation_deadline(bhex) -> None:  # type: ignore[no-untyped-def]
+    # 12 h of 60 s bins with desat_max_interval_h = 12 and nothing carried in: the deadline
+    # is the horizon end, so the greedy plan has no desaturation, CP-SAT accepts it with
+    # every bin pinned and the validator passes it; the next horizon carries the 12 h.
+    from dataclasses import replace
+
+    from vlbisched.core.timeline import compute_timeline
+    from vlbisched.pipeline import PlanRequest, plan_horizon
+    from vlbisched.planning.greedy import greedy_plan
+    from vlbisched.planning.problem import PlanState, build_problem
+    from vlbisched.schedules.validate import validate
+
+    from .conftest import DAY0
+
+    p = build_problem(compute_timeline(bhex, bhex.source("M87"), DAY0, 0.5))
+    assert p.n_bins == p.desat_max_bins == 720
+    g = greedy_plan(p)
+    assert not g.desat.any()
+    assert solve(p, hints=[g], fixed=p.n_bins).feasible
+    request = PlanRequest(bhex, "M87", DAY0, 0.5, planner="greedy", power_cost=False)
+    planned = plan_horizon(request)
+    s = planned.schedules[0]
+    assert planned.violations == [] and not s.of_kind("desaturation")
+    assert s.state_out.since_desat_s == 12 * 3600.0
+    # A minute carried in puts the deadline a bin inside the horizon: one is due.
+    late = validate(replace(s, state_in=PlanState(since_desat_s=60.0)))
+    assert [v.rule for v in late] == ["desat"]

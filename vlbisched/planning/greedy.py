@@ -319,8 +319,10 @@ def _desats(p: PlanProblem, scan_roll: np.ndarray, slew: np.ndarray) -> np.ndarr
     if forced:
         _drop_short(p, scan_roll)
     last = -round(p.state.since_desat_s / p.resolution_s)
+    # The next start is due at bin last + gap; one due at or after the horizon end is the
+    # next horizon's (it carries the clock).
     while last + gap <= nb - 1:
-        deadline = min(last + gap - 1, nb - d)
+        deadline = max(min(last + gap, nb - d), 0)
         due = [f for f in forced if last < f <= deadline]
         if due:
             last = due[-1]

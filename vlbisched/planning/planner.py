@@ -415,21 +415,24 @@ class _Model:
             if b + d > nb:
                 m.add(starts[b] == 0)
             m.add(self.pointing[b] + self.desat[b] + self.slew[b] <= 1)
-        # From one start to the next at most `gap` bins: every run of `gap` bins holds a start.
-        # Written with prefix counts (count[b] = starts before b), so each window is a
-        # two-term constraint with the same relaxation as the full sliding sum.
+        # From one start to the next at most `gap` bins, the last start carried in (at bin
+        # -since) included; a deadline at or after the horizon end is the next horizon's,
+        # which carries the clock. Written with prefix counts (count[b] = starts before b),
+        # so each window is a two-term constraint with the same relaxation as the sliding sum.
         count = [m.new_int_var(0, nb, f"desat_count_b{b}") for b in range(nb + 1)]
         m.add(count[0] == 0)
         for b in range(nb):
             m.add(count[b + 1] == count[b] + starts[b])
         init_since = round(p.state.since_desat_s / p.resolution_s)
-        first = gap - init_since  # the first start is due within this many bins
+        first = gap - init_since  # the bin the first start is due at, at the latest
         init = self.lits("initial_state")
         if first <= 0:
             m.add(starts[0] == 1).only_enforce_if(init)
-        elif first <= nb:
-            m.add(count[first] >= 1).only_enforce_if([*init, *lits])
-        for b in range(0, nb - gap + 1):
+        elif first < nb:
+            m.add(count[first + 1] >= 1).only_enforce_if([*init, *lits])
+        # A start before bin b (the one carried in, at the latest) has the next one within
+        # bins b .. b + gap - 1, unless that window reaches past the horizon end.
+        for b in range(1, nb - gap + 1):
             m.add(count[b + gap] - count[b] >= 1).only_enforce_if(lits)
         for b in p.forced_desat_bins:
             m.add(starts[b] == 1).only_enforce_if(self.lits("initial_state"))
