@@ -12,7 +12,13 @@ import pytest
 
 from vlbisched.cli import main
 from vlbisched.errors import VlbischedError
-from vlbisched.operations.replan import REPAIR_LIMIT_S, _state_at, parse_duration, replan
+from vlbisched.operations.replan import (
+    REPAIR_LIMIT_S,
+    _state_at,
+    decisions_of,
+    parse_duration,
+    replan,
+)
 from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import load_events, parse_event
 from vlbisched.schedules.files import ReplanFile, read_model
@@ -145,6 +151,46 @@ def test_a_repair_that_cannot_hold_falls_back_to_from_scratch() -> None:
     assert any("planned from scratch" in line for line in done.log)
     until = 12 * 3600.0
     assert frozen(done.schedule, until) == frozen(s, until)
+
+
+def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: ignore[no-untyped-def]
+    """M87 on 1 July: the battery needs the array at the Sun all day. The schedule reads
+    back as the planned decisions, charge states included, so a repair pins the charge
+    under way at the replan instant; a blackout over its turn back moves that earlier."""
+    start = datetime(2025, 7, 1, tzinfo=UTC)
+    request = PlanRequest(
+        bhex, "M87", start, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
+    )
+    planned = plan_horizon(request)
+    s, p, plan = planned.schedules[0], planned.problems[0], planned.result.plans[0]
+    assert p.charge_home and s.of_kind("charge")
+    back = decisions_of(s, p)
+    for name in ("roll", "scan", "station", "desat", "slew"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(plan, name), err_msg=name)
+    h = s.horizon()
+    blackout = parse_event(
+        '{kind="blackout", start_utc=2025-07-01T23:40:00Z, end_utc=2025-07-01T23:55:00Z}',
+        s.scenario,
+        (h.start_utc, h.end_utc),
+    )
+    done = replan(s, [blackout], start.replace(hour=8), 2 * 3600)
+    assert done.method == "repair", done.why
+    assert validate(done.schedule) == []
+    t_replan = done.schedule.solver.replanned_from_utc
+    assert t_replan is not None
+    t = h.seconds_since_start(t_replan)
+
+    def pinned(x):  # type: ignore[no-untyped-def]
+        return [a for a in frozen(x, t) if a.kind != "charge"]
+
+    assert pinned(done.schedule) == pinned(s)
+    (old,) = [a for a in s.of_kind("charge") if a.start_s < t < a.end_s]
+    (new,) = [a for a in done.schedule.of_kind("charge") if a.start_s < t]
+    assert (new.start_s, new.roll_deg) == (old.start_s, old.roll_deg)
+    lo = h.seconds_since_start(blackout.start_utc)
+    assert old.end_s > lo  # the old turn back falls in the blackout
+    turns = [a for a in done.schedule.of_kind("slew") if a.label == "from sun-pointing"]
+    assert [a.start_s for a in turns] == [new.end_s] and t < new.end_s < turns[0].end_s <= lo
 
 
 def test_the_thermal_state_is_carried_into_the_rest(bhex) -> None:  # type: ignore[no-untyped-def]

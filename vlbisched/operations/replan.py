@@ -293,11 +293,29 @@ def _repair(
         )
     new = planned.schedules[0]
     # The pinned bins give the same activities; checked, as the kept part must not move.
-    pinned = [a for a in new.activities if a.kind != "blackout" and a.start_s < t_replan]
+    # A charge under way at the replan instant is the old one up to it, and may end
+    # elsewhere.
+    pinned = [
+        a for a in new.activities if a.kind not in ("blackout", "charge") and a.start_s < t_replan
+    ]
     if sorted(map(_ident, pinned), key=repr) != sorted(map(_ident, kept), key=repr):
         return None, "the repair changed an activity before the replan instant"
+
+    def charged(s: Schedule) -> list[tuple[Any, ...]]:
+        return sorted(
+            (a.roll_deg, a.source, a.start_s, min(a.end_s, t_replan))
+            for a in s.of_kind("charge")
+            if a.start_s < t_replan
+        )
+
+    if charged(new) != charged(schedule):
+        return None, "the repair changed a charge before the replan instant"
     log += planned.event_log
-    rest = [a for a in new.activities if a.kind != "blackout" and a.start_s >= t_replan]
+    rest = [
+        a
+        for a in new.activities
+        if a.kind != "blackout" and (a.start_s >= t_replan or a.kind == "charge")
+    ]
     new.activities = sorted(
         kept + rest + [a for a in new.activities if a.kind == "blackout"],
         key=lambda a: (a.start_s, KINDS.index(a.kind)),
@@ -380,6 +398,15 @@ def decisions_of(schedule: Schedule, p: PlanProblem) -> Decisions:
     def span(a: Activity) -> slice:
         return slice(max(0, round(a.start_s / res)), min(nb, round(a.end_s / res)))
 
+    # A charge names the attitude it turns from; in a problem with charge states it holds
+    # the charge state of that attitude (without them, the attitude itself).
+    charge_of = {h: i for i, h in enumerate(p.charge_home) if h >= 0}
+
+    def at_sun(roll_deg: float, source: str | None) -> int:
+        home = p.roll_index(roll_deg, source)
+        return charge_of.get(home, home)
+
+    charge = np.full(nb, -1, dtype=np.int64)
     first = p.initial_state()  # the attitude state held before anything happens
     for a in sorted(schedule.activities, key=lambda x: x.start_s):
         if a.kind == "scan" and a.roll_deg is not None:
@@ -390,12 +417,16 @@ def decisions_of(schedule: Schedule, p: PlanProblem) -> Decisions:
             station[span(a)] = p.station_index(a.station)
         elif a.kind == "desaturation":
             desat[span(a)] = True
+        elif a.kind == "charge" and a.roll_deg is not None:
+            charge[span(a)] = at_sun(a.roll_deg, a.source)
         elif a.kind == "slew":
             slew[span(a)] = True
             if a.roll_deg is not None:
-                after_slew[span(a).stop] = p.roll_index(a.roll_deg)
+                to_sun = a.label == "to sun-pointing"
+                reach = at_sun if to_sun else p.roll_index
+                after_slew[span(a).stop] = reach(a.roll_deg, a.source)
             if first is None and a.from_roll_deg is not None:
-                first = p.roll_index(a.from_roll_deg)
+                first = p.roll_index(a.from_roll_deg, a.from_source)
     roll = np.full(nb, -1, dtype=np.int64)
     held = first if first is not None else 0
     for b in range(nb):
@@ -403,26 +434,31 @@ def decisions_of(schedule: Schedule, p: PlanProblem) -> Decisions:
         if scan_roll[b] >= 0:
             held = int(scan_roll[b])
         if not slew[b]:
-            roll[b] = held
+            roll[b] = charge[b] if charge[b] >= 0 else held
     return Decisions(roll=roll, scan=scan, station=station, desat=desat, slew=slew)
 
 
 def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
     """The old plan made to fit the events after bin ``fixed``: each scan cut to the runs of
     bins it may still take data in (shorter than the minimum scan: dropped), desaturations
-    moved off blocked bins and onto forced ones, and the slews laid again just before the
+    moved off blocked bins and onto forced ones, charges (with their turns out and back)
+    kept where the events leave their turns free, and the slews laid again just before the
     scans that need them (a scan with no room for its slew dropped). What is before
     ``fixed`` is as it was. CP-SAT checks the result; it is a start, not a promise."""
     nb = p.n_bins
     scan, station = old.scan.copy(), old.station.copy()
     desat = old.desat.copy()
     d = p.desat_bins
+    periods = _charge_periods(p, old)
+    turns = np.zeros(nb, bool)
+    for out, a, b, back, _ in periods:
+        turns[out:a] = turns[b:back] = True
     for a, b in runs(old.desat):
         if a < fixed or not p.blocked[a:b].any():
             continue
         # Moved to the latest free slot before (the spacing then holds), else the first after.
         desat[a:b] = False
-        taken = scan | desat | p.blocked
+        taken = scan | desat | p.blocked | turns
         slots = [x for x in range(fixed, nb - d + 1) if not taken[x : x + d].any()]
         early = [x for x in slots if x <= a]
         late = [x for x in slots if x > a]
@@ -432,11 +468,13 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
     for b in p.forced_desat_bins:
         if b >= fixed and not desat[b]:
             desat[b : b + p.desat_bins] = True
+    at_sun, charge_slew, returns = _keep_charges(p, periods, desat, fixed)
+    charging = (at_sun >= 0) | charge_slew
     rolls = np.where(old.roll >= 0, old.roll, 0)
     ok = np.zeros(nb, bool)
     for b in range(fixed, nb):
         r, s = int(rolls[b]), int(station[b])
-        if scan[b] and p.scan_ok[r, b] and not p.blocked[b] and not desat[b]:
+        if scan[b] and p.scan_ok[r, b] and not (p.blocked | desat | charging)[b]:
             ok[b] = s < 0 or bool(p.link_ok[r, s, b])
     ok[:fixed] = scan[:fixed]
     keep = np.zeros(nb, bool)
@@ -457,11 +495,13 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
     # Slews again from the pinned roll: one ending just before each scan in another roll
     # (the scan starts later where the slew has no room before it).
     slew = old.slew.copy()
-    slew[fixed:] = False
+    slew[fixed:] = charge_slew[fixed:]
     after = [int(r) for r in old.roll[max(fixed - 1, 0) :] if r >= 0]  # the pinned roll first
     start_roll = after[0] if after else 0
     held = start_roll
     for a, b in runs(scan):
+        while returns and returns[0][0] <= a:
+            held = returns.pop(0)[1]  # back from a charge
         if b <= fixed or int(rolls[a]) == held:
             held = int(rolls[a]) if b > fixed else held
             continue
@@ -471,7 +511,7 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
                 for c in range(a, b - p.min_scan_bins + 1)
                 if c - p.slew_bins >= fixed
                 and station[c] >= 0
-                and not (desat | p.blocked)[c - p.slew_bins : c].any()
+                and not (desat | p.blocked | charging)[c - p.slew_bins : c].any()
                 and not scan[c - p.slew_bins : a].any()
             ),
             None,
@@ -484,17 +524,85 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
         station[a:first] = -1
         slew[first - p.slew_bins : first] = True
         held = int(rolls[a])
-    _extend_scans(p, scan, station, rolls, desat | slew, fixed)
+    _extend_scans(p, scan, station, rolls, desat | slew | charging, fixed)
     roll = old.roll.copy()
     held = start_roll
     for b in range(fixed, nb):
         if slew[b]:
             roll[b] = -1
             continue
+        if at_sun[b] >= 0:
+            roll[b] = at_sun[b]
+            held = p.charge_home[int(at_sun[b])]  # the attitude the turn back reaches
+            continue
         if scan[b]:
             held = int(rolls[b])  # after a slew, the roll of the scan it was laid for
         roll[b] = held
     return Decisions(roll=roll, scan=scan, station=station, desat=desat, slew=slew)
+
+
+def _charge_periods(p: PlanProblem, plan: Decisions) -> list[tuple[int, int, int, int, int]]:
+    """A plan's charges: (turn out starts, at the Sun from, to, turn back ends, charge
+    state) for each run of bins in a charge state, its turns the slews on either side."""
+    if not p.charge_home:
+        return []
+    charging = np.array([r >= 0 and p.is_charge(int(r)) for r in plan.roll], bool)
+    out = []
+    for a, b in runs(charging):
+        lo, hi = a, b
+        while lo > 0 and plan.slew[lo - 1]:
+            lo -= 1
+        while hi < p.n_bins and plan.slew[hi]:
+            hi += 1
+        out.append((lo, a, b, hi, int(plan.roll[a])))
+    return out
+
+
+def _keep_charges(
+    p: PlanProblem,
+    periods: list[tuple[int, int, int, int, int]],
+    desat: np.ndarray,
+    fixed: int,
+) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    """The old plan's charges after bin ``fixed`` where their turns are still free of
+    blackouts and desaturations (a desaturation may go on at the Sun, not while turning).
+    A charge that has not begun by ``fixed`` is dropped where a turn is not free; one under
+    way turns back at the latest free slot before its old turn back, else the first after.
+    Returns the charge state per bin (-1 elsewhere), the turns' bins, and (bin after the
+    turn back, attitude reached) per charge."""
+    nb = p.n_bins
+    at_sun = np.full(nb, -1, dtype=np.int64)
+    turns = np.zeros(nb, bool)
+    returns: list[tuple[int, int]] = []
+    hard = p.blocked | desat
+
+    def free(lo: int, hi: int) -> bool:
+        return not hard[max(lo, fixed) : hi].any()
+
+    for out, a, b, back, c in periods:
+        if back <= fixed:
+            continue
+        home = p.charge_home[c]
+        if free(out, a) and free(b, back):
+            turn_back = b
+        elif out >= fixed:
+            continue  # not begun: the attitude stays home
+        else:
+            t = back - b
+            lo = max(a, fixed)
+            slots = [x for x in range(lo, nb - t) if free(x, x + t)]
+            early = [x for x in slots if x <= b]
+            late = [x for x in slots if x > b]
+            if not (early or late):
+                turn_back = b  # no room: as it was, for CP-SAT to judge
+            else:
+                turn_back = early[-1] if early else late[0]
+        t = back - b
+        turns[out:a] = True
+        at_sun[a:turn_back] = c
+        turns[turn_back : turn_back + t] = True
+        returns.append((turn_back + t, home))
+    return at_sun, turns, sorted(returns)
 
 
 def _extend_scans(
