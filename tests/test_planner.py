@@ -187,28 +187,30 @@ def desat_starts(d: Decisions) -> list[int]:
 
 
 @pytest.mark.parametrize(
-    ("gap", "since_bins", "window", "objective", "starts"),
+    ("gap", "since_s", "window", "objective", "starts"),
     [
         # The deadline (gap bins after the last start, carried in at bin -since) is the
         # horizon end: none is due here, the next horizon carries the clock.
         (24, 0, NB, 24.0, []),
-        (30, 6, NB, 24.0, []),
+        (30, 360, NB, 24.0, []),
         # The deadline is the last bin, outside the scan window: a start there is on time
         # and costs no cell; one bin earlier would cost one.
         (23, 0, NB - 1, 23.0, [23]),
-        (27, 4, NB - 1, 23.0, [23]),
+        (27, 240, NB - 1, 23.0, [23]),
+        # Part of a bin carried in counts as a whole one: the deadline is bin 23 again.
+        (24, 30, NB - 1, 23.0, [23]),
         # From that start, 12 more bins reach the horizon end: one suffices.
         (12, 0, NB, 23.0, [12]),
     ],
 )
 def test_a_desaturation_is_due_only_where_its_deadline_falls_in_the_horizon(
-    gap: int, since_bins: int, window: int, objective: float, starts: list[int]
+    gap: int, since_s: float, window: int, objective: float, starts: list[int]
 ) -> None:
     # Every bin of the scan window has a cell of its own; a desaturation takes one bin.
     a = arrays()
     a.scan_ok[0, :window] = a.link_ok[0, 0, :window] = True
     put_cells(a, 0, list(range(window)), list(range(window)))
-    state = PlanState(since_desat_s=60.0 * since_bins)
+    state = PlanState(since_desat_s=since_s)
     p = tiny(a, min_scan_bins=1, desat_bins=1, desat_max_bins=gap, state=state)
     r = solve(p)
     assert_optimal(r, objective)

@@ -14,6 +14,7 @@ every scan bin it can, the CP-SAT planner's start for its second phase.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -318,7 +319,7 @@ def _desats(p: PlanProblem, scan_roll: np.ndarray, slew: np.ndarray) -> np.ndarr
         scan_roll[f : f + d] = -1
     if forced:
         _drop_short(p, scan_roll)
-    last = -round(p.state.since_desat_s / p.resolution_s)
+    last = -math.ceil(p.state.since_desat_s / p.resolution_s - 1e-9)  # as the model rounds
     # The next start is due at bin last + gap; one due at or after the horizon end is the
     # next horizon's (it carries the clock).
     while last + gap <= nb - 1:

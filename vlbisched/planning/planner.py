@@ -423,7 +423,8 @@ class _Model:
         m.add(count[0] == 0)
         for b in range(nb):
             m.add(count[b + 1] == count[b] + starts[b])
-        init_since = round(p.state.since_desat_s / p.resolution_s)
+        # Whole bins since the last start, rounded up: the deadline never moves later.
+        init_since = math.ceil(p.state.since_desat_s / p.resolution_s - 1e-9)
         first = gap - init_since  # the bin the first start is due at, at the latest
         init = self.lits("initial_state")
         if first <= 0:
