@@ -191,6 +191,7 @@ def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: igno
     assert old.end_s > lo  # the old turn back falls in the blackout
     turns = [a for a in done.schedule.of_kind("slew") if a.label == "from sun-pointing"]
     assert [a.start_s for a in turns] == [new.end_s] and t < new.end_s < turns[0].end_s <= lo
+    assert any(c.change == "moved" and c.kind == "charge" for c in done.changes)
 
 
 def test_the_thermal_state_is_carried_into_the_rest(bhex) -> None:  # type: ignore[no-untyped-def]

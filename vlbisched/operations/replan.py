@@ -723,10 +723,11 @@ def _finish(new: Schedule, events: list[Any]) -> None:
 
 
 def diff(old: Schedule, new: Schedule, events: list[Any], t_freeze: float) -> list[Change]:
-    """What changed at or after the freeze point, and which events explain it."""
+    """What changed at or after the freeze point, and which events explain it (a charge
+    under way at the freeze point may end elsewhere: a change too)."""
 
     def later(s: Schedule) -> list[Activity]:
-        return [a for a in s.activities if a.kind != "blackout" and a.start_s >= t_freeze]
+        return [a for a in s.activities if a.kind != "blackout" and a.end_s > t_freeze]
 
     olds, news = later(old), later(new)
 
