@@ -815,7 +815,7 @@ CASES: list[tuple[str, Build, list[str]]] = [
     (
         "missing-source-flag",
         args("windows", BHEX, "--start", "2025-01-01"),
-        ["the following arguments are required: --source", "--help"],
+        ["one of the arguments --source --sources is required", "--help"],
     ),
     (
         "unknown-command",

@@ -109,16 +109,21 @@ def solver_line(sv: Any) -> str:
         return f"greedy: {sv.status}, objective {sv.objective:g} {sv.objective_unit}"
     bound = "none" if sv.bound is None else f"{sv.bound:g}"
     stop = "; stopped by the wall-clock cap, not reproducible" if sv.wall_clock_stop else ""
-    phases = "; ".join(
-        f"phase {k + 1} {ph.get('status')}"
-        + ("" if ph.get("status") == "OPTIMAL" else " (unfinished)")
-        for k, ph in enumerate(sv.phases)
-    )
+    phases = "; ".join(f"phase {k + 1} {_phase_state(ph)}" for k, ph in enumerate(sv.phases))
     return (
         f"solver: {sv.status}, objective {sv.objective:g} {sv.objective_unit}, bound {bound}, "
         f"gap {100 * sv.gap:.2f} %, {sv.solve_time_s:.1f} s (seed {sv.seed}, "
         f"{sv.workers} workers){stop}" + (f"; {phases}" if phases else "")
     )
+
+
+def _phase_state(ph: dict[str, Any]) -> str:
+    status = ph.get("status")
+    if status == "OPTIMAL":
+        return "OPTIMAL"
+    if ph.get("gap") is not None:
+        return f"{status} (unfinished, {100 * ph['gap']:.2f} % from its bound)"
+    return f"{status} (unfinished)"
 
 
 def field_metrics_line(mt: dict[str, Any]) -> str:

@@ -1,8 +1,11 @@
 """A greedy baseline planner under the same rules as the CP-SAT model.
 
-Longest scan windows first: each candidate run of bins where some optical station can carry
-the link is trimmed to leave room for slews to neighbouring scans of another roll, to the
-maximum scan length and to the day's remaining budget, and kept if it still meets the minimum.
+Two ways of choosing scans, the better plan kept. Longest scan windows first: each
+candidate run of bins where some optical station can carry the link is trimmed to leave
+room for slews to neighbouring scans of another roll, to the maximum scan length and to the
+day's remaining budget, and kept if it still meets the minimum. Most new cells per bin
+(budgeted maximum coverage): again and again the legal window that adds the most weighted
+long-baseline cells per scan bin, on any source, then the windows of most weighted data.
 Within each scan the link stays on its station while it can, then hands over, after the
 re-acquisition gap, to the station that can carry it longest; with recording blocks, data
 then stops for a calibration gap after each block. Desaturations go in last, as
@@ -69,19 +72,18 @@ def greedy_result(
 
 
 def greedy_plan(p: PlanProblem) -> Decisions:
-    """Longest windows first, under every rule of the CP-SAT model. With several sources,
-    the better of that over every source's states and each source's alone (by weighted
-    cells, then weighted long-baseline minutes, a plan the battery carries first)."""
+    """The best, under every rule of the CP-SAT model, of the longest windows first and
+    the most new cells per bin; with several sources, also of the longest windows of each
+    source alone. Ranked by a plan the battery carries and the sources' rules hold, then
+    weighted cells, then weighted long-baseline minutes."""
     plans = [_longest_first(p), _complete(p, _coverage_scans(p))]
-    if not p.several_sources:
-        return max(plans, key=lambda d: _rank(p, d))
-    for s in range(len(p.sources)):
-        other = np.asarray(p.state_source) != s
-        alone = replace(
-            p, scan_ok=p.scan_ok & ~other[:, None], link_ok=p.link_ok & ~other[:, None, None]
-        )
-        plans.append(_longest_first(alone))
-
+    if p.several_sources:
+        for s in range(len(p.sources)):
+            other = np.asarray(p.state_source) != s
+            alone = replace(
+                p, scan_ok=p.scan_ok & ~other[:, None], link_ok=p.link_ok & ~other[:, None, None]
+            )
+            plans.append(_longest_first(alone))
     return max(plans, key=lambda d: _rank(p, d))
 
 
