@@ -182,6 +182,10 @@ CASES: dict[str, tuple[str, Callable[[Schedule], Schedule]]] = {
         "sources",
         lambda s: with_sources(s, "M87,3C279", M87={"max_hours_per_day": 1.0}),
     ),
+    "source_under_its_minimum": (
+        "sources",
+        lambda s: without_last_scan(with_sources(s, "M87", M87={"min_hours_per_day": 10.0})),
+    ),
     "day_not_opened_by_a_fringe_finder": (
         "sources",
         lambda s: with_sources(s, "M87,3C279", **{"3C279": {"role": "fringe_finder"}}),
@@ -386,6 +390,14 @@ def with_sources(
     return replace(s, source=names, scenario=s.scenario.model_copy(update=update))
 
 
+def without_last_scan(s: Schedule) -> Schedule:
+    """The schedule less its last scan and what lies in it (its links and their data)."""
+    last = s.of_kind("scan")[-1]
+    inside = [a for a in s.activities if last.start_s <= a.start_s and a.end_s <= last.end_s]
+    metrics = {k: v for k, v in s.metrics.items() if k != "data_hours"}
+    return replace(s, activities=[a for a in s.activities if a not in inside], metrics=metrics)
+
+
 def source_change(s: Schedule, seconds: float) -> Schedule:
     """A slew in the idle gap from M87 to 3C279 at roll 0 and back, each ``seconds`` long."""
     t0, t1 = gap_after_first_scan(s)
@@ -446,6 +458,10 @@ def test_schedules_within_the_rules_pass(base: Schedule) -> None:
     assert validate(source_change(base, 660.0)) == []
     assert validate(charge_in_gap(base, 660.0)) == []
     assert validate(with_sources(base, "M87,3C279", {"calibrator_every_h": 2.0})) == []
+    # A minimum the plan meets: 10 h scanned of the 10 h budget (the legal scans reach 12 h);
+    # a minimum beyond the budget asks for the budget only.
+    for hours in (10.0, 24.0):
+        assert validate(with_sources(base, "M87", M87={"min_hours_per_day": hours})) == []
     lo, hi = gap_after_first_scan(base)
     assert validate(scenario_blackout(base, lo + minute, hi - minute)) == []
     assert validate(replace(base, state_in=PlanState(since_desat_s=1 * minute))) == []
@@ -499,6 +515,31 @@ def test_file_fields_that_would_switch_checks_off(raw: dict[str, Any]) -> None:
         (replanned_later, "steering"),
     ):
         assert family in families(file_edit(raw, edit)), edit.__name__
+
+
+def test_a_minimum_asks_as_far_as_the_budget_and_the_legal_scans_reach(
+    plan: tuple[Any, Schedule], base: Schedule
+) -> None:
+    # M87's legal scans reach 12 h on the reference day, which scans 10 h (its budget). With
+    # a 24 h budget a 24 h minimum asks for the 12 h; a 10 h minimum is met.
+    roomy = with_ops(base, daily_budget_h=24.0)
+    assert validate(with_sources(roomy, "M87", M87={"min_hours_per_day": 10.0})) == []
+    (v,) = validate(with_sources(roomy, "M87", M87={"min_hours_per_day": 24.0}))
+    assert v.rule == "sources" and v.t_s == 0.0
+    assert v.message.startswith("10.00 h of M87 scans on UTC day 2025-01-01; its ")
+    assert "min_hours_per_day = 24 (of which the day's legal scans reach 12.00 h" in v.message
+    # A plan made with an outage (its manifest's events say so) is not judged on them: the
+    # embedded scenario does not hold the outage.
+    manifest, _ = plan
+    under = without_last_scan(with_sources(base, "M87", M87={"min_hours_per_day": 10.0}))
+    assert [v.rule for _, v in validate_plan(manifest, [under])] == ["sources"]
+    line = "Perth outage 2025-01-01 09:00 to 2025-01-01 12:00: 180 bins masked"
+    told = manifest.model_copy(update={"events": [line]})
+    assert validate_plan(told, [under]) == []
+    # A replanned schedule is judged only on the days before the replan instant.
+    later = base.solver.model_copy(update={"replanned_from_utc": base.horizon().start_utc})
+    short = without_last_scan(with_sources(base, "M87", M87={"min_hours_per_day": 10.0}))
+    assert validate(replace(short, solver=later)) == []
 
 
 def test_a_replan_may_move_the_geometry_start_to_its_instant(raw: dict[str, Any]) -> None:

@@ -19,7 +19,7 @@ import itertools
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
-from datetime import date
+from datetime import UTC, date, datetime, time, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -64,7 +64,8 @@ RULES = {
     "scan_length": "scans last between min_scan_min and max_scan_min",
     "budget": "at most daily_budget_h of scans per UTC calendar day",
     "power": "the battery stays at or above min_soc",
-    "sources": "each source's max_hours_per_day; calibrators and fringe finders as the roles ask",
+    "sources": "each source's min_hours_per_day (as far as its legal scans reach) and "
+    "max_hours_per_day; calibrators and fringe finders as the roles ask",
     "plan": "the plan folder lists the spacecraft it holds",
     "space_space": "the manifest's space-space figures match the schedules",
 }
@@ -180,10 +181,15 @@ def _soc(
     return np.append(t, h.duration_s), soc
 
 
-def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
+def validate(
+    schedule: Schedule, sky: SkyGrid | None = None, *, outages: bool = False
+) -> list[Violation]:
     """Every violation of ``schedule``, earliest first; ``[]`` when it obeys every rule.
 
     ``sky``: the attitude-free geometry to check against (:func:`schedule_sky` by default).
+    ``outages``: the schedule was planned with station or telescope outages (events that
+    its embedded scenario does not hold, so the legal scan time they leave is unknown
+    here): the sources' minimum hours per day are then not checked.
     """
     sc = schedule.scenario
     craft = next((c for c in sc.spacecraft if c.name == schedule.spacecraft), None)
@@ -797,6 +803,8 @@ def validate(schedule: Schedule, sky: SkyGrid | None = None) -> list[Violation]:
                     f"{h_used:.2f} h of {name} scans on UTC day {day}; its max_hours_per_day = "
                     f"{source.max_hours_per_day:g}",
                 )
+    if not outages and grid is not None and any(x.min_hours_per_day for x in sources.values()):
+        _check_minimum(schedule, scans, since, grid, holds, report)
     roles = {n: x.role for n, x in sources.items()}
     every_h = sc.planner.calibrator_every_h
     if every_h is not None and "calibrator" in roles.values():
@@ -902,6 +910,160 @@ def _check_ground(
             )
 
 
+#: seconds either side of a planning bin that must be legal too, for the bin to count as
+#: one a scan could legally take (the planner's windows and these differ by under 1 s)
+REACH_EDGE_S = 2.0
+
+
+def _check_minimum(
+    schedule: Schedule,
+    scans: list[Activity],
+    since: float,
+    grid: SkyGrid,
+    holds: Any,
+    report: Any,
+) -> None:
+    """Each source's ``min_hours_per_day`` on each UTC day wholly inside the horizon, as
+    far as the day's budget and the source's legal scan time reach: planning bins in which
+    every second (and :data:`REACH_EDGE_S` either side) holds the combined window at one
+    of its rolls, one downlink station, no thermal guard, no blackout and (at the bin's
+    middle) enough ground telescopes, in runs of at least ``min_scan_min``.
+
+    Only what the embedded scenario says is known here. Days before ``since`` (geometry of
+    an old orbit) and, in a replanned schedule, days not wholly before the replan instant
+    (events such as station outages are not in the scenario) are left out; so is every
+    day when the detection model decides which telescopes count."""
+    sc = schedule.scenario
+    craft = sc.craft(schedule.spacecraft)
+    ops = craft.operations
+    horizon = schedule.horizon()
+    res = sc.planner.resolution_s
+    need_tel = sc.mission.min_ground_telescopes
+    if need_tel > 0 and sc.mission.detection.enabled:
+        return
+    n_bins = math.floor(horizon.duration_s / res + 1e-9)
+    until = n_bins * res
+    if schedule.solver.replanned_from_utc is not None:
+        until = min(until, horizon.seconds_since_start(schedule.solver.replanned_from_utc))
+    budget_bins = math.floor(ops.daily_budget_h * 3600 / res + 1e-9)
+    min_scan_bins = max(1, math.ceil(ops.min_scan_min * 60 / res - 1e-9))
+    if budget_bins < min_scan_bins:
+        return  # no scan fits a day
+    midnight = datetime.combine(horizon.start_utc.date(), time(), tzinfo=UTC)
+    days: list[tuple[int, int, int]] = []  # (day, first bin, end bin) of each checked day
+    for k in range(math.ceil(horizon.duration_s / 86400) + 1):
+        d0 = (midnight + timedelta(days=k) - horizon.start_utc).total_seconds()
+        d1 = d0 + 86400.0
+        if d0 >= max(since, 0.0) - EPS_S and d1 <= until + EPS_S:
+            b0, b1 = math.ceil(d0 / res - 1e-9), math.floor(d1 / res + 1e-9)
+            if b1 > b0:
+                days.append((k, b0, b1))
+    if not days:
+        return
+    # One stretch of bins from the first checked day to the last (runs do not cross out).
+    lo_bin, hi_bin = days[0][1], days[-1][2]
+    edges = np.arange(lo_bin, hi_bin + 1) * res
+    nb = hi_bin - lo_bin
+    t_lo = max(edges[0] - REACH_EDGE_S, grid.lo_s)
+    t_hi = min(edges[-1] + REACH_EDGE_S, grid.hi_s)
+    t = np.arange(math.ceil(t_lo), math.floor(t_hi) + 1, STEP_S)
+    a = np.searchsorted(t, edges[:-1] - REACH_EDGE_S)
+    b = np.searchsorted(t, edges[1:] + REACH_EDGE_S, side="right")
+
+    def whole_bins(ok: np.ndarray) -> np.ndarray:
+        """Bins whose seconds (and the edges') all hold ``ok``."""
+        bad = np.concatenate(([0], np.cumsum(~ok)))
+        return np.asarray((bad[b] - bad[a] == 0) & (b > a))
+
+    free = np.ones(nb, bool)
+    for bo in ops.blackouts:
+        x0, x1 = horizon.seconds_since_start(bo.start_utc), horizon.seconds_since_start(bo.end_utc)
+        free &= ~((edges[:-1] < x1) & (edges[1:] > x0))
+    if ops.record_block_min is not None and ops.calibration_gap_min is not None:
+        # Each horizon opens with a calibration gap.
+        free &= edges[:-1] >= math.ceil(ops.calibration_gap_min * 60 / res - 1e-9) * res
+    guarded = np.zeros(t.shape, bool)
+    if ops.thermal_recovery_min > 0 and craft.antenna.earth is not None:
+        guard = ops.thermal_recovery_min * 60 + THERMAL_EDGE_S
+        g0 = max(t[0] - guard, grid.lo_s)
+        tg = np.arange(math.ceil(g0), t[-1] + STEP_S / 2, STEP_S)
+        earth_in = ~holds(tg, 0.0, schedule.sources[0])["antenna_earth"]
+        seen = np.concatenate(([0], np.cumsum(earth_in)))
+        # Guarded: the Earth in the cone at some second of [t - guard, t].
+        i0 = np.searchsorted(tg, t - guard)
+        i1 = np.searchsorted(tg, t, side="right")
+        guarded = seen[i1] - seen[i0] > 0
+        held = schedule.state_in.since_earth_exit_s
+        if held is not None:  # an exit carried in
+            guarded |= t < guard - held
+    stations = [o.name for o in sc.optical_stations]
+    mids = edges[:-1] + 0.5 * res
+    spans: dict[str, list[tuple[float, float]]] = {}
+    for tel in sc.array:
+        if tel.available is not None:
+            spans[tel.name] = [
+                (horizon.seconds_since_start(x.start_utc), horizon.seconds_since_start(x.end_utc))
+                for x in tel.available
+            ]
+    rules = window_rules(sc, craft.name)
+    counted: dict[int, float] = {}  # scan seconds of the source per day
+    for name in schedule.sources:
+        source = sc.source(name)
+        lo_h = source.min_hours_per_day
+        if not lo_h:
+            continue
+        ground = free.copy()
+        if need_tel > 0:
+            at = np.sort(np.concatenate([mids - REACH_EDGE_S, mids, mids + REACH_EDGE_S]))
+            seen_by = check_times(sc, craft.name, name, horizon.start_utc, at, 0.0, sky=grid.at(at))
+            n_seen = np.zeros(at.shape, np.int64)
+            for tel in sc.array:
+                ok = seen_by[f"ground:{tel.name}"] & seen_by["occultation"]
+                if tel.name in spans:
+                    ok = ok & np.logical_or.reduce(
+                        [(at >= x0) & (at < x1) for x0, x1 in spans[tel.name]], axis=0
+                    )
+                n_seen += ok
+            ground &= (n_seen >= need_tel).reshape(nb, 3).all(axis=1)
+        reach = np.zeros(nb, bool)
+        for roll in craft.attitude_for(source).roll_states_deg:
+            ok = holds(t, float(roll), name)
+            window = np.logical_and.reduce([ok[r] for r in rules]) & ~guarded
+            linkable = np.zeros(nb, bool)
+            for st in stations:
+                linkable |= whole_bins(window & ok[f"downlink:{st}"])
+            linkable &= ground
+            for r0, r1 in _runs(linkable):
+                if r1 - r0 >= min_scan_bins:
+                    reach[r0:r1] = True
+        counted.clear()
+        for x in scans:
+            if (x.source if x.source in schedule.sources else schedule.sources[0]) != name:
+                continue
+            ts = np.arange(x.start_s, x.end_s, STEP_S)
+            for day, n in zip(*np.unique(horizon.utc_day(ts), return_counts=True), strict=True):
+                counted[int(day)] = counted.get(int(day), 0.0) + n * STEP_S
+        for day, b0, b1 in days:
+            reach_s = float(reach[b0 - lo_bin : b1 - lo_bin].sum() * res)
+            need = min(lo_h * 3600, budget_bins * res, reach_s)
+            got = counted.get(day, 0.0)
+            if got < need - STEP_S:
+                report(
+                    "sources",
+                    float(edges[b0 - lo_bin]),
+                    f"{got / 3600:.2f} h of {name} scans on UTC day "
+                    f"{date.fromordinal(horizon.start_utc.date().toordinal() + day)}; its "
+                    f"min_hours_per_day = {lo_h:g} (of which the day's legal scans reach "
+                    f"{reach_s / 3600:.2f} h, daily_budget_h = {ops.daily_budget_h:g})",
+                )
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The runs [start, end) of True in a 1-d mask."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
 def _check_blocks(
     schedule: Schedule, scans: list[Activity], links: list[Activity], report: Any
 ) -> None:
@@ -959,7 +1121,9 @@ def validate_plan(
 ) -> list[tuple[str, Violation]]:
     """A plan of N >= 1 spacecraft: each schedule, and the manifest's space-space figures
     recounted from the schedules' own link sessions (both must take data at once)."""
-    out = [(p.spacecraft, v) for p in plans for v in validate(p)]
+    # Outages (the manifest's event lines name them) are not in the embedded scenario.
+    outages = manifest is not None and any(" outage " in line for line in manifest.events)
+    out = [(p.spacecraft, v) for p in plans for v in validate(p, outages=outages)]
     if manifest is None:
         return out
     names = [p.spacecraft for p in plans]
