@@ -288,3 +288,19 @@ def test_season_replays_outages(bhex, m87_season, tmp_path: Path) -> None:  # ty
     assert cloudy.weighted_cells[0] <= clear.weighted_cells[0]
     plan = load_schedule(tmp_path / "b" / "days" / "2025-01-01")
     assert not [a for a in plan.of_kind("link") if a.station == "Achaea"]
+
+
+def test_the_calibrator_clock_is_carried_into_the_rest() -> None:
+    """With M87 a calibrator, the state at a replan instant holds the time since the last
+    kept M87 scan ended; with none kept, the clock carried in, aged."""
+    from dataclasses import replace
+
+    s = load_schedule(REFERENCE)
+    sources = [x.model_copy(update={"role": "calibrator"}) for x in s.scenario.sources]
+    s = replace(s, scenario=s.scenario.model_copy(update={"sources": sources}))
+    first = s.of_kind("scan")[0]
+    t = first.end_s + 600.0
+    assert _state_at(s, [first], t).since_calibrator_s == pytest.approx(600.0)
+    assert _state_at(s, [], t).since_calibrator_s is None
+    held = replace(s, state_in=replace(s.state_in, since_calibrator_s=100.0))
+    assert _state_at(held, [], t).since_calibrator_s == pytest.approx(100.0 + t)

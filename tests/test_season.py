@@ -410,3 +410,39 @@ def test_place_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert (free[:, 2] > 0.5).any() and (free[:, 2] < -0.5).any()
     a, b = p.candidates[list(p.pair)]
     assert 45.0 <= math.degrees(math.acos(float(a @ b))) <= 90.0
+
+
+def test_the_calibrator_clock_is_carried_from_day_to_day(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """M87 a target, 3C279 a calibrator that the Sun keeps out of reach all of early
+    January, target data at most 1 h after a calibrator scan. Seeded with a calibrator scan
+    that ended as the season starts, day 1 may take M87 data only until 01:00 (M87 is
+    legal at roll 180 from 00:00 to 00:43): it does, and no later. Day 2 carries the clock
+    24 h older, so it takes none. Each day is valid against the clock it carried in, and
+    day 1 is not without it."""
+    from dataclasses import replace
+
+    from vlbisched.planning.problem import PlanState
+    from vlbisched.schedules.schedule import load_plan
+    from vlbisched.schedules.validate import validate
+
+    # 10 min bins, every data minute worth the same: a small model that solves to optimal.
+    update = {"calibrator_every_h": 1.0, "resolution_s": 600.0, "objective": "time"}
+    planner = bhex.planner.model_copy(update=update)
+    sources = [
+        x.model_copy(update={"role": "calibrator"}) if x.name == "3C279" else x
+        for x in bhex.sources
+    ]
+    sc = bhex.model_copy(update={"planner": planner, "sources": sources})
+    pair = [sc.source("M87"), sc.source("3C279")]
+    seed = {"BHEX": PlanState(since_calibrator_s=0.0)}
+    table = run_season(sc, pair, D0, D1, tmp_path, 2.0, progress=False, states=seed)
+    assert table.valid.all()
+    (day1,) = load_plan(tmp_path / "days" / "2025-01-01")[1]
+    (day2,) = load_plan(tmp_path / "days" / "2025-01-02")[1]
+    assert day1.solver.status == "OPTIMAL"
+    assert [(a.source, a.start_s, a.end_s) for a in day1.of_kind("link")] == [("M87", 0.0, 2400.0)]
+    assert day1.state_out.since_calibrator_s == 86400.0
+    assert day2.state_in == day1.state_out and not day2.of_kind("link")
+    assert day2.state_out.since_calibrator_s == 2 * 86400.0
+    cold = replace(day1, state_in=replace(day1.state_in, since_calibrator_s=None))
+    assert {v.rule for v in validate(cold)} == {"sources"}

@@ -3,6 +3,8 @@ eigen-axis angle, and a validator that checks each scan against its own source."
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -181,3 +183,48 @@ def test_the_greedy_hint_is_a_complete_solution_of_the_timed_model() -> None:
         mod.m.add(mod.m.get_int_var_from_proto_index(i) == v)
     solver = cp_model.CpSolver()
     assert solver.status_name(solver.solve(mod.m)) == "OPTIMAL"
+
+
+def test_the_calibrator_clock_carries_into_the_next_horizon() -> None:
+    # Day 1: only B (the calibrator) can be scanned, bins 16-21; the clock leaves with the
+    # 2 bins after its last bin (120 s). Day 2: only A (a target), data at most 8 bins
+    # after a calibrator bin. The one carried in sits at bin -3, so A's data may run to
+    # bin 5; the spacecraft holds B, so a 2-bin slew (0-1) comes first: A 2-5, 4 cells.
+    # Without the clock no target data at all.
+    from vlbisched.schedules.schedule import _state_out
+
+    roles = {"source_roles": ("target", "calibrator"), "calibrator_bins": 8}
+    day1 = two_sources(range(0), range(16, 22), **roles)
+    r1 = solve(day1)
+    assert_optimal(r1, 6.0)
+    carried = _state_out(day1, r1.plans[0], None)
+    assert carried.since_calibrator_s == 120.0 and carried.source == "B"
+    day2 = two_sources(range(NB), range(0), state=carried, **roles)
+    assert day2.carried_calibrator_bin == -3
+    r2 = solve(day2)
+    assert_optimal(r2, 4.0)
+    d = r2.plans[0]
+    assert runs(d.slew) == [(0, 2)] and _source_bins(d, 0).tolist() == [2, 3, 4, 5]
+    # No calibrator on day 2: the clock ages by the horizon.
+    assert _state_out(day2, d, None).since_calibrator_s == 120.0 + NB * 60.0
+    cold = two_sources(
+        range(NB), range(0), state=replace(carried, since_calibrator_s=None), **roles
+    )
+    assert solve(cold).objective == 0.0
+    # Half a bin more is rounded to the safe side: one bin less for A.
+    later = two_sources(
+        range(NB), range(0), state=replace(carried, since_calibrator_s=150.0), **roles
+    )
+    assert later.carried_calibrator_bin == -4
+    assert solve(later).objective == 3.0
+    # The greedy plan does not use the carried clock (yet), but stays within the rule.
+    g = greedy_result([day2]).plans[0]
+    assert _source_bins(g, 0).size == 0 or _source_bins(g, 0).max() <= 5
+
+
+def test_the_calibrator_clock_is_written_and_read_back() -> None:
+    from vlbisched.schedules.files import StateRecord
+
+    record = StateRecord(since_calibrator_s=120.0)
+    assert StateRecord.model_validate_json(record.model_dump_json()).since_calibrator_s == 120.0
+    assert StateRecord().since_calibrator_s is None

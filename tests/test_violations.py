@@ -542,6 +542,22 @@ def test_a_minimum_asks_as_far_as_the_budget_and_the_legal_scans_reach(
     assert validate(replace(short, solver=later)) == []
 
 
+def test_the_calibrator_clock_carried_in_counts(base: Schedule) -> None:
+    # 3C279 a calibrator never scanned: M87's data needs the calibrator scan carried in,
+    # which ended at the start (within 24 h of every link), but not within 2 h of the last.
+    def roles(every_h: float, since: float | None) -> Schedule:
+        s = with_sources(
+            base, "M87,3C279", {"calibrator_every_h": every_h}, **{"3C279": {"role": "calibrator"}}
+        )
+        return replace(s, state_in=replace(s.state_in, since_calibrator_s=since))
+
+    assert families(roles(24.0, None)) == {"sources"}
+    assert validate(roles(24.0, 0.0)) == []
+    assert families(roles(24.0, 6 * hour)) == {"sources"}  # the last links end after 18 h
+    assert families(roles(2.0, 0.0)) == {"sources"}
+    assert "steering" in families(roles(24.0, -1.0))
+
+
 def test_a_replan_may_move_the_geometry_start_to_its_instant(raw: dict[str, Any]) -> None:
     def replanned(d: dict[str, Any]) -> None:
         d["solver"]["replanned_from_utc"] = "2025-01-01T06:00:00Z"

@@ -147,6 +147,19 @@ def _state_at(schedule: Schedule, kept: list[Activity], t: float) -> PlanState:
     soc = None
     if schedule.soc is not None:
         soc = float(np.interp(t, *schedule.soc))
+    # The calibrator clock: from the end of the last calibrator scan kept, or the one
+    # carried in, aged.
+    roles = {n: schedule.scenario.source(n).role for n in schedule.sources}
+    cal_ends = [
+        a.end_s
+        for a in kept
+        if a.kind == "scan" and roles.get(a.source or schedule.sources[0]) == "calibrator"
+    ]
+    since_cal = schedule.state_in.since_calibrator_s
+    if cal_ends:
+        since_cal = t - max(cal_ends)
+    elif since_cal is not None:
+        since_cal = since_cal + t
     # The attitude is a (source, roll) pair only in a plan of several sources.
     held = source if len(schedule.sources) > 1 else None
     return PlanState(
@@ -156,6 +169,7 @@ def _state_at(schedule: Schedule, kept: list[Activity], t: float) -> PlanState:
         link_station=link,
         soc_wh=soc,
         since_earth_exit_s=_since_earth_exit(schedule, t),
+        since_calibrator_s=since_cal,
     )
 
 

@@ -498,7 +498,7 @@ class _Model:
     def add_source_rules(self) -> None:
         """Per source: scan bins per UTC day within its minimum (as far as its legal scans
         reach) and maximum; target data within ``calibrator_bins`` after a calibrator scan
-        bin; each day's first scan on a fringe finder."""
+        bin (the one carried in counts); each day's first scan on a fringe finder."""
         p, m = self.p, self.m
         #: prefix counts of scan bins of a role, for hints: (role, counts)
         self.role_counts: list[tuple[str, list[cp_model.IntVar]]] = []
@@ -539,7 +539,11 @@ class _Model:
             )
             self.role_counts.append(("calibrator", cal))
             n = p.calibrator_bins
-            for b in range(nb):
+            # A calibrator scan before the horizon (the state carried in) covers the bins
+            # up to ``calibrator_bins`` after its last bin.
+            carried = p.carried_calibrator_bin
+            covered = 0 if carried is None else max(0, carried + n + 1)
+            for b in range(covered, nb):
                 target = [
                     v for s, x in enumerate(roles) if x == "target" for v in self.source_data[s][b]
                 ]

@@ -75,6 +75,9 @@ class PlanState:
     soc_wh: float | None = None  # battery charge; None: the scenario's initial_soc
     #: time since the Earth last left the antenna's cone (thermal recovery); None: long ago
     since_earth_exit_s: float | None = None
+    #: time since the last calibrator scan ended (the calibrator clock); None: no
+    #: calibrator scan known, so target data waits for one inside the horizon
+    since_calibrator_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -198,6 +201,16 @@ class PlanProblem:
 
     def max_bins(self, source: int) -> int:
         return self.source_max_bins[source] if self.source_max_bins else -1
+
+    @property
+    def carried_calibrator_bin(self) -> int | None:
+        """The bin of the last calibrator scan bin carried in (negative: before the
+        horizon; -1 when it ended at the start), its age rounded up to whole bins; None
+        when the state knows none."""
+        since = self.state.since_calibrator_s
+        if since is None or not math.isfinite(since):
+            return None
+        return -1 - max(0, math.ceil(since / self.resolution_s - 1e-9))
 
     @property
     def has_source_rules(self) -> bool:

@@ -65,6 +65,8 @@ class StateRecord(Record):
     #: seconds since the Earth last left the antenna's cone (thermal recovery); None when
     #: it has not within the state's memory
     since_earth_exit_s: Annotated[float, Field(ge=0)] | None = None
+    #: seconds since the last calibrator scan ended; None when no calibrator scan is known
+    since_calibrator_s: Annotated[float, Field(ge=0)] | None = None
 
 
 class ActivityRecord(Record):

@@ -555,6 +555,19 @@ def _state_out(
         link = problem.stations[int(result.station[-1])]
     exit_s = problem.last_earth_exit_s
     held = problem.sources[problem.state_source[last_roll]] if last_roll is not None else None
+    # The calibrator clock: from the end of the last calibrator scan bin, or the one
+    # carried in, aged by the horizon.
+    of_roll = np.asarray(problem.state_source)[np.maximum(result.roll, 0)]
+    calibrating = [
+        b
+        for b in np.flatnonzero(result.scan & (result.roll >= 0)).tolist()
+        if problem.role(int(of_roll[b])) == "calibrator"
+    ]
+    since_cal = problem.state.since_calibrator_s
+    if calibrating:
+        since_cal = end - (calibrating[-1] + 1) * res
+    elif since_cal is not None:
+        since_cal = since_cal + end
     return PlanState(
         roll_deg=problem.roll_states[last_roll] if last_roll is not None else None,
         source=held if problem.several_sources else None,
@@ -562,4 +575,5 @@ def _state_out(
         link_station=link,
         soc_wh=round(float(soc[1][-1]), 3) if soc is not None else None,
         since_earth_exit_s=float(end - exit_s) if exit_s is not None else None,
+        since_calibrator_s=float(since_cal) if since_cal is not None else None,
     )

@@ -304,6 +304,14 @@ def validate(
             f"(desat_max_interval_h = {ops.desat_max_interval_h:g})",
         )
         since_desat = gap  # the worst the scenario allows
+    since_cal = state.since_calibrator_s
+    if since_cal is not None and not (math.isfinite(since_cal) and since_cal >= 0.0):
+        report(
+            "steering",
+            0.0,
+            f"state_in.since_calibrator_s = {since_cal:g} is not a number of seconds >= 0",
+        )
+        since_cal = None  # no calibrator carried in
     start_roll = state.roll_deg
     start_src = src_of(None, state.source)
     if state.source is not None and state.source not in sources:
@@ -810,6 +818,8 @@ def validate(
     if every_h is not None and "calibrator" in roles.values():
         cal_ends = sorted(x.end_s for x in scans if roles[src_of(x)] == "calibrator")
         cal_starts = sorted(x.start_s for x in scans if roles[src_of(x)] == "calibrator")
+        if since_cal is not None:  # the calibrator scan carried in ended before the start
+            cal_starts, cal_ends = [-math.inf, *cal_starts], [-since_cal, *cal_ends]
         for lk in links:
             if roles[src_of(lk)] != "target":
                 continue
