@@ -151,22 +151,25 @@ def test_a_telescope_forms_baselines_on_its_nights_only(bhex: Scenario) -> None:
 
 
 def test_vex_scans_are_the_recording_blocks() -> None:
-    # The reference day's first scan with a 10-min calibration gap in its first link, and
-    # ALMA available only from the second scan on: the first scan becomes two VEX scans
-    # that leave the gap out, and ALMA records in neither.
+    # The reference day's first scan with ALMA gets a 10-min calibration gap in its first
+    # link, and ALMA is available only from the next scan on: that scan becomes two VEX
+    # scans that leave the gap out, and ALMA records in neither.
     from vlbisched.outputs.exports import _geometry, _plan_scans
     from vlbisched.schedules.schedule import Activity, load_schedule
 
     from .conftest import ROOT
 
     s = load_schedule(ROOT / "schedules" / "bhex" / "M87-2025-01-01")
-    scan = s.of_kind("scan")[0]
+    before = _plan_scans([s], {s.source: _geometry(s)})
+    assert len(before) == len(s.of_kind("scan"))  # no recording blocks: one VEX scan each
+    i = next(k for k, x in enumerate(before) if "ALMA" in x.entries)
+    scan = s.of_kind("scan")[i]
     link = next(a for a in s.of_kind("link") if a.start_s == scan.start_s)
     mid = scan.start_s + 3600.0
     gap = Activity("calibration", mid, mid + 600.0, roll_deg=scan.roll_deg, source=s.source)
     acts = [a for a in s.activities if a is not link]
     acts += [replace(link, end_s=mid), gap, replace(link, start_s=mid + 600.0)]
-    second = s.of_kind("scan")[1].start_s
+    second = s.of_kind("scan")[i + 1].start_s
     night = UtcSpan(start_utc=DAY0 + timedelta(seconds=second), end_utc=DAY0 + timedelta(hours=24))
     tels = [
         t.model_copy(update={"available": [night]}) if t.name == "ALMA" else t
@@ -174,15 +177,13 @@ def test_vex_scans_are_the_recording_blocks() -> None:
     ]
     sc = s.scenario.model_copy(update={"radio_telescopes": tels})
     cut = replace(s, activities=sorted(acts, key=lambda a: a.start_s), scenario=sc)
-    before = _plan_scans([s], {s.source: _geometry(s)})
     after = _plan_scans([cut], {cut.source: _geometry(cut)})
-    assert "ALMA" in before[0].entries
     assert len(after) == len(before) + 1
-    first, next_ = after[0], after[1]
+    first, next_ = after[i], after[i + 1]
     assert (first.start_s, first.end_s) == (scan.start_s, mid)
     assert (next_.start_s, next_.end_s) == (mid + 600.0, scan.end_s)
-    assert "ALMA" not in first.entries and "ALMA" not in next_.entries
-    assert any("ALMA" in x.entries for x in after[2:])
+    assert not any("ALMA" in x.entries for x in after[: i + 2])
+    assert any("ALMA" in x.entries for x in after[i + 2 :])
 
 
 def test_a_day_planned_with_the_ground_array_validates(tmp_path) -> None:  # type: ignore[no-untyped-def]

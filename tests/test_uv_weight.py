@@ -201,4 +201,9 @@ def test_a_hard_day_keeps_its_free_budget_in_data() -> None:
     assert r.feasible and r.objective >= score(p, start)["weighted_cells"]
     assert r.phases[1]["start"]["from"] == "the first phase's plan with its scans filled"
     assert d.data.sum() == d.scan.sum() >= p.budget_bins - 30
-    assert score(p, d)["weighted_data_minutes"] >= score(p, greedy)["weighted_data_minutes"] - 1e-6
+    # The second phase stops once within planner.tie_break_gap of its bound.
+    gap = p.settings.tie_break_gap
+    assert (
+        score(p, d)["weighted_data_minutes"]
+        >= (1 - gap) * score(p, greedy)["weighted_data_minutes"]
+    )

@@ -240,7 +240,10 @@ CASES: dict[str, tuple[str, Callable[[Schedule], Schedule]]] = {
     "slew_from_a_foreign_roll": ("roll", lambda s: _foreign_slew(s)),
     # slews
     "slew_610_s_where_660_needed": ("slew", lambda s: slew_pair(s, 610.0)),
-    "roll_change_without_slew": ("slew", lambda s: with_roll(s, 1, 0.0)),
+    "roll_change_without_slew": (
+        "slew",
+        lambda s: with_roll(s, 1, 180.0 - of(s, "scan", 1).roll_deg),
+    ),
     "slew_to_the_same_roll": ("slew", lambda s: _same_roll_slew(s)),
     # steering fields
     "resolution_1e7_hides_slews": ("steering", lambda s: replace(s, resolution_s=1e7)),

@@ -330,7 +330,8 @@ def _obey_roles(p: PlanProblem, scan_roll: np.ndarray) -> bool:
             ahead = on[(on < stop) & (role[on] != "fringe_finder")]
             scan_roll[ahead] = -1
     if p.calibrator_bins:
-        last_cal = -(10**9)
+        carried = p.carried_calibrator_bin
+        last_cal = -(10**9) if carried is None else carried
         for b in range(p.n_bins):
             if scan_roll[b] < 0:
                 continue
