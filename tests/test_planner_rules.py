@@ -182,6 +182,28 @@ def test_a_joint_plan_is_never_below_its_hint() -> None:
     assert_optimal(r, 20.0)
 
 
+def test_joint_greedy_keeps_the_spacecraft_observing_together() -> None:
+    # Both observe bins 2-21 on a budget of 4, with a space-space cell per bin. Craft one's
+    # ground track changes cell at bin 12, craft two's at bin 6: each one's most new cells
+    # alone puts them apart (2 + 2 ground cells, no space-space cell), while both taking
+    # their first 4 bins gives 1 + 1 ground cells and 4 space-space cells, 6 in all.
+    from vlbisched.planning.problem import Coupling
+
+    one, two = arrays(n_stations=2), arrays(n_stations=2)
+    one.scan_ok[0, 2:22] = one.link_ok[0, 0, 2:22] = True
+    two.scan_ok[0, 2:22] = two.link_ok[0, 1, 2:22] = True
+    put_cells(one, 0, list(range(2, 22)), [0] * 10 + [1] * 10)
+    put_cells(two, 0, list(range(2, 22)), [0] * 4 + [1] * 16)
+    ps = [tiny(a, budget_bins=4) for a in (one, two)]
+    cell = np.full(NB, -1, dtype=np.int64)
+    cell[2:22] = np.arange(20)
+    pair = Coupling(0, 1, cell, np.zeros(NB), np.zeros(NB))
+    assert [greedy_result([p]).objective for p in ps] == [2.0, 2.0]
+    g = greedy_result(ps, [pair])
+    assert g.objective == 6.0
+    assert solve(ps, [pair], hints=g.plans).objective >= 6.0
+
+
 def _drained() -> object:
     """One roll, the Sun behind the array all day: pointing at the source, the battery
     drains 10 units a bin from 100 to a floor of 50, so not even idling lasts the horizon."""

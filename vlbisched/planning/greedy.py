@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -41,19 +41,16 @@ __all__ = ["add_charges", "fill_data", "greedy_plan", "greedy_result"]
 def greedy_result(
     problems: Sequence[PlanProblem], couplings: Sequence[Coupling] = ()
 ) -> PlanResult:
-    """Each spacecraft's greedy plan, scored like any plan (space-space cells included)."""
+    """Each spacecraft's greedy plan, scored like any plan (space-space cells included).
+    With several spacecraft, also every one's longest windows first: space-space cells need
+    both observing at once, which each one's own most new cells does not seek."""
     t0 = time.perf_counter()
-    plans = []
-    held = np.zeros((len(problems[0].stations), problems[0].n_bins), np.int64) if problems else None
-    for p in problems:
-        # Spacecraft in turn: a station whose terminals are all held is not offered.
-        assert held is not None
-        full = np.array([held[s] >= p.terminals_at(s) for s in range(len(p.stations))])
-        free = p if not full.any() else replace(p, link_ok=p.link_ok & ~full[None, :, :])
-        plan = greedy_plan(free)
-        plans.append(plan)
-        for s in range(len(p.stations)):
-            held[s] += plan.station == s
+    choosers = [greedy_plan] if len(problems) < 2 else [greedy_plan, _longest_first]
+
+    def rank(plans: list[Decisions]) -> tuple[bool, float]:
+        return all(map(power_ok, problems, plans)), evaluate(problems, plans, couplings)[0]
+
+    plans = max((_in_turn(problems, c) for c in choosers), key=rank)
     ok = all(map(power_ok, problems, plans))
     status = "FEASIBLE" if ok else "INFEASIBLE"
     value, pairs = evaluate(problems, plans, couplings)
@@ -69,6 +66,24 @@ def greedy_result(
         explanations=[[] for _ in problems],
         planner="greedy",
     )
+
+
+def _in_turn(
+    problems: Sequence[PlanProblem], chooser: Callable[[PlanProblem], Decisions]
+) -> list[Decisions]:
+    """Spacecraft planned in turn: a station whose terminals are all held is not offered."""
+    plans: list[Decisions] = []
+    if not problems:
+        return plans
+    held = np.zeros((len(problems[0].stations), problems[0].n_bins), np.int64)
+    for p in problems:
+        full = np.array([held[s] >= p.terminals_at(s) for s in range(len(p.stations))])
+        free = p if not full.any() else replace(p, link_ok=p.link_ok & ~full[None, :, :])
+        plan = chooser(free)
+        plans.append(plan)
+        for s in range(len(p.stations)):
+            held[s] += plan.station == s
+    return plans
 
 
 def greedy_plan(p: PlanProblem) -> Decisions:
@@ -260,9 +275,9 @@ def _coverage_scans(p: PlanProblem) -> np.ndarray:
             if first_pass:
                 current = {c for c in current if p.min_bins(int(state_source[c[0]])) > 0}
             # Lazy: score the run with the highest last known ratio until one stays on top.
-            order = sorted(current, key=lambda c: -bounds.get(c, np.inf))
+            queue = sorted(current, key=lambda c: -bounds.get(c, np.inf))
             top: tuple[float, int, int, int, int] | None = None
-            for c in order:
+            for c in queue:
                 if top is not None and bounds.get(c, np.inf) <= top[0]:
                     break
                 ratio, g, st, end = best_window(c[0], c[1], c[2], first_pass, cells_first)
