@@ -163,3 +163,13 @@ def test_a_schedule_file_that_does_not_fit_its_scenario_is_refused(
     bad.write_text(json.dumps(data))
     assert main(["validate", str(bad)]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_an_unfinished_phase_gives_its_own_gap() -> None:
+    from vlbisched.outputs.summary import _phase_state
+
+    assert _phase_state({"status": "OPTIMAL", "gap": 0.0}) == "OPTIMAL"
+    assert _phase_state({"status": "FEASIBLE", "gap": 0.0016}).endswith("0.16 % from its bound)")
+    # A tiny gap is not rounded away into a FEASIBLE beside 0.00 %.
+    assert "0.004 %" in _phase_state({"status": "FEASIBLE", "gap": 4e-5})
+    assert _phase_state({"status": "FEASIBLE"}) == "FEASIBLE (unfinished)"

@@ -126,3 +126,10 @@ def test_the_plan_text_states_the_metrics() -> None:
     m = {"largest_gap_glambda": 10.0, "max_uv_glambda": 20.0, **field_metrics(*track())}
     line = field_metrics_line(m)
     assert "filling fraction" in line and "beam unbounded x" in line and "of 20 Glambda" in line
+
+
+def test_a_source_without_data_says_so() -> None:
+    from vlbisched.outputs.summary import field_metrics_line
+
+    none = field_metrics(np.zeros(0), np.zeros(0), 100.0)
+    assert field_metrics_line(none) == "no (u,v) data"

@@ -122,7 +122,10 @@ def _phase_state(ph: dict[str, Any]) -> str:
     if status == "OPTIMAL":
         return "OPTIMAL"
     if ph.get("gap") is not None:
-        return f"{status} (unfinished, {100 * ph['gap']:.2f} % from its bound)"
+        pct = 100 * ph["gap"]
+        # A gap under 0.01 % is still a gap: not rounded to 0.00.
+        shown = f"{pct:.2f}" if pct >= 0.01 or pct == 0 else f"{pct:.1g}"
+        return f"{status} (unfinished, {shown} % from its bound)"
     return f"{status} (unfinished)"
 
 
@@ -132,6 +135,8 @@ def field_metrics_line(mt: dict[str, Any]) -> str:
     def axis(x: float | None) -> str:
         return "unbounded" if x is None else f"{x:.2f}"
 
+    if not mt.get("max_uv_glambda"):
+        return "no (u,v) data"
     return (
         f"(u,v) filling fraction {mt['uv_filling_fraction']:.3f}, largest gap metric "
         f"{mt['largest_gap_metric']:.3f} (gap {mt['largest_gap_glambda']:g} of "
