@@ -15,6 +15,7 @@ from vlbisched.planning.problem import (
     PlanProblem,
     PlanState,
     SolverSettings,
+    runs,
     uv_cells,
 )
 from vlbisched.planning.result import Decisions
@@ -274,6 +275,21 @@ def test_greedy_spends_the_budget_where_cells_are_new() -> None:
     r = solve(p, hints=g.plans)
     assert_optimal(r, 2.0)
     assert r.phases[0]["proof"] == "the hint reaches the reachable-cell bound"
+
+
+def test_greedy_never_joins_scans_beyond_the_maximum() -> None:
+    # T2 (weight 3) has new cells in 3-8, T1 in 0-2: the densest window, 3-8, is taken
+    # first at the maximum scan of 6 bins; a window of 0-2 ending against it would make
+    # one scan of 9. Greedy keeps a bin free between them instead.
+    a = arrays(n_tel=2)
+    a.scan_ok[0, :12] = a.link_ok[0, 0, :12] = True
+    put_cells(a, 0, [0, 1, 2], [0, 1, 2])
+    put_cells(a, 1, list(range(3, 9)), list(range(3, 9)))
+    p = tiny(a, max_scan_bins=6)
+    g = greedy_result([p])
+    assert all(hi - lo <= 6 for lo, hi in runs(g.plans[0].scan))
+    assert g.objective == 20.0  # T2's six cells at 3, T1's two of 0-1
+    assert_optimal(solve(p, hints=g.plans), 20.0)
 
 
 def test_uv_cells_fold_conjugates() -> None:

@@ -227,12 +227,12 @@ def _coverage_scans(p: PlanProblem) -> np.ndarray:
             return none
         before = scan_roll[a - 1] == r if a > 0 else False
         after = scan_roll[b] == r if b < nb else False
-        joined = 0
-        if before:
-            lo = a
-            while lo > 0 and scan_roll[lo - 1] == r:
-                lo -= 1
-            joined += a - lo
+        # The lengths of the scans of this state a window would join at either end.
+        lo, hi = a, b
+        while before and lo > 0 and scan_roll[lo - 1] == r:
+            lo -= 1
+        while after and hi < nb and scan_roll[hi] == r:
+            hi += 1
         rows = rows_of[src]
         starts = np.unique(np.append(np.arange(a, b, step), [a, max(a, b - p.min_scan_bins)]))
         if cells_first:
@@ -254,7 +254,8 @@ def _coverage_scans(p: PlanProblem) -> np.ndarray:
             shortest = 1 if st == a and before else p.min_scan_bins
             lengths = np.arange(1, end - st + 1)
             ok = (lengths >= shortest) | ((st + lengths == b) & after)
-            ok &= lengths + (joined if st == a else 0) <= p.max_scan_bins
+            joined = (a - lo if st == a else 0) + np.where(st + lengths == b, hi - b, 0)
+            ok &= lengths + joined <= p.max_scan_bins
             if not ok.any():
                 continue
             g = gain[i, st - a : end - a]
