@@ -86,6 +86,10 @@ def with_ops(s: Schedule, **update: Any) -> Schedule:
     return with_craft(s, operations=ops.model_copy(update=update))
 
 
+def scan_hours(s: Schedule) -> float:
+    return sum(a.end_s - a.start_s for a in s.of_kind("scan")) / 3600.0
+
+
 def with_roll(s: Schedule, i: int, roll: float) -> Schedule:
     """Scan ``i`` and its links at another roll."""
     scan = of(s, "scan", i)
@@ -461,10 +465,12 @@ def test_schedules_within_the_rules_pass(base: Schedule) -> None:
     assert validate(source_change(base, 660.0)) == []
     assert validate(charge_in_gap(base, 660.0)) == []
     assert validate(with_sources(base, "M87,3C279", {"calibrator_every_h": 2.0})) == []
-    # A minimum the plan meets: 10 h scanned of the 10 h budget (the legal scans reach 12 h);
-    # a minimum beyond the budget asks for the budget only.
-    for hours in (10.0, 24.0):
-        assert validate(with_sources(base, "M87", M87={"min_hours_per_day": hours})) == []
+    # A minimum the plan meets (the legal scans reach 12 h); with the budget at what the plan
+    # scans, a minimum beyond it asks for the budget only.
+    scanned = scan_hours(base)
+    assert validate(with_sources(base, "M87", M87={"min_hours_per_day": 9.5})) == []
+    full = with_ops(base, daily_budget_h=scanned)
+    assert validate(with_sources(full, "M87", M87={"min_hours_per_day": 24.0})) == []
     lo, hi = gap_after_first_scan(base)
     assert validate(scenario_blackout(base, lo + minute, hi - minute)) == []
     assert validate(replace(base, state_in=PlanState(since_desat_s=1 * minute))) == []
@@ -523,13 +529,14 @@ def test_file_fields_that_would_switch_checks_off(raw: dict[str, Any]) -> None:
 def test_a_minimum_asks_as_far_as_the_budget_and_the_legal_scans_reach(
     plan: tuple[Any, Schedule], base: Schedule
 ) -> None:
-    # M87's legal scans reach 12 h on the reference day, which scans 10 h (its budget). With
-    # a 24 h budget a 24 h minimum asks for the 12 h; a 10 h minimum is met.
+    # M87's legal scans reach 12 h on the reference day, which scans less. With a 24 h
+    # budget a 24 h minimum asks for the 12 h; a minimum of what it scans is met.
     roomy = with_ops(base, daily_budget_h=24.0)
-    assert validate(with_sources(roomy, "M87", M87={"min_hours_per_day": 10.0})) == []
+    scanned = scan_hours(base)
+    assert validate(with_sources(roomy, "M87", M87={"min_hours_per_day": scanned})) == []
     (v,) = validate(with_sources(roomy, "M87", M87={"min_hours_per_day": 24.0}))
     assert v.rule == "sources" and v.t_s == 0.0
-    assert v.message.startswith("10.00 h of M87 scans on UTC day 2025-01-01; its ")
+    assert v.message.startswith(f"{scanned:.2f} h of M87 scans on UTC day 2025-01-01; its ")
     assert "min_hours_per_day = 24 (of which the day's legal scans reach 12.00 h" in v.message
     # A plan made with an outage (its manifest's events say so) is not judged on them: the
     # embedded scenario does not hold the outage.
