@@ -268,9 +268,13 @@ def test_the_calibrator_clock_carries_into_the_next_horizon() -> None:
     )
     assert later.carried_calibrator_bin == -4
     assert solve(later).objective == 3.0
-    # The greedy plan does not use the carried clock (yet), but stays within the rule.
+    # Greedy uses the carried clock too, and a plan that does keeps the rules.
+    from vlbisched.planning.result import source_rules_ok
+
     g = greedy_result([day2]).plans[0]
-    assert _source_bins(g, 0).size == 0 or _source_bins(g, 0).max() <= 5
+    assert _source_bins(g, 0).tolist() == [2, 3, 4, 5]
+    assert source_rules_ok(day2, g) and source_rules_ok(day2, d)
+    assert not source_rules_ok(cold, d)
 
 
 def test_the_calibrator_clock_is_written_and_read_back() -> None:
@@ -279,3 +283,14 @@ def test_the_calibrator_clock_is_written_and_read_back() -> None:
     record = StateRecord(since_calibrator_s=120.0)
     assert StateRecord.model_validate_json(record.model_dump_json()).since_calibrator_s == 120.0
     assert StateRecord().since_calibrator_s is None
+
+
+def test_longest_first_never_joins_a_minimum_scan_beyond_the_maximum() -> None:
+    # A's minimum of 4 bins is taken first, 0-3; the second pass then extends that scan,
+    # but only up to the 8-bin maximum (it made one scan of 12 before).
+    from vlbisched.planning.greedy import _longest_first
+
+    p = two_sources(range(NB), range(0), max_scan_bins=8, source_min_bins=(4, 0))
+    d = _longest_first(p)
+    assert runs(d.scan) and all(hi - lo <= 8 for lo, hi in runs(d.scan))
+    assert greedy_result([p]).plans[0].scan.sum() >= 8

@@ -145,7 +145,16 @@ def _longest_scans(p: PlanProblem) -> np.ndarray:
             a, b = _trim_for_slews(p, scan_roll, busy, a, b, r, fixed_roll)
             if b - a < p.min_scan_bins:
                 continue
-            b = min(b, a + p.max_scan_bins)
+            # A scan of this state that the window joins counts towards the maximum.
+            lo, hi = a, b
+            while lo > 0 and scan_roll[lo - 1] == r:
+                lo -= 1
+            while hi < nb and scan_roll[hi] == r:
+                hi += 1
+            end = min(b, lo + p.max_scan_bins)
+            if end == b and hi > b and hi - lo > p.max_scan_bins:
+                end = b - 1  # a bin apart from the scan after, not joined to it
+            b = end
             # Respect the daily budget (and the source's share) bin by bin.
             keep = a
             for k in range(a, b):
@@ -172,7 +181,8 @@ def _coverage_scans(p: PlanProblem) -> np.ndarray:
     long-baseline cells per scan bin to those already taken. Cells repeat along a (u,v)
     track, so a long scan adds ever fewer; this spends the budget where cells are new, on
     whichever source. Then, while budget is left, the windows of most data weight
-    (``uv_weight``) per bin. Runs are re-scored lazily: a run's best ratio can only fall."""
+    (``uv_weight``) per bin. Runs are re-scored lazily: a run's best ratio falls as scans
+    take cells and budget (a heuristic: a freed slew trim could raise it)."""
     nb, nr = p.n_bins, len(p.roll_states)
     scan_roll = np.full(nb, -1, dtype=np.int64)
     fixed_roll = p.initial_state()

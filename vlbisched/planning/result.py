@@ -159,8 +159,11 @@ def source_rules_ok(p: PlanProblem, plan: Decisions) -> bool:
     role = np.array([p.role(int(x)) if x >= 0 else "" for x in src])
     if p.calibrator_bins > 0:
         cal = np.concatenate(([0], np.cumsum(scan & (role == "calibrator"))))
+        # A calibrator scan carried in covers the bins up to calibrator_bins after it.
+        carried = p.carried_calibrator_bin
+        covered = 0 if carried is None else carried + p.calibrator_bins + 1
         for b in np.flatnonzero(plan.data & (role == "target")).tolist():
-            if cal[b] - cal[max(0, b - p.calibrator_bins)] < 1:
+            if b >= covered and cal[b] - cal[max(0, b - p.calibrator_bins)] < 1:
                 return False
     if p.fringe_first:
         for day in np.unique(p.day).tolist():
