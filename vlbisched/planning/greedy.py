@@ -130,11 +130,6 @@ def _longest_scans(p: PlanProblem) -> np.ndarray:
     n_src = len(p.sources)
     by_source = {(s, d): 0 for s in range(n_src) for d in days}
 
-    def cap(s: int, day: int, first_pass: bool) -> int:
-        hi = p.max_bins(s)
-        hi = hi if hi >= 0 else p.n_bins
-        return min(hi, p.min_bins(s)) if first_pass else hi
-
     # Sources with a minimum per day first, up to it; then every source, up to its maximum.
     passes = [True, False] if any(p.min_bins(s) > 0 for s in range(n_src)) else [False]
     for first_pass in passes:
@@ -146,11 +141,7 @@ def _longest_scans(p: PlanProblem) -> np.ndarray:
             if b - a < p.min_scan_bins:
                 continue
             # A scan of this state that the window joins counts towards the maximum.
-            lo, hi = a, b
-            while lo > 0 and scan_roll[lo - 1] == r:
-                lo -= 1
-            while hi < nb and scan_roll[hi] == r:
-                hi += 1
+            lo, hi = _joined(scan_roll, r, a, b)
             end = min(b, lo + p.max_scan_bins)
             if end == b and hi > b and hi - lo > p.max_scan_bins:
                 end = b - 1  # a bin apart from the scan after, not joined to it
@@ -161,7 +152,7 @@ def _longest_scans(p: PlanProblem) -> np.ndarray:
                 day = int(p.day[k])
                 if used_per_day[day] >= p.budget_for(day):
                     break
-                if by_source[(src, day)] >= cap(src, day, first_pass):
+                if by_source[(src, day)] >= _source_cap(p, src, first_pass):
                     break
                 used_per_day[day] += 1
                 by_source[(src, day)] += 1
@@ -212,9 +203,7 @@ def _coverage_scans(p: PlanProblem) -> np.ndarray:
 
     def room(src: int, a: int, b: int, first_pass: bool) -> int:
         """How far from a a scan may run in [a, b) within the budgets of its days."""
-        hi = p.max_bins(src)
-        hi = hi if hi >= 0 else nb
-        cap = min(hi, p.min_bins(src)) if first_pass else hi
+        cap = _source_cap(p, src, first_pass)
         end = a
         while end < b:
             day = int(p.day[end])
@@ -238,11 +227,7 @@ def _coverage_scans(p: PlanProblem) -> np.ndarray:
         before = scan_roll[a - 1] == r if a > 0 else False
         after = scan_roll[b] == r if b < nb else False
         # The lengths of the scans of this state a window would join at either end.
-        lo, hi = a, b
-        while before and lo > 0 and scan_roll[lo - 1] == r:
-            lo -= 1
-        while after and hi < nb and scan_roll[hi] == r:
-            hi += 1
+        lo, hi = _joined(scan_roll, r, a, b)
         rows = rows_of[src]
         starts = np.unique(np.append(np.arange(a, b, step), [a, max(a, b - p.min_scan_bins)]))
         if cells_first:
@@ -308,6 +293,24 @@ def _coverage_scans(p: PlanProblem) -> np.ndarray:
                 hit = np.flatnonzero(long[k, st:end]) + st
                 np.maximum.at(best, p.cell[k, hit], int(weights[k]))
     return scan_roll
+
+
+def _source_cap(p: PlanProblem, src: int, first_pass: bool) -> int:
+    """Scan bins a source may take a day: up to its minimum in the first pass (sources
+    with a minimum first), else up to its maximum."""
+    hi = p.max_bins(src)
+    hi = hi if hi >= 0 else p.n_bins
+    return min(hi, p.min_bins(src)) if first_pass else hi
+
+
+def _joined(scan_roll: np.ndarray, r: int, a: int, b: int) -> tuple[int, int]:
+    """The extent of [a, b) with the scans of state ``r`` it touches at either end."""
+    lo, hi = a, b
+    while lo > 0 and scan_roll[lo - 1] == r:
+        lo -= 1
+    while hi < scan_roll.size and scan_roll[hi] == r:
+        hi += 1
+    return lo, hi
 
 
 def _complete(p: PlanProblem, scan_roll: np.ndarray) -> Decisions:

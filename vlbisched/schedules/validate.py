@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from vlbisched.core.geometry import Geometry
+from vlbisched.core.intervals import IntervalSet
 from vlbisched.errors import OrbitDataError, ScenarioError
 from vlbisched.schedules.files import PlanManifest
 from vlbisched.schedules.independent import SkyGrid, attitude, check_times, sky_grid
@@ -1069,9 +1070,9 @@ def _check_minimum(
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """The runs [start, end) of True in a 1-d mask."""
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+    """The runs [start, end) of True in a 1-d mask (sample indices as times)."""
+    runs = IntervalSet.from_mask(np.arange(mask.size + 1), np.append(mask, False))
+    return [(int(a), int(b)) for a, b in runs]
 
 
 def _check_blocks(
