@@ -27,6 +27,7 @@ import pytest
 
 from vlbisched.cli import main
 from vlbisched.errors import VlbischedError
+from vlbisched.operations import cluster as cluster_module
 from vlbisched.operations import sweep as sweep_module
 from vlbisched.operations.sweep import ClusterError, SweepError, check_workers, run_sweep
 
@@ -96,11 +97,7 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
     )
     procs: list[subprocess.Popen[bytes]] = [scheduler]
     try:
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while not info.is_file() and time.monotonic() < deadline:
-            assert scheduler.poll() is None, (root / "scheduler.log").read_text()
-            time.sleep(0.1)
-        address = json.loads(info.read_text())["address"]
+        address = _scheduler_address(info, scheduler, root / "scheduler.log")
         isolated = _can_unshare()
         workers = {name: _worker(root, address, name, isolated) for name in ("w1", "w2")}
         procs += workers.values()
@@ -112,6 +109,20 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
             if p.poll() is None:
                 p.kill()
             p.wait()
+        log.close()
+
+
+def _scheduler_address(info: Path, scheduler: subprocess.Popen[bytes], log: Path) -> str:
+    """The address in the scheduler's file, once it is written whole (it appears empty
+    first)."""
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while time.monotonic() < deadline:
+        assert scheduler.poll() is None, log.read_text()
+        try:
+            return str(json.loads(info.read_text())["address"])
+        except (OSError, ValueError, KeyError):
+            time.sleep(0.1)
+    raise AssertionError(f"no scheduler address in {START_TIMEOUT_S} s: {log.read_text()}")
 
 
 @pytest.fixture(scope="module")
@@ -163,7 +174,8 @@ def test_workers_that_share_no_files_give_the_local_sweep(
 def test_workers_on_another_version_are_refused_before_any_work(
     cluster: Cluster, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(sweep_module, "package_version", lambda: "0.0.0-other")
+    for module in (sweep_module, cluster_module):  # the tasks' version, and the probe's
+        monkeypatch.setattr(module, "package_version", lambda: "0.0.0-other")
     with pytest.raises(
         ClusterError, match=r"worker w[12] at tcp://.* has vlbisched .*the client has 0\.0\.0"
     ):

@@ -13,17 +13,14 @@ point's id hashes every input of the point, so a rerun skips exactly the points 
 with the same inputs; the folder's ``inputs.json`` refuses a rerun with other inputs unless
 ``restart``. A worker that dies mid-point is replaced by the scheduler, which runs the point
 again elsewhere; the client writes what comes back once. A point that raises is reported
-with its id and message while the others go on.
-
-The default cluster is a local one (one single-threaded worker process per core); pass a
-scheduler address to use an existing cluster.
+with its id and message while the others go on. The cluster is
+:mod:`vlbisched.operations.cluster`'s.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
-import logging
 import os
 import socket
 import sys
@@ -32,7 +29,6 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import datetime
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +37,19 @@ import pandas as pd
 
 from vlbisched.core.times import TimeLike, utc_datetime
 from vlbisched.errors import TimeInputError, VlbischedError
-from vlbisched.io import holds_output, write_atomic, write_csv, write_json
+from vlbisched.io import holds_output, write_csv, write_json
+from vlbisched.operations.cluster import (
+    CONNECT_TIMEOUT_S,
+    ClusterError,
+    check_workers,
+    connect,
+    dashboard,
+    first_line,
+    folder_files,
+    rebuild_scenario,
+    scenario_data,
+    store_files,
+)
 from vlbisched.operations.fingerprint import (
     base_record,
     check_folder,
@@ -51,7 +59,7 @@ from vlbisched.operations.fingerprint import (
     scenario_record,
 )
 from vlbisched.progress import Progress
-from vlbisched.scenario import Scenario, ScenarioError, load_scenario, parse_override
+from vlbisched.scenario import ScenarioError, load_scenario, parse_override
 from vlbisched.schedules.files import SweepFile, SweepPointFile, read_model
 
 __all__ = [
@@ -59,6 +67,7 @@ __all__ = [
     "PointResult",
     "PointTask",
     "SweepError",
+    "check_workers",
     "expand_overrides",
     "point_id",
     "point_tasks",
@@ -68,17 +77,11 @@ __all__ = [
 
 #: what a sweep writes in its folder (and ``restart`` removes)
 SWEEP_FILES = ("points", "sweep.json", "sweep.csv", "sweep_*.png")
-#: seconds to wait for a scheduler to answer, and for its first worker
-CONNECT_TIMEOUT_S = 10.0
 #: why a sweep takes one source: its points compare designs on the same days
 ONE_SOURCE = (
     "a sweep plans one source a day; give one name (a season of several sources: "
     "vlbisched season --sources A,B)"
 )
-
-
-class ClusterError(VlbischedError):
-    """A Dask cluster that cannot be used: unreachable, no workers, other package versions."""
 
 
 class SweepError(VlbischedError):
@@ -173,12 +176,13 @@ def point_tasks(
             "planner": {"planner": planner, "time_limit_s": limit},
         }
         fingerprint = digest(inputs)
+        data, texts = scenario_data(scenario)
         tasks.append(
             PointTask(
                 id=point_id(point, inputs),
                 point=point,
-                scenario=scenario.model_dump(mode="json"),
-                oem_texts=_oem_texts(scenario),
+                scenario=data,
+                oem_texts=texts,
                 source=src.name,
                 start=start,
                 end=end,
@@ -190,19 +194,6 @@ def point_tasks(
             )
         )
     return fixed, points, tasks
-
-
-def _oem_texts(scenario: Scenario) -> dict[int, str]:
-    texts = {}
-    for k, craft in enumerate(scenario.spacecraft):
-        if craft.orbit.kind == "oem":
-            try:
-                texts[k] = Path(craft.orbit.path).read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as exc:
-                raise ScenarioError(
-                    f"spacecraft.{craft.name}.orbit.path: cannot read {craft.orbit.path} ({exc})"
-                ) from None
-    return texts
 
 
 def run_point(task: PointTask) -> PointResult:
@@ -218,12 +209,7 @@ def run_point(task: PointTask) -> PointResult:
         )
     with tempfile.TemporaryDirectory(prefix="vlbisched-point-") as tmp:
         folder = Path(tmp)
-        data = json.loads(json.dumps(task.scenario))
-        for k, text in task.oem_texts.items():
-            oem = folder / f"orbit-{k}.oem"
-            oem.write_text(text, encoding="utf-8")
-            data["spacecraft"][k]["orbit"]["path"] = str(oem)
-        scenario = Scenario.model_validate(data)
+        scenario = rebuild_scenario(task.scenario, task.oem_texts, folder)
         src = scenario.source(task.source)
         if task.sample_days is None:
             out = folder / "season"
@@ -237,11 +223,7 @@ def run_point(task: PointTask) -> PointResult:
                 progress=False,
                 planner=task.planner,
             )
-            files = {
-                str(p.relative_to(out)): p.read_bytes()
-                for p in sorted(out.rglob("*"))
-                if p.is_file() and not p.name.startswith(".")
-            }
+            files = folder_files(out)
         else:
             days = season_days(task.start, task.end)
             picks = np.unique(np.linspace(0, len(days) - 1, min(task.sample_days, len(days))))
@@ -277,11 +259,7 @@ def _finished(folder: Path, task: PointTask) -> bool:
 def store_point(out: Path, task: PointTask, result: PointResult) -> Path:
     """Write a point's folder from what its worker sent, each file atomically, rows last."""
     folder = out / "points" / task.id
-    for name, blob in result.files.items():
-        target = folder / name
-        if folder.resolve() not in target.resolve().parents:
-            raise SweepError(f"point {task.id}: the worker sent a file outside its folder: {name}")
-        write_atomic(target, _bytes_writer(blob))
+    store_files(folder, result.files, f"point {task.id}")
     record = SweepPointFile(
         point=task.point,
         id=task.id,
@@ -292,13 +270,6 @@ def store_point(out: Path, task: PointTask, result: PointResult) -> Path:
     write_json(folder / "point.json", record.model_dump(mode="json"))
     write_csv(folder / "rows.csv", pd.DataFrame(result.rows))  # last: the point is complete
     return folder
-
-
-def _bytes_writer(blob: bytes) -> Any:
-    def write(path: Path) -> None:
-        path.write_bytes(blob)
-
-    return write
 
 
 @holds_output("out_dir")
@@ -387,11 +358,11 @@ def _compute(
 
     own, cluster = client is None, None
     if client is None:
-        client, cluster = _connect(scheduler, workers, len(todo), connect_timeout_s)
+        client, cluster = connect(scheduler, workers, len(todo), connect_timeout_s)
     failed: list[str] = []
     try:
         check_workers(client, connect_timeout_s, scheduler or "the local cluster")
-        link = _dashboard(client)
+        link = dashboard(client)
         if link and progress:
             print(f"sweep: Dask dashboard at {link}", file=sys.stderr, flush=True)
         by_key = {}
@@ -405,7 +376,7 @@ def _compute(
                 task = by_key[fut.key][1]
                 if fut.status != "finished":
                     exc = fut.exception()
-                    failed.append(f"{task.id}: {type(exc).__name__}: {_first_line(exc)}")
+                    failed.append(f"{task.id}: {type(exc).__name__}: {first_line(exc)}")
                     print(f"sweep: point {failed[-1]}", file=sys.stderr, flush=True)
                     bar.step(f"{task.id} failed")
                     continue
@@ -423,89 +394,6 @@ def _compute(
             f"{len(failed)} of {len(tasks)} points failed ({'; '.join(failed)}); the "
             f"others are in {out / 'points'}, and a rerun computes only the missing ones"
         )
-
-
-def _first_line(exc: BaseException | None) -> str:
-    text = str(exc).strip() or repr(exc)
-    return text.splitlines()[0]
-
-
-def _connect(
-    scheduler: str | None, workers: int | None, n_points: int, timeout_s: float
-) -> tuple[Any, Any]:
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            return Client(scheduler, timeout=timeout_s, set_as_default=False), None
-        except (OSError, TimeoutError) as exc:
-            raise ClusterError(
-                f"--scheduler {scheduler}: no Dask scheduler answered within {timeout_s:g} s "
-                f"({_first_line(exc)}); start one (dask scheduler) or check the address"
-            ) from None
-        except ValueError as exc:  # an address distributed cannot parse
-            raise ClusterError(
-                f"--scheduler {scheduler}: not a scheduler address ({_first_line(exc)}); "
-                "give one such as tcp://127.0.0.1:8786"
-            ) from None
-    n = workers or min(n_points, os.cpu_count() or 1)
-    # Any free port for the dashboard: a second cluster on the machine must not collide.
-    # The client reports what a point raised; the workers' own logs would only repeat it,
-    # and closing the cluster makes them log lost heartbeats.
-    cluster = LocalCluster(
-        n_workers=max(1, n),
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.CRITICAL,
-    )
-    return Client(cluster, set_as_default=False), cluster
-
-
-def _dashboard(client: Any) -> str | None:
-    try:
-        services = client.scheduler_info().get("services", {})
-        return str(client.dashboard_link) if "dashboard" in services else None
-    except (KeyError, AttributeError, OSError):
-        return None
-
-
-def check_workers(client: Any, timeout_s: float, where: str) -> None:
-    """Every worker has this vlbisched, checked before any point is sent."""
-    try:
-        client.wait_for_workers(1, timeout=timeout_s)
-    except (TimeoutError, OSError):
-        raise ClusterError(
-            f"{where}: no worker joined within {timeout_s:g} s; start workers "
-            "(dask worker ADDRESS) with vlbisched installed"
-        ) from None
-    # version() is the standard library's, so the probe runs even where vlbisched is missing.
-    found = client.run(version, "vlbisched", on_error="return")
-    mine = package_version()
-    names = _worker_names(client)
-    bad = []
-    for address, answer in sorted(found.items()):
-        name = names.get(address)
-        worker = f"worker {name} at {address}" if name not in (None, address) else address
-        if isinstance(answer, PackageNotFoundError):
-            bad.append(f"{worker} has no vlbisched installed")
-        elif isinstance(answer, BaseException):
-            bad.append(f"{worker} did not answer ({_first_line(answer)})")
-        elif answer != mine:
-            bad.append(f"{worker} has vlbisched {answer}")
-    if bad:
-        raise ClusterError(
-            f"{where}: {'; '.join(bad)}; the client has {mine}: install vlbisched {mine} "
-            "on every worker (the client's release or checkout)"
-        )
-
-
-def _worker_names(client: Any) -> dict[str, str]:
-    try:
-        workers = client.scheduler_info().get("workers", {})
-    except (AttributeError, OSError):
-        return {}
-    return {address: str(w.get("name", address)) for address, w in workers.items()}
 
 
 def collect(out_dir: Path, tasks: list[PointTask]) -> pd.DataFrame:
