@@ -719,6 +719,8 @@ CASES: list[tuple[str, Build, list[str]]] = [
         args(*PLAN, "--time-limit", "inf"),
         ["--time-limit must be a finite number"],
     ),
+    ("season-workers-zero", args(*SEASON, "--workers", "0"), ["--workers must be 1 or more"]),
+    ("season-workers-half", args(*SEASON, "--workers", "1.5"), ["--workers must be a whole"]),
     (
         "start-not-a-date",
         args("windows", BHEX, "--source", "M87", "--start", "2025-13-01"),

@@ -82,6 +82,48 @@ def test_season_carries_state_and_resumes(bhex, m87_season, tmp_path: Path) -> N
     pd.testing.assert_frame_equal(stable(again), stable(table))
 
 
+def test_days_validated_beside_planning_are_the_days_of_one_process(  # type: ignore[no-untyped-def]
+    bhex, m87_season, tmp_path: Path
+) -> None:
+    season, table = m87_season
+    again = run_season(
+        bhex, bhex.source("M87"), D0, D1, tmp_path, SHORT_LIMIT_S, progress=False, workers=2
+    )
+    pd.testing.assert_frame_equal(stable(again), stable(table))
+    for day in ("2025-01-01", "2025-01-02"):
+        one, two = (
+            json.loads((f / "days" / day / "plan.json").read_text()) for f in (season, tmp_path)
+        )
+        assert two["verdict"] == one["verdict"] and one["verdict"]["valid"]
+        a, b = (
+            json.loads((f / "days" / day / "BHEX" / "schedule.json").read_text())
+            for f in (season, tmp_path)
+        )
+        assert a["activities"] == b["activities"] and a["state_out"] == b["state_out"]
+
+
+def test_a_day_is_checked_from_its_files(m87_season, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The verdict comes from what was written: a day whose links were removed from its
+    schedule file fails, and says so in its plan.json and its row."""
+    from vlbisched.operations.season import check_day
+    from vlbisched.schedules.files import SeasonRow
+
+    season, _ = m87_season
+    day = tmp_path / "day"
+    shutil.copytree(season / "days" / "2025-01-01", day)
+    row = read_model(day / "row.json", SeasonRow)
+    (day / "row.json").unlink()
+    path = day / "BHEX" / "schedule.json"
+    data = json.loads(path.read_text())
+    data["activities"] = [a for a in data["activities"] if a["kind"] != "link"]
+    path.write_text(json.dumps(data))
+    checked = check_day(day, row)
+    assert not checked.valid and checked.violations > 0
+    verdict = json.loads((day / "plan.json").read_text())["verdict"]
+    assert verdict["valid"] is False and "link" in verdict["first"]
+    assert read_model(day / "row.json", SeasonRow) == checked
+
+
 def test_joint_season_carries_each_spacecraft_state(tmp_path: Path) -> None:
     theza = load_scenario(THEZA)
     table = run_season(theza, theza.source("M87"), D0, D1, tmp_path, SHORT_LIMIT_S, progress=False)

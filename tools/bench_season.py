@@ -1,9 +1,10 @@
 """Benchmark: a 120-day BHEX M87* season, planned day by day with the state carried.
 
 Prints wall time, the median and slowest day, and how many days were proven optimal.
-Target: under 10 minutes on a 2-core machine.
+With ``--workers 2`` (the default) a second process validates each day while the next is
+planned. Target: 2 minutes on a 2-core machine.
 
-    python tools/bench_season.py [--days 120] [--time-limit 4]
+    python tools/bench_season.py [--days 120] [--time-limit 4] [--workers 2]
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--days", type=int, default=120)
     parser.add_argument("--time-limit", type=float, default=4.0)
+    parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     scenario = load_scenario(ROOT / "scenarios" / "bhex.toml")
     start = datetime(2025, 1, 1, tzinfo=UTC)
@@ -41,12 +43,13 @@ def main() -> None:
             args.time_limit,
             progress=False,
             on_day=lambda _: stamps.append(time.perf_counter()),
+            workers=args.workers,
         )
         total = time.perf_counter() - t0
     per_day = [b - a for a, b in zip([t0, *stamps[:-1]], stamps, strict=True)]
     print(
         f"BHEX M87* season, {args.days} days from {start:%Y-%m-%d}, "
-        f"{args.time_limit:g} s solver limit a day:"
+        f"{args.time_limit:g} s solver limit a day, {args.workers} process(es):"
     )
     print(f"  wall time                 {total:8.1f} s ({total / 60:.1f} min)")
     print(f"  per day: median {statistics.median(per_day):.2f} s, slowest {max(per_day):.2f} s")

@@ -41,6 +41,21 @@ def parse_utc(text: str, flag: str) -> datetime:
 MAX_DAYS = math.floor((DE421_LAST - DE421_FIRST).total_seconds() / 86400.0)
 
 
+def positive_int(flag: str) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{flag} must be a whole number, got {text!r}"
+            ) from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{flag} must be 1 or more, got {text}")
+        return value
+
+    return parse
+
+
 def positive(flag: str, most: float = math.inf, unit: str = "") -> Any:
     def parse(text: str) -> float:
         try:
@@ -305,6 +320,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="events file (TOML or JSON) to replay: outages, safe modes, blackouts, "
         "desaturations (default: none)",
+    )
+    se.add_argument(
+        "--workers",
+        type=positive_int("--workers"),
+        default=1,
+        help="processes: with N > 1, N-1 others validate each finished day while the next "
+        "is planned; the days are the same (default 1; 2 on a 2-core machine)",
     )
     se.set_defaults(func=cmd_season)
 
@@ -851,6 +873,7 @@ def cmd_season(args: argparse.Namespace) -> int:
         spacecraft=craft,
         planner=args.planner,
         restart=args.restart,
+        workers=args.workers,
     )
     title = f"{scenario.name}: {' + '.join(s.name for s in sources)}, {args.start} to {args.end}"
     save_figure(plot_season_losses(table), args.out / "losses.png")

@@ -44,12 +44,11 @@ from vlbisched.schedules.files import (
     PairRecord,
     PlanManifest,
     Provenance,
-    Verdict,
     package_version,
     scenario_sha256,
 )
 from vlbisched.schedules.schedule import Schedule, from_plan, solver_record, write_plan
-from vlbisched.schedules.validate import validate_plan
+from vlbisched.schedules.validate import validate_plan, verdict
 
 __all__ = ["Plan", "PlanRequest", "plan_horizon"]
 
@@ -125,15 +124,7 @@ class Plan:
         return None if self.violations is None else not self.violations
 
     def manifest(self) -> PlanManifest:
-        verdict = None
-        if self.violations is not None:
-            first = None
-            if self.violations:
-                who, v = self.violations[0]
-                first = f"{who}: {v.rule} at {self.schedules[0].horizon().iso(v.t_s)}: {v.message}"
-            verdict = Verdict(
-                valid=not self.violations, violations=len(self.violations), first=first
-            )
+        checked = None if self.violations is None else verdict(self.violations, self.schedules)
         return PlanManifest(
             scenario_name=self.scenario.name,
             source=self.request.source,
@@ -144,7 +135,7 @@ class Plan:
             pairs=[PairRecord(**vars(f)) for f in self.result.pairs],
             losses_percent={k: round(v, 3) for k, v in self.losses_percent.items()},
             events=self.event_log,
-            verdict=verdict,
+            verdict=checked,
             provenance=Provenance(
                 vlbisched_version=package_version(),
                 scenario_sha256=scenario_sha256(self.scenario.model_dump(mode="json")),

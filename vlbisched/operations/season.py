@@ -15,14 +15,20 @@ missing day. The folder's ``inputs.json`` records what made it (see
 :mod:`vlbisched.operations.fingerprint`): a rerun with other inputs is refused unless it
 restarts the folder.
 
-A season runs in one process: no day is independent of the one before (each starts from the
-state it left), so a season does not split into blocks that could be planned at once on a
-cluster and still give the same days. Seasons of several designs go to a cluster as a sweep.
+No day is independent of the one before (each starts from the state it left), and a guessed
+state does not do: the desaturation clock carries a phase from day to day, so days planned
+from a guess differ for good. What does not feed the next day runs beside it: with
+``workers`` > 1, each written day is validated at 1 s (from its files, as ``vlbisched
+validate`` would) in other processes while this one plans the next, and only then gets its
+verdict and its ``row.json``; the days are those of one process. Seasons of several designs
+go to a cluster as a sweep.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import asdict
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -34,7 +40,7 @@ import pandas as pd
 from vlbisched.core.ephemeris import Horizon, SolarSystem
 from vlbisched.core.times import TimeLike, utc_datetime
 from vlbisched.core.uv import field_metrics
-from vlbisched.errors import TimeInputError
+from vlbisched.errors import ScenarioError, TimeInputError
 from vlbisched.io import holds_output, write_atomic, write_csv, write_json
 from vlbisched.operations.fingerprint import base_record, check_folder, date_text, scenario_record
 from vlbisched.pipeline import Plan, PlanRequest, plan_horizon
@@ -43,6 +49,7 @@ from vlbisched.progress import Progress
 from vlbisched.scenario import Scenario, Source, Spacecraft
 from vlbisched.schedules.files import SeasonRow, StateRecord, read_model
 from vlbisched.schedules.schedule import load_plan
+from vlbisched.schedules.validate import validate_plan, verdict
 
 __all__ = ["plan_day", "run_season", "season_days", "season_inputs", "season_row"]
 
@@ -83,11 +90,13 @@ def plan_day(
     events: list[Any] | None = None,
     spacecraft: Spacecraft | None = None,
     planner: str = "cp-sat",
+    validate: bool = True,
 ) -> tuple[Plan, SeasonRow, dict[str, np.ndarray]]:
     """One day of one spacecraft (the named one) or of every spacecraft jointly: its plan,
     its summary row and its (u,v) samples. ``events`` (outages, safe modes, blackouts,
     forced desaturations) apply where they fall in the day. Several sources (a list) make a
-    day of several for one spacecraft, its (source, roll) state carried in ``states``."""
+    day of several for one spacecraft, its (source, roll) state carried in ``states``.
+    Without ``validate`` the row's verdict is left unknown (valid None)."""
     day = utc_datetime(day, "day")
     todays = tuple(e for e in events or [] if e.kind in DAY_EVENTS)
     request = PlanRequest(
@@ -100,6 +109,7 @@ def plan_day(
         events=todays,
         planner=planner,
         time_limit_s=time_limit_s,
+        validate=validate,
     )
     plan = plan_horizon(request, solar_system)
     return plan, season_row(plan, f"{day:%Y-%m-%d}"), _samples(plan)
@@ -287,6 +297,7 @@ def run_season(
     spacecraft: Spacecraft | None = None,
     planner: str = "cp-sat",
     restart: bool = False,
+    workers: int = 1,
 ) -> pd.DataFrame:
     """Plan every day from ``start`` to ``end``; returns (and writes) the season table.
 
@@ -295,8 +306,11 @@ def run_season(
     sources (a list) make every day a plan of several for one spacecraft, the source held
     carried with the roll from day to day. A folder made
     from other inputs is refused (:class:`InputsChangedError`) unless ``restart``, which
-    removes the earlier season first.
+    removes the earlier season first. ``workers`` > 1 validates the days in ``workers - 1``
+    other processes while this one plans on (see the module notes).
     """
+    if workers < 1:
+        raise ScenarioError(f"workers = {workers}: give 1 or more processes")
     out = Path(out_dir)
     days = season_days(start, end)
     first, last = utc_datetime(start, "start"), utc_datetime(end, "end")
@@ -306,31 +320,82 @@ def run_season(
     system = SolarSystem(Horizon(days[0], len(days) * 86400.0))
     bar = Progress(len(days), "days", "season ", enabled=progress)
     current = dict(states or {})
-    rows: list[dict[str, Any]] = []
-    for day in days:
-        folder = out / "days" / f"{day:%Y-%m-%d}"
-        row_file = folder / "row.json"
-        computed = not row_file.is_file()
-        if computed:
-            bar.note(f"planning {day:%Y-%m-%d}")
-            plan, row, samples = plan_day(
-                scenario, source, day, current, time_limit_s, system, events, spacecraft, planner
-            )
-            plan.write(folder)
-            write_atomic(folder / "uv.npz", _npz_writer(samples))
-            write_json(row_file, row.model_dump(mode="json"))  # last: the day is complete
-            schedules = plan.schedules
-        else:
-            row = read_model(row_file, SeasonRow)
-            schedules = load_plan(folder)[1]
-        current = {s.spacecraft: s.state_out for s in schedules}
-        rows.append(row_columns(row))
-        if on_day is not None:
-            on_day(row)
-        bar.step(f"{row.date}: {row.weighted_cells:g} weighted cells")
+    rows: list[SeasonRow | Future[SeasonRow]] = []
+    checks = _pool(workers - 1) if workers > 1 else None
+    done = 0
+
+    def finish(pending: int) -> None:
+        """Report the days finished, in order, first waiting until at most ``pending``
+        days are still being checked."""
+        nonlocal done
+        while done < len(rows):
+            row = rows[done]
+            if isinstance(row, Future):
+                if len(rows) - done <= pending and not row.done():
+                    return
+                row = rows[done] = row.result()
+            if on_day is not None:
+                on_day(row)
+            bar.step(f"{row.date}: {row.weighted_cells:g} weighted cells")
+            done += 1
+
+    try:
+        for day in days:
+            folder = out / "days" / f"{day:%Y-%m-%d}"
+            row_file = folder / "row.json"
+            if row_file.is_file():
+                rows.append(read_model(row_file, SeasonRow))
+                schedules = load_plan(folder)[1]
+            else:
+                bar.note(f"planning {day:%Y-%m-%d}")
+                plan, row, samples = plan_day(
+                    scenario,
+                    source,
+                    day,
+                    current,
+                    time_limit_s,
+                    system,
+                    events,
+                    spacecraft,
+                    planner,
+                    validate=checks is None,
+                )
+                plan.write(folder)
+                write_atomic(folder / "uv.npz", _npz_writer(samples))
+                if checks is None:
+                    write_json(row_file, row.model_dump(mode="json"))  # last: day complete
+                    rows.append(row)
+                else:
+                    rows.append(checks.submit(check_day, folder, row))
+                schedules = plan.schedules
+            current = {s.spacecraft: s.state_out for s in schedules}
+            finish(pending=2 * (workers - 1))
+        finish(pending=0)
+    finally:
+        if checks is not None:
+            checks.shutdown(cancel_futures=True)
     bar.close()
-    write_csv(out / "season.csv", pd.DataFrame(rows))
+    table = [row_columns(r) for r in rows if isinstance(r, SeasonRow)]
+    write_csv(out / "season.csv", pd.DataFrame(table))
     return pd.read_csv(out / "season.csv")  # the table as written, types and all
+
+
+def _pool(n: int) -> ProcessPoolExecutor:
+    # Spawned, not forked: the planner's process holds solver and BLAS threads.
+    return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+
+
+def check_day(folder: Path, row: SeasonRow) -> SeasonRow:
+    """Validate a written day from its files at 1 s, record the verdict in its plan.json,
+    then write its row (last: the day is complete). Runs in a worker process."""
+    manifest, schedules = load_plan(folder)
+    assert manifest is not None
+    violations = validate_plan(manifest, schedules)
+    checked = manifest.model_copy(update={"verdict": verdict(violations, schedules)})
+    write_json(folder / "plan.json", checked.model_dump(mode="json"))
+    row = row.model_copy(update={"valid": not violations, "violations": len(violations)})
+    write_json(folder / "row.json", row.model_dump(mode="json"))
+    return row
 
 
 def _npz_writer(samples: dict[str, np.ndarray]) -> Callable[[Path], None]:

@@ -28,12 +28,20 @@ import numpy as np
 from vlbisched.core.geometry import Geometry
 from vlbisched.core.intervals import IntervalSet
 from vlbisched.errors import OrbitDataError, ScenarioError
-from vlbisched.schedules.files import PlanManifest
+from vlbisched.schedules.files import PlanManifest, Verdict
 from vlbisched.schedules.independent import SkyGrid, attitude, check_times, sky_grid
 from vlbisched.schedules.independent import spacecraft_rules as window_rules
 from vlbisched.schedules.schedule import Activity, Schedule, load_plan
 
-__all__ = ["RULES", "Violation", "schedule_sky", "validate", "validate_path", "validate_plan"]
+__all__ = [
+    "RULES",
+    "Violation",
+    "schedule_sky",
+    "validate",
+    "validate_path",
+    "validate_plan",
+    "verdict",
+]
 
 STEP_S = 1.0
 EPS_S = 1e-3  # tolerance on activity boundaries (schedule times are stored to the ms)
@@ -1125,6 +1133,15 @@ def _check_blocks(
                 f"calibration gap of {c.duration_s / 60:.1f} min is shorter than "
                 f"calibration_gap_min = {ops.calibration_gap_min:g}",
             )
+
+
+def verdict(violations: list[tuple[str, Violation]], plans: list[Schedule]) -> Verdict:
+    """The verdict a manifest records: valid or not, how many violations, the first."""
+    first = None
+    if violations:
+        who, v = violations[0]
+        first = f"{who}: {v.rule} at {plans[0].horizon().iso(v.t_s)}: {v.message}"
+    return Verdict(valid=not violations, violations=len(violations), first=first)
 
 
 def validate_plan(
