@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from datetime import UTC
 from pathlib import Path
 from typing import Any, get_args
 
@@ -198,7 +199,9 @@ class Schedule:
         step = max(1, round(self.resolution_s / max(t[1] - t[0], 1e-9))) if t.size > 1 else 1
         idx = np.unique(np.append(np.arange(0, t.size, step), t.size - 1))
         return SocRecord(
-            times_utc=[parse_iso_utc(h.iso(float(x))) for x in t[idx]],
+            times_utc=[
+                d.replace(tzinfo=UTC) for d in h.utc(t[idx]).astype("datetime64[s]").tolist()
+            ],
             wh=[round(float(x), 2) for x in wh[idx]],
             min_wh=round(float(wh.min()), 2),
             floor_wh=round(self._floor_wh(), 2),
