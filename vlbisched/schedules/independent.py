@@ -6,11 +6,16 @@ of :mod:`vlbisched.core.geometry`. A validator that reused them would pass any e
 its physical definition by a second route and imports none of the planner's geometry,
 attitude, vector or margin code:
 
-* Sun and Moon: JPL DE421 from the installed ``skyfield-data`` package, evaluated by
-  Skyfield at every epoch (``eph['sun'] - eph['earth']``), not interpolated from nodes.
-* Stations: Skyfield's ``wgs84.latlon(...)`` positions and local horizon frames, with polar
-  motion from ``skyfield-data``'s ``finals2000A.all`` (without it stations are off by a few
-  metres).
+* Sun and Moon: JPL DE421 from the installed ``skyfield-data`` package, its segments
+  (Sun, Earth-Moon barycentre, Earth, Moon) evaluated by Skyfield at every epoch, not
+  interpolated from nodes.
+* Stations: Skyfield's ``wgs84.latlon(...)`` ITRS positions and their geodetic zeniths, turned
+  to GCRS at every epoch by Skyfield's ITRS rotation (IAU 2000B nutation, sidereal time and
+  polar motion from ``skyfield-data``'s ``finals2000A.all``; without it stations are off by a
+  few metres), computed once an epoch for all stations: what ``wgs84.latlon(...).at(t)`` and
+  its ``rotation_at(t)`` give.
+* Epochs are computed in blocks of :data:`BLOCK_EPOCHS` (for the processor's cache), each
+  epoch still on its own.
 * Attitude: TRIAD written here (body +Z on the source, the roll-reference body axis on the
   north reference rolled right-handed about the source).
 * The Earth limb: angular radius ``asin(R / d)``.
@@ -143,16 +148,59 @@ def _start(start_utc: datetime) -> tuple[float, float]:
     return float(t0.whole), float(t0.tt_fraction)
 
 
+def _tt_times(start_utc: datetime, t_s: npt.ArrayLike) -> Any:
+    """Skyfield ``Time`` of TT seconds ``t_s`` since ``start_utc``, for ephemeris look-ups
+    (TT and TDB only: no nutation, which only the Earth-fixed frames need)."""
+    whole, frac = _start(start_utc)
+    return _timescale().tt_jd(whole, frac + np.asarray(t_s, dtype=np.float64) / SECONDS_PER_DAY)
+
+
 def skyfield_times(start_utc: datetime, t_s: npt.ArrayLike) -> Any:
-    """Skyfield ``Time`` (one array) of TT seconds ``t_s`` since ``start_utc``."""
+    """Skyfield ``Time`` (one array) of TT seconds ``t_s`` since ``start_utc``, its nutation
+    set to IAU 2000B (for the Earth-fixed frames)."""
     from skyfield.nutationlib import iau2000b_radians
 
-    whole, frac = _start(start_utc)
-    t = _timescale().tt_jd(whole, frac + np.asarray(t_s, dtype=np.float64) / SECONDS_PER_DAY)
+    t = _tt_times(start_utc, t_s)
     # IAU 2000B nutation: 20 times faster than 2000A for a day at 1 s and within 1 cm of it
     # at a station (measured 7 mm), far below anything a window edge can feel.
     t._nutation_angles_radians = iau2000b_radians(t)
     return t
+
+
+@cache
+def _segment(center: int, target: int) -> Any:
+    """The ephemeris's segment from ``center`` to ``target`` (NAIF codes)."""
+    eph = _ephemeris()
+    return next(s for s in eph.segments if (s.center, s.target) == (center, target))
+
+
+def _km(segment: Any, t: Any) -> FloatArray:
+    return np.asarray(segment.at(t).position.km, dtype=np.float64)
+
+
+def _earth_km(t: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The Earth's barycentric position (km) and velocity (km/s) at ``t``, and its position
+    from the Earth-Moon barycentre (km)."""
+    emb, earth = _segment(0, 3).at(t), _segment(3, 399).at(t)
+    from_emb = np.asarray(earth.position.km, dtype=np.float64)
+    pos = np.asarray(emb.position.km + from_emb, dtype=np.float64)
+    vel = np.asarray(emb.velocity.km_per_s + earth.velocity.km_per_s, dtype=np.float64)
+    return pos, vel, from_emb
+
+
+def _sun_km(t: Any) -> FloatArray:
+    """The Sun's barycentric position (km) at ``t``."""
+    return _km(_segment(0, 10), t)
+
+
+#: epochs computed at a time: a block's per-epoch intermediates (the nutation series' terms,
+#: the Chebyshev coefficients) stay in the processor's cache, which made a day at 1 s twice as
+#: fast as one array of all its epochs (4096 and 8192 were slower than 2048, 1024 a little)
+BLOCK_EPOCHS = 2048
+
+
+def _blocks(n: int) -> list[slice]:
+    return [slice(i, min(i + BLOCK_EPOCHS, n)) for i in range(0, n, BLOCK_EPOCHS)]
 
 
 # --- geometry --------------------------------------------------------------------------------
@@ -178,19 +226,22 @@ class Sky:
     optical: dict[str, StationSky]
 
 
-def _station(lat_deg: float, lon_deg: float, height_m: float, t: Any) -> StationSky:
+def _station_itrs(lat_deg: float, lon_deg: float, height_m: float) -> FloatArray:
+    """A station's fixed ITRS position (km) and geodetic zenith, as the columns of (3, 2)."""
     from skyfield.api import wgs84
 
     place = wgs84.latlon(lat_deg, lon_deg, elevation_m=height_m)
-    # Third row of the GCRS -> (north, west, up) rotation: the geodetic zenith.
-    up = place.rotation_at(t)[2]
-    return StationSky(np.asarray(place.at(t).position.km), np.asarray(up))
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    up = [math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)]
+    return np.stack([np.asarray(place.itrs_xyz.km, dtype=np.float64), np.array(up)], axis=1)
 
 
 def sky_at(
     scenario: Scenario, spacecraft_name: str, start_utc: datetime, t_s: npt.ArrayLike
 ) -> Sky:
     """Sun, Moon, spacecraft and stations at TT seconds ``t_s`` since ``start_utc``."""
+    from skyfield.framelib import itrs
+
     from vlbisched.core.ephemeris import Horizon
     from vlbisched.core.orbit import make_orbit
 
@@ -198,33 +249,49 @@ def sky_at(
     if t_arr.ndim != 1 or t_arr.size == 0:
         raise ValueError(f"t_s must be a non-empty 1-D array of seconds, got shape {t_arr.shape}")
     craft = scenario.craft(spacecraft_name)
-    t = skyfield_times(start_utc, t_arr)
-    eph = _ephemeris()
-    earth = eph["earth"]
-    sun = np.asarray((eph["sun"] - earth).at(t).position.km)
-    moon = np.asarray((eph["moon"] - earth).at(t).position.km)
-
     whole, frac = _start(start_utc)
     j2000_s = ((whole - J2000_JD) + frac) * SECONDS_PER_DAY + t_arr
     horizon = Horizon(start_utc, max(float(t_arr.max()), 1.0))
-    r, v = make_orbit(craft.orbit, horizon).state(j2000_s)
+    state = make_orbit(craft.orbit, horizon).state(j2000_s)
+    r, v = np.asarray(state[0], dtype=np.float64), np.asarray(state[1], dtype=np.float64)
 
-    def stations(items: list[Any]) -> dict[str, StationSky]:
-        return {s.name: _station(s.latitude_deg, s.longitude_deg, s.height_m, t) for s in items}
+    groups: list[list[Any]] = [list(scenario.radio_telescopes), list(scenario.optical_stations)]
+    places = [s for group in groups for s in group]
+    # Every station's fixed ITRS position and zenith, turned to GCRS by one rotation an epoch.
+    fixed = np.concatenate(
+        [_station_itrs(s.latitude_deg, s.longitude_deg, s.height_m) for s in places]
+        or [np.zeros((3, 0))],
+        axis=1,
+    )
+    n = t_arr.size
+    sun, moon = np.empty((3, n)), np.empty((3, n))
+    to_sun = np.empty((3, n))
+    turned = np.empty((fixed.shape[1], 3, n))
+    for b in _blocks(n):
+        t = skyfield_times(start_utc, t_arr[b])
+        earth, earth_v, earth_from_emb = _earth_km(t)
+        sun_bary = _sun_km(t)
+        sun[:, b] = sun_bary - earth
+        moon[:, b] = _km(_segment(3, 301), t) - earth_from_emb
+        # GCRS = R^T ITRS, with R Skyfield's GCRS -> ITRS rotation (precession-nutation,
+        # sidereal time, polar motion), as in its wgs84 positions and rotation_at().
+        turned[:, :, b] = np.tensordot(fixed.T, itrs.rotation_at(t), axes=(1, 0))
+        if scenario.timeline.sun == "apparent":
+            seen = _apparent(start_utc, t_arr[b], sun_bary, earth, earth_v, r[:, b], v[:, b])
+            to_sun[:, b] = seen * np.linalg.norm(sun[:, b] - r[:, b], axis=0)
+        else:
+            to_sun[:, b] = sun[:, b] - r[:, b]
 
-    to_sun = sun - r
-    if scenario.timeline.sun == "apparent":
-        to_sun = apparent_sun_unit(start_utc, t_arr, r, v) * np.linalg.norm(to_sun, axis=0)
-
+    at = {id(s): StationSky(turned[2 * k], turned[2 * k + 1]) for k, s in enumerate(places)}
     return Sky(
         t_s=t_arr,
         sun_km=sun,
         moon_km=moon,
-        craft_km=np.asarray(r, dtype=np.float64),
-        craft_km_s=np.asarray(v, dtype=np.float64),
+        craft_km=r,
+        craft_km_s=v,
         sun_seen_km=to_sun,
-        radio=stations(list(scenario.radio_telescopes)),
-        optical=stations(list(scenario.optical_stations)),
+        radio={s.name: at[id(s)] for s in groups[0]},
+        optical={s.name: at[id(s)] for s in groups[1]},
     )
 
 
@@ -730,17 +797,31 @@ def apparent_sun_unit(
     t_arr = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
     r = np.asarray(craft_km, dtype=np.float64).reshape(3, -1)
     v = np.asarray(craft_km_s, dtype=np.float64).reshape(3, -1)
-    eph = _ephemeris()
-    t = skyfield_times(start_utc, t_arr)
-    earth = eph["earth"].at(t)
-    obs = np.asarray(earth.position.km) + r
-    obs_v = np.asarray(earth.velocity.km_per_s) + v
-    sun = eph["sun"]
-    tau = np.zeros_like(t_arr)
-    for _ in range(3):  # converges to well under a microsecond of light time
-        emitted = skyfield_times(start_utc, t_arr - tau)
-        rel = np.asarray(sun.at(emitted).position.km) - obs
+    r, v = np.broadcast_to(r, (3, t_arr.size)), np.broadcast_to(v, (3, t_arr.size))
+    out = np.empty((3, t_arr.size))
+    for b in _blocks(t_arr.size):
+        t = _tt_times(start_utc, t_arr[b])
+        earth, earth_v, _ = _earth_km(t)
+        out[:, b] = _apparent(start_utc, t_arr[b], _sun_km(t), earth, earth_v, r[:, b], v[:, b])
+    return out
+
+
+def _apparent(
+    start_utc: datetime,
+    t_s: FloatArray,
+    sun_km: FloatArray,
+    earth_km: FloatArray,
+    earth_km_s: FloatArray,
+    craft_km: FloatArray,
+    craft_km_s: FloatArray,
+) -> FloatArray:
+    """:func:`apparent_sun_unit` from the barycentric Sun and Earth at ``t_s``."""
+    obs = earth_km + craft_km
+    obs_v = earth_km_s + craft_km_s
+    rel = sun_km - obs  # light time 0: the Sun at t_s
+    for _ in range(2):  # converges to well under a microsecond of light time
         tau = np.linalg.norm(rel, axis=0) / C_KM_S
+        rel = _sun_km(_tt_times(start_utc, t_s - tau)) - obs
     u = _unit(rel)
     beta = obs_v / C_KM_S
     ub = np.sum(u * beta, axis=0)
