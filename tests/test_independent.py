@@ -12,6 +12,7 @@ import ast
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -329,7 +330,106 @@ def test_apparent_sun_against_skyfield(bhex: Scenario) -> None:
     assert separation_deg(apparent, at_geocentre).max() > 10 * arcsecond
 
 
-# --- (d) no shared margin code --------------------------------------------------------------
+# --- (d) the sky against Skyfield's own objects, one per body and station --------------------
+#: stations: turning every station by one rotation an epoch was measured within 3e-9 m of
+#: Skyfield's ``wgs84.latlon(...).at(t)``; polar motion moves them by metres, IAU 2000A
+#: nutation instead of 2000B by up to 2 cm
+STATION_TOLERANCE_KM = 1e-3 * meter
+#: the Sun and Moon from the ephemeris's segments: within 0.03 mm of ``eph[...] - eph[...]``
+BODY_TOLERANCE_KM = 1e-3 * meter
+#: the zeniths and the apparent Sun: measured within 1e-15 rad
+DIRECTION_TOLERANCE_RAD = 1e-12
+#: epochs over five months where polar motion is measured, a run of them a few seconds apart
+SKY_EPOCHS_S = np.concatenate(
+    [np.linspace(-1800.0, 170.7 * 86400, 250), 40000.0 + 1.37 * np.arange(50)]
+)
+
+
+def angle_rad(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.radians(separation_deg(a, b))
+
+
+def skyfield_tt(t_s: FloatArray, polar_motion: bool = True) -> Any:
+    """A Skyfield Time of TT seconds since DAY0, made here: IAU 2000B nutation, polar motion
+    from skyfield-data's finals2000A.all unless ``polar_motion`` is False."""
+    from importlib import resources
+
+    from skyfield.api import load
+    from skyfield.data import iers
+    from skyfield.nutationlib import iau2000b_radians
+
+    ts = load.timescale(builtin=True)
+    if polar_motion:
+        with (resources.files("skyfield_data") / "data" / "finals2000A.all").open("rb") as f:
+            iers.install_polar_motion_table(ts, iers.parse_x_y_dut1_from_finals_all(f))
+    t0 = ts.from_datetime(DAY0)
+    t = ts.tt_jd(t0.whole, t0.tt_fraction + t_s / 86400.0)
+    t._nutation_angles_radians = iau2000b_radians(t)
+    return t
+
+
+def apparent_sun_the_old_way(
+    t_s: FloatArray, craft_km: FloatArray, craft_km_s: FloatArray
+) -> FloatArray:
+    """Light time from ``eph['sun']`` at a new Time each iteration, then the same aberration
+    formula as the module's (which Skyfield's observe().apparent() matches to 1 arcsec)."""
+    eph = ind._ephemeris()
+    earth = eph["earth"].at(skyfield_tt(t_s))
+    obs = earth.position.km + craft_km
+    tau = np.zeros_like(t_s)
+    for _ in range(3):
+        rel = eph["sun"].at(skyfield_tt(t_s - tau)).position.km - obs
+        tau = np.linalg.norm(rel, axis=0) / 299792.458
+    u = rel / np.linalg.norm(rel, axis=0)
+    beta = (earth.velocity.km_per_s + craft_km_s) / 299792.458
+    ub = np.sum(u * beta, axis=0)
+    gamma = 1.0 / np.sqrt(1.0 - np.sum(beta * beta, axis=0))
+    seen: FloatArray = (u / gamma + beta + (gamma / (1.0 + gamma)) * ub * beta) / (1.0 + ub)
+    return seen / np.linalg.norm(seen, axis=0)
+
+
+@pytest.mark.parametrize("block", [ind.BLOCK_EPOCHS, 64])
+def test_sky_matches_skyfield_bodies_and_stations_epoch_by_epoch(
+    bhex: Scenario, monkeypatch: pytest.MonkeyPatch, block: int
+) -> None:
+    from skyfield.api import wgs84
+
+    monkeypatch.setattr(ind, "BLOCK_EPOCHS", block)  # 64: blocks end inside the run
+    t_s = SKY_EPOCHS_S
+    sky = ind.sky_at(bhex, CRAFT, DAY0, t_s)
+    t = skyfield_tt(t_s)
+    eph = ind._ephemeris()
+    for body, mine in (("sun", sky.sun_km), ("moon", sky.moon_km)):
+        ref = (eph[body] - eph["earth"]).at(t).position.km
+        err = np.linalg.norm(mine - ref, axis=0).max()
+        assert err < BODY_TOLERANCE_KM, (body, err / meter)
+
+    bare = skyfield_tt(t_s, polar_motion=False)  # stations move by metres without it
+    for group, skies in ((bhex.radio_telescopes, sky.radio), (bhex.optical_stations, sky.optical)):
+        for st in group:
+            place = wgs84.latlon(st.latitude_deg, st.longitude_deg, elevation_m=st.height_m)
+            mine = skies[st.name]
+            err = np.linalg.norm(mine.position_km - place.at(t).position.km, axis=0).max()
+            assert err < STATION_TOLERANCE_KM, (st.name, err / meter)
+            assert angle_rad(mine.up, place.rotation_at(t)[2]).max() < DIRECTION_TOLERANCE_RAD
+            wobble = np.linalg.norm(mine.position_km - place.at(bare).position.km, axis=0)
+            assert wobble.min() > 1000 * STATION_TOLERANCE_KM, st.name
+
+    assert bhex.timeline.sun == "apparent"
+    seen = apparent_sun_the_old_way(t_s, sky.craft_km, sky.craft_km_s)
+    assert angle_rad(sky.sun_seen_km, seen).max() < DIRECTION_TOLERANCE_RAD
+    geometric = np.linalg.norm(sky.sun_km - sky.craft_km, axis=0)
+    np.testing.assert_allclose(np.linalg.norm(sky.sun_seen_km, axis=0), geometric, rtol=1e-14)
+    zero = np.zeros_like(sky.craft_km)
+    at_rest = ind.apparent_sun_unit(DAY0, t_s, zero, zero)
+    assert angle_rad(at_rest, apparent_sun_the_old_way(t_s, zero, zero)).max() < (
+        DIRECTION_TOLERANCE_RAD
+    )
+    # Light time and aberration are each far above the bound (some 20 arcsec).
+    assert angle_rad(seen, sky.sun_km - sky.craft_km).min() > 1e6 * DIRECTION_TOLERANCE_RAD
+
+
+# --- (e) no shared margin code ---------------------------------------------------------------
 def test_a_planner_margin_flip_moves_the_planner_not_the_check(
     bhex: Scenario, m87_day: Timeline, monkeypatch: pytest.MonkeyPatch
 ) -> None:
