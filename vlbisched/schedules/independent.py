@@ -236,14 +236,31 @@ def _station_itrs(lat_deg: float, lon_deg: float, height_m: float) -> FloatArray
     return np.stack([np.asarray(place.itrs_xyz.km, dtype=np.float64), np.array(up)], axis=1)
 
 
+#: the last few orbit models, by spec, start and horizon
+_ORBITS: OrderedDict[tuple[str, datetime, float], Any] = OrderedDict()
+
+
+def _orbit(spec: Any, start_utc: datetime, t_max_s: float) -> Any:
+    """The orbit model from ``start_utc`` to ``t_max_s`` rounded up to a whole second, so a
+    grid's epochs off it (an activity's last instant) get the grid's model, not a new one."""
+    from vlbisched.core.ephemeris import Horizon
+    from vlbisched.core.orbit import make_orbit
+
+    duration = max(float(math.ceil(t_max_s - 1e-9)), 1.0)
+    key = (spec.model_dump_json(), start_utc, duration)
+    if key not in _ORBITS:
+        _ORBITS[key] = make_orbit(spec, Horizon(start_utc, duration))
+        while len(_ORBITS) > 4:
+            _ORBITS.popitem(last=False)
+    _ORBITS.move_to_end(key)
+    return _ORBITS[key]
+
+
 def sky_at(
     scenario: Scenario, spacecraft_name: str, start_utc: datetime, t_s: npt.ArrayLike
 ) -> Sky:
     """Sun, Moon, spacecraft and stations at TT seconds ``t_s`` since ``start_utc``."""
     from skyfield.framelib import itrs
-
-    from vlbisched.core.ephemeris import Horizon
-    from vlbisched.core.orbit import make_orbit
 
     t_arr = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
     if t_arr.ndim != 1 or t_arr.size == 0:
@@ -251,8 +268,7 @@ def sky_at(
     craft = scenario.craft(spacecraft_name)
     whole, frac = _start(start_utc)
     j2000_s = ((whole - J2000_JD) + frac) * SECONDS_PER_DAY + t_arr
-    horizon = Horizon(start_utc, max(float(t_arr.max()), 1.0))
-    state = make_orbit(craft.orbit, horizon).state(j2000_s)
+    state = _orbit(craft.orbit, start_utc, float(t_arr.max())).state(j2000_s)
     r, v = np.asarray(state[0], dtype=np.float64), np.asarray(state[1], dtype=np.float64)
 
     groups: list[list[Any]] = [list(scenario.radio_telescopes), list(scenario.optical_stations)]
