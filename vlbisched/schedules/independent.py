@@ -7,8 +7,8 @@ its physical definition by a second route and imports none of the planner's geom
 attitude, vector or margin code:
 
 * Sun and Moon: JPL DE421 from the installed ``skyfield-data`` package, its segments
-  (Sun, Earth-Moon barycentre, Earth, Moon) evaluated by Skyfield at every epoch, not
-  interpolated from nodes.
+  (Sun, Earth-Moon barycentre, Earth, Moon) evaluated at every epoch by Skyfield and the
+  jplephem it uses, not interpolated from nodes.
 * Stations: Skyfield's ``wgs84.latlon(...)`` ITRS positions and their geodetic zeniths, turned
   to GCRS at every epoch by Skyfield's ITRS rotation (IAU 2000B nutation, sidereal time and
   polar motion from ``skyfield-data``'s ``finals2000A.all``; without it stations are off by a
@@ -175,7 +175,9 @@ def _segment(center: int, target: int) -> Any:
 
 
 def _km(segment: Any, t: Any) -> FloatArray:
-    return np.asarray(segment.at(t).position.km, dtype=np.float64)
+    """A segment's position (km) at ``t``, without the velocity Skyfield's ``at`` adds:
+    jplephem's Chebyshev sum, as Skyfield evaluates it."""
+    return np.asarray(segment.spk_segment.compute(t.whole, t.tdb_fraction), dtype=np.float64)
 
 
 def _earth_km(t: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
