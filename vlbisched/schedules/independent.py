@@ -9,11 +9,11 @@ attitude, vector or margin code:
 * Sun and Moon: JPL DE421 from the installed ``skyfield-data`` package, its segments
   (Sun, Earth-Moon barycentre, Earth, Moon) evaluated at every epoch by Skyfield and the
   jplephem it uses, not interpolated from nodes.
-* Stations: Skyfield's ``wgs84.latlon(...)`` ITRS positions and their geodetic zeniths, turned
-  to GCRS at every epoch by Skyfield's ITRS rotation (IAU 2000B nutation, sidereal time and
-  polar motion from ``skyfield-data``'s ``finals2000A.all``; without it stations are off by a
-  few metres), computed once an epoch for all stations: what ``wgs84.latlon(...).at(t)`` and
-  its ``rotation_at(t)`` give.
+* Stations: the fixed ITRS position of Skyfield's ``wgs84.latlon(...)`` and its geodetic
+  zenith, turned to GCRS at every epoch by Skyfield's ITRS rotation (IAU 2000B nutation,
+  sidereal time, polar motion from ``skyfield-data``'s ``finals2000A.all``: without it
+  stations are off by a few metres), one rotation an epoch for all stations. That is what
+  ``wgs84.latlon(...).at(t)`` and ``.rotation_at(t)`` give.
 * Epochs are computed in blocks of :data:`BLOCK_EPOCHS` (for the processor's cache), each
   epoch still on its own.
 * Attitude: TRIAD written here (body +Z on the source, the roll-reference body axis on the
