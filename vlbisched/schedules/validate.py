@@ -1,8 +1,8 @@
 """The independent validator: re-checks a schedule from geometry, second by second.
 
 It shares no margin or constraint code with the planner: the geometry comes from
-:mod:`vlbisched.schedules.independent` (Skyfield's own Sun, Moon and station objects, its
-own TRIAD), not from the planner's windows, bins or constraint functions, and every
+:mod:`vlbisched.schedules.independent` (Skyfield's ephemeris and Earth rotation at every
+epoch, its own TRIAD), not from the planner's windows, bins or constraint functions, and every
 operations rule is written again here from the scenario's numbers. What steers a check
 (the roll states, the blackouts, the resolution, the state carried in) is read from the
 schedule's embedded scenario and checked against it, never trusted from a field that could
