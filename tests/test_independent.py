@@ -333,7 +333,7 @@ def test_apparent_sun_against_skyfield(bhex: Scenario) -> None:
 # --- (d) the sky against Skyfield's own objects, one per body and station --------------------
 #: stations: turning every station by one rotation an epoch was measured within 3e-9 m of
 #: Skyfield's ``wgs84.latlon(...).at(t)``; polar motion moves them by metres, IAU 2000A
-#: nutation instead of 2000B by up to 2 cm
+#: nutation instead of 2000B by up to 2.5 cm
 STATION_TOLERANCE_KM = 1e-3 * meter
 #: the Sun and Moon from the ephemeris's segments: within 0.03 mm of ``eph[...] - eph[...]``
 BODY_TOLERANCE_KM = 1e-3 * meter

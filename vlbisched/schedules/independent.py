@@ -161,8 +161,9 @@ def skyfield_times(start_utc: datetime, t_s: npt.ArrayLike) -> Any:
     from skyfield.nutationlib import iau2000b_radians
 
     t = _tt_times(start_utc, t_s)
-    # IAU 2000B nutation: 20 times faster than 2000A for a day at 1 s and within 1 cm of it
-    # at a station (measured 7 mm), far below anything a window edge can feel.
+    # IAU 2000B nutation: 20 times faster than 2000A for a day at 1 s and within a few cm of
+    # it at a station (measured 7 mm over a day, 25 mm at most over 2025), far below anything
+    # a window edge can feel.
     t._nutation_angles_radians = iau2000b_radians(t)
     return t
 
