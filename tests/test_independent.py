@@ -471,6 +471,25 @@ def test_the_module_imports_no_planner_geometry_or_margins() -> None:
             assert names is None or {a.name for a in node.names} <= names, node.module
 
 
+def test_the_validator_imports_no_planner_geometry_or_power() -> None:
+    """The battery and every rule come from this module's sky, not the planner's."""
+    from vlbisched.schedules import validate
+
+    tree = ast.parse(Path(validate.__file__).read_text(encoding="utf-8"))
+    allowed = {
+        "vlbisched.core.intervals",  # interval algebra: no physics
+        "vlbisched.errors",
+        "vlbisched.schedules.files",
+        "vlbisched.schedules.independent",
+        "vlbisched.schedules.schedule",  # the schedule read, not how it was planned
+    }
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            assert not any(a.name.startswith("vlbisched") for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("vlbisched"):
+            assert node.module in allowed, node.module
+
+
 # --- attitude --------------------------------------------------------------------------------
 def test_triad_maps_the_pair_exactly() -> None:
     b1, b2 = np.array([0.0, 0.0, 1.0]), np.array([0.6, 0.8, 0.0])
@@ -530,6 +549,44 @@ def test_sunlit_fraction_on_an_eclipse_day(bhex: Scenario, eclipse_day: Timeline
     assert np.any((fraction > 0.0) & (fraction < 1.0))  # through a penumbra
     shadow = ~eclipse_day.window("sunlit").contains(t)
     assert 0 < np.count_nonzero(shadow) and fraction[shadow].max() < 1.0
+
+
+ARRAY_TOLERANCE_W = 0.05  # measured 2e-8 W: both see the same Sun to well under an arcsecond
+PENUMBRA_TOLERANCE_W = 1.0  # measured 1e-5 W; the shadow's edge moves fastest there
+
+
+def test_array_power_agrees_with_the_planners_model(bhex: Scenario) -> None:
+    """Two routes to the array's output: the validator's (Skyfield at each epoch, its own
+    attitude) and the planner's (interpolated geometry), pointed at the source on the first
+    day of the year (the array lit) and facing the Sun over the eclipse day."""
+    from vlbisched.core.geometry import Geometry
+    from vlbisched.core.power import generation_w, sun_generation_w
+
+    craft = bhex.craft(CRAFT)
+    t = np.arange(0.0, 86400.0, 10.0)
+    for day in (DAY0, ECLIPSE_DAY):
+        sky = ind.sky_at(bhex, CRAFT, day, t)
+        snap = Geometry(bhex, bhex.source(SOURCE), Horizon(day, 86400.0), craft).at(t)
+        lit = ind.sunlit_fraction(sky, bhex.mission.earth.radius_km)
+        penumbra = (lit > 0.0) & (lit < 1.0)
+        pairs = [
+            (
+                ind.array_power_w(bhex, CRAFT, SOURCE, sky, r),
+                generation_w(snap, r, craft.solar_panel),
+            )
+            for r in craft.attitude.roll_states_deg
+        ]
+        facing = ind.array_power_w(bhex, CRAFT, None, sky)
+        pairs.append((facing, sun_generation_w(snap, craft.solar_panel)))
+        assert facing.max() > 100.0
+        if day == DAY0:
+            assert max(mine.max() for mine, _ in pairs[:-1]) > 100.0  # pointed, and lit
+        else:
+            assert penumbra.any() and facing.min() == 0.0  # through the shadow
+        for mine, planner in pairs:
+            diff = np.abs(mine - planner)
+            assert diff[~penumbra].max() < ARRAY_TOLERANCE_W
+            assert not penumbra.any() or diff[penumbra].max() < PENUMBRA_TOLERANCE_W
 
 
 # --- inputs and offline ----------------------------------------------------------------------

@@ -81,6 +81,7 @@ __all__ = [
     "SkyGrid",
     "StationSky",
     "apparent_sun_unit",
+    "array_power_w",
     "attitude",
     "check_times",
     "holds_all",
@@ -98,6 +99,9 @@ BoolArray = npt.NDArray[np.bool_]
 SECONDS_PER_DAY = 86400.0
 J2000_JD = 2451545.0
 C_KM_S = 299792.458
+#: the solar constant at 1 au (W/m^2) and the astronomical unit (km), IAU 2012
+SOLAR_CONSTANT_W_M2 = 1361.0
+AU_KM = 149597870.7
 #: IAU 2015 nominal solar radius and the IAU mean lunar radius
 SUN_RADIUS_KM = 695700.0
 MOON_RADIUS_KM = 1737.4
@@ -712,6 +716,38 @@ def _power(scenario: Scenario, craft: Spacecraft, sky: Sky, a: FloatArray) -> di
         "panel_incidence": np.asarray(incidence <= panel.max_incidence_deg),
         "sunlit": np.asarray(_angle_deg(to_sun, -sky.craft_km) >= sun_deg + earth_deg),
     }
+
+
+def array_power_w(
+    scenario: Scenario,
+    spacecraft_name: str,
+    source_name: str | None,
+    sky: Sky,
+    roll_deg: npt.ArrayLike = 0.0,
+) -> FloatArray:
+    """The solar array's output (W) at the sky's epochs, pointed at the source at
+    ``roll_deg``, or facing the Sun (``source_name`` None, the charge attitude): the flux
+    at the spacecraft's distance from the Sun times area, efficiency and degradation, the
+    cosine of the incidence (nothing from behind the panel; a steerable panel at its best
+    setting about its axis), and the share of the Sun's disc clear of the Earth's."""
+    craft = scenario.craft(spacecraft_name)
+    panel = craft.solar_panel
+    to_sun = sky.sun_seen_km
+    if source_name is None:
+        facing = np.ones(sky.t_s.shape)
+    else:
+        src = scenario.source(source_name)
+        roll = np.broadcast_to(np.asarray(roll_deg, dtype=np.float64), sky.t_s.shape)
+        a = attitude(src.ra_deg, src.dec_deg, roll, craft.attitude.reference_axis)
+        if panel.steerable_axis is None:
+            incidence = _angle_deg(_to_gcrs(a, panel.normal), to_sun)
+        else:
+            half = _fixed_angle_deg(panel.normal, panel.steerable_axis)
+            incidence = np.abs(_angle_deg(_to_gcrs(a, panel.steerable_axis), to_sun) - half)
+        facing = np.maximum(np.cos(np.radians(incidence)), 0.0)
+    flux = SOLAR_CONSTANT_W_M2 * (AU_KM / _norm(to_sun)) ** 2
+    lit = sunlit_fraction(sky, scenario.mission.earth.radius_km)
+    return np.asarray(flux * panel.area_m2 * panel.efficiency * panel.degradation * facing * lit)
 
 
 def _k_of_n(craft: Spacecraft, unit_rules: dict[str, BoolArray], n: int) -> BoolArray:

@@ -2,8 +2,10 @@
 
 It shares no margin or constraint code with the planner: the geometry comes from
 :mod:`vlbisched.schedules.independent` (Skyfield's ephemeris and Earth rotation at every
-epoch, its own TRIAD), not from the planner's windows, bins or constraint functions, and every
-operations rule is written again here from the scenario's numbers. What steers a check
+epoch, its own TRIAD), not from the planner's windows, bins or constraint functions; the
+battery is stepped again second by second from the array's output on that sky, not from the
+planner's power model; and every operations rule is written again here from the scenario's
+numbers. What steers a check
 (the roll states, the blackouts, the resolution, the state carried in) is read from the
 schedule's embedded scenario and checked against it, never trusted from a field that could
 switch the check off.
@@ -25,11 +27,16 @@ from typing import Any
 
 import numpy as np
 
-from vlbisched.core.geometry import Geometry
 from vlbisched.core.intervals import IntervalSet
 from vlbisched.errors import OrbitDataError, ScenarioError
 from vlbisched.schedules.files import PlanManifest, Verdict
-from vlbisched.schedules.independent import SkyGrid, attitude, check_times, sky_grid
+from vlbisched.schedules.independent import (
+    SkyGrid,
+    array_power_w,
+    attitude,
+    check_times,
+    sky_grid,
+)
 from vlbisched.schedules.independent import spacecraft_rules as window_rules
 from vlbisched.schedules.schedule import Activity, Schedule, load_plan
 
@@ -130,63 +137,97 @@ def _eigen_angle_deg(frm: Any, a: float, to: Any, b: float, axis: Any) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0))))
 
 
-#: array power at 1 s per roll state, by what it depends on (the last few)
-_GENERATION: OrderedDict[tuple[Any, ...], dict[tuple[str, float], np.ndarray]] = OrderedDict()
+#: array power at 1 s per attitude state, by the sky grid it was computed on (the last few)
+_GENERATION: OrderedDict[tuple[Any, ...], tuple[SkyGrid, dict[tuple[str, float], np.ndarray]]] = (
+    OrderedDict()
+)
 
 
 def _soc(
-    schedule: Schedule, start: tuple[str, float] | None, states: list[tuple[str, float]]
+    schedule: Schedule,
+    grid: SkyGrid,
+    start: tuple[str, float] | None,
+    states: list[tuple[str, float]],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The battery over the schedule, integrated at 1 s from the activities; the array's
-    output per roll state is kept for the next schedule of the same orbit, panel and
-    horizon."""
-    from vlbisched.core.power import (
-        generation_w,
-        integrate_soc,
-        load_w,
-        roll_at,
-        source_at,
-        sun_generation_w,
-    )
-
+    """The battery over the schedule, stepped second by second from the activities: the
+    array's output in the attitude held (pointed at a source at a roll, or facing the Sun in
+    a charge; while slewing, the least of the attitude states), less the loads of the modes
+    under way, into the battery through its efficiencies and charge limit, spilling when
+    full. Times (s) and charge (Wh) at each step's start, and at the end."""
     sc = schedule.scenario
     craft = sc.craft(schedule.spacecraft)
     assert craft.power is not None
     h = schedule.horizon()
     t = np.arange(0.0, h.duration_s, STEP_S)
-    key = (
-        craft.orbit.model_dump_json(),
-        craft.solar_panel.model_dump_json(),
-        craft.attitude.reference_axis,
-        sc.mission.earth.model_dump_json(),
-        schedule.source,
-        h.start_utc,
-        h.duration_s,
-    )
-    gens = _GENERATION.get(key)
-    if gens is None or not set(states) <= set(gens):
-        snaps = {n: Geometry(sc, sc.source(n), h, craft).at(t) for n in schedule.sources}
-        gens = {(n, r): generation_w(snaps[n], r, craft.solar_panel) for n, r in states}
-        _GENERATION[key] = gens
+    sky = grid.at(t)
+    # The grid itself is kept with its figures, so its id cannot name another meanwhile.
+    key = (id(grid), schedule.source, h.duration_s)
+    cached = _GENERATION.get(key)
+    if cached is None or cached[0] is not grid or not set(states) <= set(cached[1]):
+        cached = (grid, {(n, r): array_power_w(sc, craft.name, n, sky, r) for n, r in states})
+        _GENERATION[key] = cached
         while len(_GENERATION) > 2:
             _GENERATION.popitem(last=False)
-    roll = roll_at(t, schedule.activities, start[1] if start else None)
-    on = source_at(t, schedule.activities, start[0] if start else schedule.sources[0])
-    gen = np.full(t.shape, np.inf)
-    for n, r in states:
-        held = np.isclose(roll, r) & (on == n)
-        gen[held] = gens[(n, r)][held]
-    charging = np.zeros(t.shape, bool)
+    gens = cached[1]
+    gen = np.min([gens[k] for k in states], axis=0)  # slewing, or a roll of no state
+    # The attitude held from each edge on: a scan's from its start, a slew's target from
+    # its end (None while slewing).
+    moves = sorted(
+        (a for a in schedule.activities if a.kind in ("scan", "slew")), key=lambda a: a.start_s
+    )
+    current: tuple[str, float | None] = start if start is not None else (schedule.sources[0], None)
+    if current[1] is None and moves:  # a free roll at the start: the first move's attitude
+        current = (moves[0].source or current[0], moves[0].roll_deg)
+    edges: list[float] = [0.0]
+    held: list[tuple[str, float | None] | None] = [current]
+    for a in moves:
+        current = (a.source or current[0], a.roll_deg)
+        if a.kind == "slew":
+            edges += [a.start_s, a.end_s]
+            held += [None, current]
+        else:
+            edges.append(a.start_s)
+            held.append(current)
+    index = np.searchsorted(np.asarray(edges), t, side="right") - 1
+    for k, state in enumerate(held):
+        if state is None or state[1] is None:
+            continue
+        match = [x for x in states if x[0] == state[0] and _same_roll(x[1], state[1])]
+        if match:
+            at = index == k
+            gen[at] = gens[match[0]][at]
     for c in schedule.of_kind("charge"):
-        charging |= (t >= c.start_s) & (t < c.end_s)
-    if charging.any():  # the array to the Sun: its full output
-        snap = Geometry(sc, sc.source(schedule.sources[0]), h, craft).at(t[charging])
-        gen[charging] = sun_generation_w(snap, craft.solar_panel)
-    slewing = ~np.isfinite(gen)
-    if slewing.any():  # while slewing (or at a roll of no state), the worse of the states
-        gen[slewing] = np.min([gens[r][slewing] for r in states], axis=0)
-    use = load_w(craft.power.loads, t, schedule.activities)
-    soc = integrate_soc(gen, use, STEP_S, craft.power.battery, schedule.state_in.soc_wh)
+        at = (t >= c.start_s) & (t < c.end_s)
+        if at.any():
+            gen[at] = array_power_w(sc, craft.name, None, grid.at(t[at]))
+    loads = craft.power.loads
+    extra = {
+        "scan": loads.observing_w,
+        "link": loads.link_w,
+        "slew": loads.slew_w,
+        "desaturation": loads.desat_w,
+    }
+    use = np.full(t.shape, loads.bus_w)
+    for a in schedule.activities:
+        if extra.get(a.kind):
+            use[(t >= a.start_s) & (t < a.end_s)] += extra[a.kind]
+    bat = craft.power.battery
+    level = (
+        bat.capacity_wh * bat.initial_soc
+        if schedule.state_in.soc_wh is None
+        else schedule.state_in.soc_wh
+    )
+    hours = STEP_S / 3600.0
+    soc = np.empty(t.size + 1)
+    soc[0] = level
+    for k, net in enumerate((gen - use).tolist()):
+        if net >= 0.0:
+            level = min(
+                bat.capacity_wh, level + min(net, bat.max_charge_w) * bat.charge_efficiency * hours
+            )
+        else:
+            level += net / bat.discharge_efficiency * hours
+        soc[k + 1] = level
     return np.append(t, h.duration_s), soc
 
 
@@ -862,7 +903,9 @@ def validate(
     if craft.power is not None:
         floor = craft.power.battery.min_soc * craft.power.battery.capacity_wh
         every = [(n, r) for n, rolls in rolls_of.items() for r in rolls]
-        t, soc = _soc(schedule, start_state, every)
+        t, soc = _soc(
+            schedule, grid if grid is not None else schedule_sky(schedule), start_state, every
+        )
         low = np.flatnonzero(soc < floor - SOC_TOLERANCE_WH)
         if low.size:
             report(
