@@ -917,26 +917,31 @@ class EnergyUnits:
         desat: BoolArray,
     ) -> IntArray:
         """Charge at each bin boundary (hundredths of a Wh) for given per-bin decisions."""
+        roll = np.asarray(roll)
         nb = roll.size
-        soc = np.empty(nb + 1, dtype=np.int64)
-        soc[0] = self.soc0
         low = self.gen.min(axis=0)
-        for b in range(nb):
-            supply = low[b] if roll[b] < 0 else self.gen[roll[b], b]
-            load = (
-                self.bus
-                + self.observing * scan[b]
-                + self.link * data[b]
-                + self.slew * slew[b]
-                + self.desat * desat[b]
-            )
-            net = int(supply - load)
-            charge = min(max(net, 0), self.max_in)
-            drain = max(-net, 0)
-            soc[b + 1] = min(
-                self.cap, (1000 * soc[b] + self.eff_in * charge - self.eff_out * drain) // 1000
-            )
-        return soc
+        supply = np.where(roll < 0, low, self.gen[np.maximum(roll, 0), np.arange(nb)])
+
+        def on(x: BoolArray) -> IntArray:
+            return np.asarray(x).astype(np.int64)
+
+        load = (
+            self.bus
+            + self.observing * on(scan)
+            + self.link * on(data)
+            + self.slew * on(slew)
+            + self.desat * on(desat)
+        )
+        # The balance per bin in numpy, the battery's recursion on Python integers (the
+        # same floor division): a per-bin loop on numpy scalars costs ten times as much.
+        cap, max_in, eff_in, eff_out = self.cap, self.max_in, self.eff_in, self.eff_out
+        level = int(self.soc0)
+        out = [level]
+        for net in (supply - load).tolist():
+            charge = min(max(net, 0), max_in)
+            level = min(cap, (1000 * level + eff_in * charge - eff_out * max(-net, 0)) // 1000)
+            out.append(level)
+        return np.array(out, dtype=np.int64)
 
 
 #: epochs a bin is sampled at for the array's output (its least counts) and the turn to the Sun
