@@ -1034,17 +1034,53 @@ def _extract(model: _Model, solver: Values) -> Decisions:
     )
 
 
+class _HintWriter:
+    """A hint gathered in order and written to the model's proto at once: ``add_hint`` one
+    literal at a time costs several microseconds each, and a day's hint has tens of
+    thousands. The proto is the same as with ``add_hint``."""
+
+    def __init__(self) -> None:
+        self.vars: list[int] = []
+        self.values: list[int] = []
+
+    def add(self, v: Any, x: Any) -> None:
+        i = v.index
+        if i >= 0:
+            self.vars.append(i)
+            self.values.append(int(x))
+        else:  # a negated literal, as add_hint writes it
+            self.vars.append(-i - 1)
+            self.values.append(int(not x))
+
+    def many(self, vs: Sequence[Any], xs: Sequence[Any]) -> None:
+        for v, x in zip(vs, xs, strict=True):
+            self.add(v, x)
+
+    def write(self, m: cp_model.CpModel) -> None:
+        hint = m.proto.solution_hint
+        hint.vars.extend(self.vars)
+        hint.values.extend(self.values)
+
+
 def _hint(model: _Model, plan: Decisions) -> None:
     p, m = model.p, model.m
-    for r in range(len(p.roll_states)):
-        for b in range(p.n_bins):
-            m.add_hint(model.att[r][b], bool(plan.roll[b] == r))
-            m.add_hint(model.scan[r][b], bool(plan.scan[b] and plan.roll[b] == r))
-    for b in range(p.n_bins):
-        m.add_hint(model.slew[b], bool(plan.slew[b]))
-        m.add_hint(model.desat[b], bool(plan.desat[b]))
+    nb, nr = p.n_bins, len(p.roll_states)
+    out = _HintWriter()
+    roll = plan.roll.tolist()
+    scan = np.asarray(plan.scan, bool).tolist()
+    station = plan.station.tolist()
+    slew = np.asarray(plan.slew, bool).tolist()
+    desat = np.asarray(plan.desat, bool).tolist()
+    for r in range(nr):
+        att_r, scan_r = model.att[r], model.scan[r]
+        for b in range(nb):
+            out.add(att_r[b], roll[b] == r)
+            out.add(scan_r[b], scan[b] and roll[b] == r)
+    for b in range(nb):
+        out.add(model.slew[b], slew[b])
+        out.add(model.desat[b], desat[b])
     for (r, s, b), v in model.link.items():
-        m.add_hint(v, bool(plan.station[b] == s and plan.roll[b] == r))
+        out.add(v, station[b] == s and roll[b] == r)
     taken = p.taken(plan)
     best: dict[int, int] = {}
     for k in range(len(p.telescopes)):
@@ -1052,87 +1088,86 @@ def _hint(model: _Model, plan: Decisions) -> None:
             if c not in best or p.weights[k] > p.weights[best[c]]:
                 best[c] = k
     for (c, k), y in model.cells.items():
-        m.add_hint(y, best.get(c) == k)
+        out.add(y, best.get(c) == k)
     desat_first: set[int] = set()
     # Timed slews: one slew per run of slew bins (length 0 below).
     slew_length = p.slew_bins if p.uniform_slews else 0
     for flags, starts, length in (
-        (plan.slew, model.slew_starts, slew_length),
-        (plan.desat, model.desat_starts, p.desat_bins),
+        (slew, model.slew_starts, slew_length),
+        (desat, model.desat_starts, p.desat_bins),
     ):
         first = set()
         b = 0
-        while b < p.n_bins:
+        while b < nb:
             if flags[b]:
                 first.add(b)
                 b += length if length else 1
-                while not length and b < p.n_bins and flags[b]:
+                while not length and b < nb and flags[b]:
                     b += 1
             else:
                 b += 1
         for b, v in enumerate(starts):
-            m.add_hint(v, b in first)
+            out.add(v, b in first)
         desat_first = first
     # Counters and the battery, so that the hint is complete and accepted at once.
-    for b in range(p.n_bins):
-        m.add_hint(model.on[b], bool(plan.scan[b]))
-        m.add_hint(model.scan_starts[b], bool(plan.scan[b] and (b == 0 or not plan.scan[b - 1])))
+    for b in range(nb):
+        out.add(model.on[b], scan[b])
+        out.add(model.scan_starts[b], scan[b] and (b == 0 or not scan[b - 1]))
     for b, v in model.gap_bins.items():
-        m.add_hint(v, bool(plan.scan[b] and plan.station[b] < 0))
+        out.add(v, scan[b] and station[b] < 0)
     if model.rest:
-        rest = rest_mask(p, plan.data)
-        for b, v in enumerate(model.rest):
-            m.add_hint(v, bool(rest[b]))
+        rest = np.asarray(rest_mask(p, plan.data), bool).tolist()
+        out.many(model.rest, rest[: len(model.rest)])
         for b, v in model.cal.items():
-            m.add_hint(v, bool(rest[b] and plan.scan[b] and plan.station[b] < 0))
+            out.add(v, rest[b] and scan[b] and station[b] < 0)
+    scanned_before = np.concatenate(([0], np.cumsum(plan.scan, dtype=np.int64))).tolist()
     for b, v in enumerate(model.scan_count):
-        m.add_hint(v, int(plan.scan[:b].sum()))
-    charge = np.array([r >= 0 and p.is_charge(int(r)) for r in plan.roll], bool)
+        out.add(v, scanned_before[b])
+    charge = [r >= 0 and p.is_charge(r) for r in roll]
     if p.charge_home:
         for b, v in enumerate(model.charging):
-            m.add_hint(v, bool(charge[b]))
+            out.add(v, charge[b])
     since_slew = True
-    for b in range(p.n_bins):
-        since_slew = bool(plan.scan[b] or charge[b]) or (since_slew and not plan.slew[b])
-        m.add_hint(model.scanned[b], since_slew)
+    for b in range(nb):
+        since_slew = bool(scan[b] or charge[b]) or (since_slew and not slew[b])
+        out.add(model.scanned[b], since_slew)
     roll_source = np.asarray(p.state_source)[np.maximum(plan.roll, 0)]
     for role, counts in model.role_counts:
         roles = np.array([p.role(int(x)) == role for x in roll_source])
-        prefix = np.concatenate(([0], np.cumsum(plan.scan & roles)))
+        prefix = np.concatenate(([0], np.cumsum(plan.scan & roles))).tolist()
         for b, v in enumerate(counts):
-            m.add_hint(v, int(prefix[b]))
+            out.add(v, prefix[b])
     if model.last:
         held = p.initial_state()
         run = 0
-        for b in range(p.n_bins):
-            held = int(plan.roll[b]) if plan.roll[b] >= 0 else held
-            run = run + 1 if plan.slew[b] else 0
-            m.add_hint(model.slew_run[b], run)
-            for r in range(len(p.roll_states)):
-                m.add_hint(model.last[r][b], held == r)
+        for b in range(nb):
+            held = roll[b] if roll[b] >= 0 else held
+            run = run + 1 if slew[b] else 0
+            out.add(model.slew_run[b], run)
+            for r in range(nr):
+                out.add(model.last[r][b], held == r)
     total = 0
     for b, v in enumerate(model.desat_count):
-        m.add_hint(v, total)
+        out.add(v, total)
         total += b in desat_first
     if model.soc is not None:
         e = p.energy
         assert e is not None
         soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
         low = e.gen.min(axis=0)
-        for b in range(p.n_bins):
-            supply = low[b] if plan.roll[b] < 0 else e.gen[plan.roll[b], b]
-            load = (
-                e.bus
-                + e.observing * plan.scan[b]
-                + e.link * (plan.station[b] >= 0)
-                + e.slew * plan.slew[b]
-                + e.desat * plan.desat[b]
-            )
-            net = int(supply - load)
-            m.add_hint(model.charge[b], min(max(net, 0), e.max_in))
-            m.add_hint(model.drain[b], max(-net, 0))
-        for b, v in enumerate(model.soc):
-            m.add_hint(v, int(soc[b]))
+        supply = np.where(plan.roll < 0, low, e.gen[np.maximum(plan.roll, 0), np.arange(nb)])
+        load = (
+            e.bus
+            + e.observing * np.asarray(plan.scan, np.int64)
+            + e.link * (plan.station >= 0).astype(np.int64)
+            + e.slew * np.asarray(plan.slew, np.int64)
+            + e.desat * np.asarray(plan.desat, np.int64)
+        )
+        for b, net in enumerate((supply - load).tolist()):
+            out.add(model.charge[b], min(max(net, 0), e.max_in))
+            out.add(model.drain[b], max(-net, 0))
+        out.many(model.soc, soc.tolist())
+    out.write(m)
 
 
 class Solution:
