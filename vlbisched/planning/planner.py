@@ -1213,6 +1213,21 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
     return out
 
 
+def _fix_bins(
+    m: cp_model.CpModel, per_bin: list[list[list[int]]], values: dict[int, int], bins: range
+) -> None:
+    """Fix each decision of ``bins`` (proto indices per bin, per spacecraft) to ``values``,
+    in the proto's domains."""
+    variables = m.proto.variables
+    for indices_by_bin in per_bin:
+        for b in bins:
+            for i in indices_by_bin[b]:
+                x = values[i]
+                domain = variables[i].domain
+                domain[0] = x
+                domain[1] = x
+
+
 def _pin(
     m: cp_model.CpModel, models: list[_Model], values: dict[int, int], fixed: int, settings: Any
 ) -> bool:
@@ -1220,18 +1235,12 @@ def _pin(
     proto index); return whether the hint is feasible as a whole, which a model with every
     bin pinned shows in presolve, so that a repaired hint is trusted only when it holds."""
     per_bin = [_bin_variables(mod) for mod in models]
-
-    def fix(model: cp_model.CpModel, upto: int) -> None:
-        for bins in per_bin:
-            for indices in bins[:upto]:
-                for i in indices:
-                    domain = model.proto.variables[i].domain
-                    domain[0] = domain[1] = values[i]
-
+    n_bins = len(per_bin[0])
+    # The prefix first, then a copy with the rest fixed too: each bin is fixed once.
+    _fix_bins(m, per_bin, values, range(min(fixed, n_bins)))
     check = m.clone()
-    fix(check, len(per_bin[0]))
+    _fix_bins(check, per_bin, values, range(min(fixed, n_bins), n_bins))
     status = _solver(settings, 1.0).solve(check)
-    fix(m, fixed)
     return status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
 
 
