@@ -467,6 +467,8 @@ class _Model:
         self.drain: list[cp_model.IntVar] = []
         m.add(soc[0] == e.soc0)
         most = e.bus + e.observing + e.link + e.slew + e.desat
+        # Python integers, not numpy scalars read bin by bin: the same coefficients.
+        gen, low = e.gen.tolist(), e.gen.min(axis=0).tolist()
         for b in range(nb):
             load = (
                 e.bus
@@ -475,10 +477,7 @@ class _Model:
                 + e.slew * self.slew[b]
                 + e.desat * self.desat[b]
             )
-            supply = (
-                sum(int(e.gen[r, b]) * self.att[r][b] for r in range(nr))
-                + int(e.gen[:, b].min()) * self.slew[b]
-            )
+            supply = sum(gen[r][b] * self.att[r][b] for r in range(nr)) + low[b] * self.slew[b]
             charge = m.new_int_var(0, e.max_in, f"charge_b{b}")
             drain = m.new_int_var(0, most, f"drain_b{b}")
             self.charge.append(charge)
