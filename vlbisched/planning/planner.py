@@ -80,6 +80,14 @@ FAMILY_WORDS = {
 }
 
 
+def _when(ct: cp_model.Constraint, lits: list[cp_model.IntVar]) -> None:
+    """``ct`` enforced only if ``lits`` (a family's assumption when explaining): the call
+    skipped when there are none, which writes the same proto and saves tens of thousands
+    of calls of a microsecond or two on a day's model."""
+    if lits:
+        ct.only_enforce_if(lits)
+
+
 class _Model:
     def __init__(
         self, p: PlanProblem, explain: bool = False, model: cp_model.CpModel | None = None
@@ -132,7 +140,7 @@ class _Model:
         lits = self.lits("windows")
         for r in range(len(p.roll_states)):
             for b in np.flatnonzero(~p.scan_ok[r]).tolist():
-                m.add(self.scan[r][b] == 0).only_enforce_if(lits)
+                _when(m.add(self.scan[r][b] == 0), lits)
 
     def add_attitude_and_slews(self) -> None:
         p, m = self.p, self.m
@@ -158,27 +166,35 @@ class _Model:
         for b in range(nb):
             # Every slew bin belongs to exactly one slew started in the last d bins.
             window = [starts[b - i] for i in range(d) if b - i >= 0]
-            m.add(self.slew[b] == sum(window)).only_enforce_if(lits)
+            _when(m.add(self.slew[b] == sum(window)), lits)
             if b + d > nb:
-                m.add(starts[b] == 0).only_enforce_if(lits)
+                _when(m.add(starts[b] == 0), lits)
             if b >= 1:
                 for r in range(nr):
                     # No roll change without a slew: a roll held at b was held at b - 1,
                     # or a slew was under way.
-                    m.add_bool_or(
-                        [self.att[r][b].Not(), self.att[r][b - 1], self.slew[b - 1]]
-                    ).only_enforce_if(lits)
+                    _when(
+                        m.add_bool_or([self.att[r][b].Not(), self.att[r][b - 1], self.slew[b - 1]]),
+                        lits,
+                    )
                     # A slew must end in another roll state than it began in.
                     if b + d < nb:
-                        m.add_bool_or(
-                            [self.att[r][b - 1].Not(), starts[b].Not(), self.att[r][b + d].Not()]
-                        ).only_enforce_if(lits)
+                        _when(
+                            m.add_bool_or(
+                                [
+                                    self.att[r][b - 1].Not(),
+                                    starts[b].Not(),
+                                    self.att[r][b + d].Not(),
+                                ]
+                            ),
+                            lits,
+                        )
         r0 = p.initial_state()
         if r0 is not None:
             init = self.lits("initial_state")
             for r2 in range(nr):
                 if r2 != r0:
-                    m.add(self.att[r2][0] == 0).only_enforce_if(init)
+                    _when(m.add(self.att[r2][0] == 0), init)
 
     def _timed_slews(self, starts: list[cp_model.IntVar], lits: list[cp_model.IntVar]) -> None:
         """Slews timed per pair of states (``slew_matrix``): ``last[r][b]`` holds when r is
@@ -213,9 +229,7 @@ class _Model:
                         m.add_implication(was, held)
                     continue
                 # No change of state without a slew.
-                m.add_bool_or([held.Not(), self.att[r][b - 1], self.slew[b - 1]]).only_enforce_if(
-                    lits
-                )
+                _when(m.add_bool_or([held.Not(), self.att[r][b - 1], self.slew[b - 1]]), lits)
                 m.add_bool_or([self.slew[b].Not(), last[r][b - 1].Not(), was])
                 m.add_bool_or([was.Not(), held, self.slew[b]])
                 m.add_bool_or([was.Not(), held, last[r][b - 1]])
@@ -266,7 +280,7 @@ class _Model:
                 if p.charge_home:
                     since.append(charging[b])
                 m.add_bool_or([scanned[b].Not(), *since])
-                m.add_implication(starts[b], scanned[b - 1]).only_enforce_if(lits)
+                _when(m.add_implication(starts[b], scanned[b - 1]), lits)
         self.scanned = scanned
         self.slew_starts = starts
 
@@ -294,16 +308,16 @@ class _Model:
         for b in range(nb):
             m.add(count[b + 1] == count[b] + on[b])
             if b + lo > nb:
-                m.add(starts[b] == 0).only_enforce_if(lits)
+                _when(m.add(starts[b] == 0), lits)
             elif lo > 1:
                 m.add(count[b + lo] - count[b] >= lo).only_enforce_if([starts[b], *lits])
         for b in range(nb - hi):
-            m.add(count[b + hi + 1] - count[b] <= hi).only_enforce_if(lits)
+            _when(m.add(count[b + hi + 1] - count[b] <= hi), lits)
         budget = self.lits("budget")
         for day in np.unique(p.day).tolist():
             bins = np.flatnonzero(p.day == day)
             first, last = int(bins[0]), int(bins[-1]) + 1
-            m.add(count[last] - count[first] <= p.budget_for(day)).only_enforce_if(budget)
+            _when(m.add(count[last] - count[first] <= p.budget_for(day)), budget)
         self.scan_starts = starts
         self.scan_count = count
 
@@ -335,7 +349,7 @@ class _Model:
                         use[s2][b + d] for s2 in range(ns) if s2 != s and per_station[s2][b + d]
                     ]
                     if others:
-                        m.add(use[s][b] + sum(others) <= 1).only_enforce_if(lits)
+                        _when(m.add(use[s][b] + sum(others) <= 1), lits)
         # A scan is data taking over a link: a scan bin without data only inside a
         # handover, at most g bins, with scan bins on both sides (so, in the end, data).
         nodata = [self.on[b] - sum(self.data_lits[b]) for b in range(nb)]
@@ -343,26 +357,26 @@ class _Model:
         for b in range(nb):
             # A calibration gap needs no link: with recording blocks, any scan bin may be one.
             if not self.data_lits[b] and not p.record_block_bins:
-                m.add(self.on[b] == 0).only_enforce_if(lits)
+                _when(m.add(self.on[b] == 0), lits)
                 continue
             gap_bin = m.new_bool_var(f"no_data_b{b}")
             m.add(nodata[b] == gap_bin)
             self.gap_bins[b] = gap_bin
             if b == 0 or b == nb - 1 or (g == 0 and not p.record_block_bins):
-                m.add(gap_bin == 0).only_enforce_if(lits)
+                _when(m.add(gap_bin == 0), lits)
                 continue
-            m.add_implication(gap_bin, self.on[b - 1]).only_enforce_if(lits)
-            m.add_implication(gap_bin, self.on[b + 1]).only_enforce_if(lits)
+            _when(m.add_implication(gap_bin, self.on[b - 1]), lits)
+            _when(m.add_implication(gap_bin, self.on[b + 1]), lits)
         # With recording blocks, add_record_blocks writes this rule less its calibration gaps.
         for b in range(nb - g if not p.record_block_bins else 0):
-            m.add(sum(nodata[b : b + g + 1]) <= g).only_enforce_if(lits)
+            _when(m.add(sum(nodata[b : b + g + 1]) <= g), lits)
         if p.state.link_station is not None and g > 0:
             s0 = p.station_index(p.state.link_station)
             for d in range(min(g, nb)):
                 for s2 in range(ns):
                     if s2 != s0:
                         for v in per_station[s2][d]:
-                            m.add(v == 0).only_enforce_if(self.lits("initial_state"))
+                            _when(m.add(v == 0), self.lits("initial_state"))
 
     def add_record_blocks(self) -> None:
         """Recording blocks. ``rest[b]``: bin b lies in a run of at least
@@ -382,17 +396,17 @@ class _Model:
         rest = [m.new_bool_var(f"rest_b{b}") for b in range(nb)]
         for b in range(nb):
             if self.data_lits[b]:
-                m.add(rest[b] + sum(self.data_lits[b]) <= 1).only_enforce_if(lits)
+                _when(m.add(rest[b] + sum(self.data_lits[b]) <= 1), lits)
             if b < gap:
                 # The state carried in does not say when recording last stopped: each
                 # horizon opens with a calibration gap, so blocks never join across one.
-                m.add(rest[b] == 1).only_enforce_if(lits)
+                _when(m.add(rest[b] == 1), lits)
                 continue
             for k in range(1, min(gap, nb - b)):
                 # A run starting at b holds the next gap - 1 bins too.
-                m.add_bool_or([rest[b].Not(), rest[b - 1], rest[b + k]]).only_enforce_if(lits)
+                _when(m.add_bool_or([rest[b].Not(), rest[b - 1], rest[b + k]]), lits)
         for b in range(nb - block):
-            m.add(sum(rest[b : b + block + 1]) >= 1).only_enforce_if(lits)
+            _when(m.add(sum(rest[b : b + block + 1]) >= 1), lits)
         for b, gap_bin in self.gap_bins.items():
             c = m.new_bool_var(f"calibration_b{b}")
             m.add_implication(c, gap_bin)
@@ -401,7 +415,7 @@ class _Model:
             self.cal[b] = c
         handover = [self.gap_bins[b] - self.cal[b] if b in self.cal else 0 for b in range(nb)]
         for b in range(nb - g):
-            m.add(sum(handover[b : b + g + 1]) <= g).only_enforce_if(self.lits("links"))
+            _when(m.add(sum(handover[b : b + g + 1]) <= g), self.lits("links"))
         self.rest = rest
 
     def add_desats(self) -> None:
@@ -428,15 +442,15 @@ class _Model:
         first = gap - init_since  # the bin the first start is due at, at the latest
         init = self.lits("initial_state")
         if first <= 0:
-            m.add(starts[0] == 1).only_enforce_if(init)
+            _when(m.add(starts[0] == 1), init)
         elif first < nb:
-            m.add(count[first + 1] >= 1).only_enforce_if([*init, *lits])
+            _when(m.add(count[first + 1] >= 1), [*init, *lits])
         # A start before bin b (the one carried in, at the latest) has the next one within
         # bins b .. b + gap - 1, unless that window reaches past the horizon end.
         for b in range(1, nb - gap + 1):
-            m.add(count[b + gap] - count[b] >= 1).only_enforce_if(lits)
+            _when(m.add(count[b + gap] - count[b] >= 1), lits)
         for b in p.forced_desat_bins:
-            m.add(starts[b] == 1).only_enforce_if(self.lits("initial_state"))
+            _when(m.add(starts[b] == 1), self.lits("initial_state"))
         self.desat_starts = starts
         self.desat_count = count
 
@@ -444,9 +458,9 @@ class _Model:
         p, m = self.p, self.m
         lits = self.lits("blackouts")
         for b in np.flatnonzero(p.blocked).tolist():
-            m.add(self.pointing[b] == 0).only_enforce_if(lits)
-            m.add(self.slew[b] == 0).only_enforce_if(lits)
-            m.add(self.desat[b] == 0).only_enforce_if(lits)
+            _when(m.add(self.pointing[b] == 0), lits)
+            _when(m.add(self.slew[b] == 0), lits)
+            _when(m.add(self.desat[b] == 0), lits)
 
     def add_power(self) -> None:
         """State of charge per bin boundary, kept at or above the battery's minimum.
@@ -484,7 +498,7 @@ class _Model:
             self.drain.append(drain)
             m.add(charge - drain <= supply - load)
             m.add(1000 * soc[b + 1] <= 1000 * soc[b] + e.eff_in * charge - e.eff_out * drain)
-            m.add(soc[b + 1] >= e.floor).only_enforce_if(lits)
+            _when(m.add(soc[b + 1] >= e.floor), lits)
         self.soc = soc
 
     def build(self) -> None:
@@ -518,11 +532,11 @@ class _Model:
                 bins = np.flatnonzero(p.day == day).tolist()
                 total = sum(on[s][b] for b in bins)
                 if hi >= 0:
-                    m.add(total <= hi).only_enforce_if(lits)
+                    _when(m.add(total <= hi), lits)
                 reach = int(legal[rs][:, bins].any(axis=0).sum()) if rs else 0
                 need = min(lo, reach, p.budget_for(day))
                 if need > 0:
-                    m.add(total >= need).only_enforce_if(lits)
+                    _when(m.add(total >= need), lits)
 
         def prefix(expr: list[Any], name: str) -> list[cp_model.IntVar]:
             count = [m.new_int_var(0, nb, f"{name}_b{b}") for b in range(nb + 1)]
@@ -551,7 +565,7 @@ class _Model:
                     v for s, x in enumerate(roles) if x == "target" for v in self.source_data[s][b]
                 ]
                 if target:
-                    m.add(cal[b] - cal[max(0, b - n)] >= sum(target)).only_enforce_if(lits)
+                    _when(m.add(cal[b] - cal[max(0, b - n)] >= sum(target)), lits)
         if p.fringe_first:
             ff = prefix(
                 [
@@ -566,7 +580,7 @@ class _Model:
                 first = bins[0]
                 for b in bins:
                     other = [on[s][b] for s, x in enumerate(roles) if x != "fringe_finder"]
-                    m.add(ff[b] - ff[first] >= sum(other)).only_enforce_if(lits)
+                    _when(m.add(ff[b] - ff[first] >= sum(other)), lits)
         self.source_on = on
 
     # --- objective ---------------------------------------------------------------------------
