@@ -236,8 +236,6 @@ def _plan(
             else p
             for p, tls, c, g in zip(problems, by_source, crafts, greedy.plans, strict=True)
         ]
-        # The greedy plan with a charge in each idle stretch: a start the battery may carry.
-        hints = [add_charges(p, g) for p, g in zip(problems, greedy.plans, strict=True)]
         bar.note("CP-SAT")
         fixed = 0
         if request.hints:
@@ -246,6 +244,10 @@ def _plan(
             problems = [
                 _end_pinned_scans(p, h, fixed) for p, h in zip(problems, hints, strict=True)
             ]
+        else:
+            # The greedy plan with a charge in each idle stretch: a start the battery may
+            # carry (a request's own hints replace it, so it is made only without them).
+            hints = [add_charges(p, g) for p, g in zip(problems, greedy.plans, strict=True)]
         result = solve(problems, couplings, request.time_limit_s, hints=hints, fixed=fixed)
         bar.step(f"CP-SAT {result.status} {result.objective:g} {result.objective_unit}")
     schedules = []
