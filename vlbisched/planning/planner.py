@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from typing import Any, Protocol
 
@@ -891,10 +891,9 @@ def solve(
         if k + 1 < len(objectives):
             # Keep this phase's value and start the next from the complete solution.
             m.add(expr >= round(solver.objective_value))
-            values = [solver.value(v) for v in _all_vars(m)]
+            values = list(solver.response_proto.solution)
             m.clear_hints()
-            for v, x in zip(_all_vars(m), values, strict=True):
-                m.add_hint(v, x)
+            _write_hint(m, range(len(values)), values)
             nxt = objectives[k + 1][1]
             fill = _fill_hint(m, models, pairs, best, nxt, solver.value(nxt), settings)
     elapsed = time.perf_counter() - t0
@@ -982,21 +981,16 @@ def _fill_hint(
     pairs.hint(m, filled)
     values = hint_values(m)
     sub = m.clone()
-    for mod in models:
-        for indices in _bin_variables(mod):
-            for i in indices:
-                domain = sub.proto.variables[i].domain
-                domain[0] = domain[1] = values[i]
+    _fix_bins(sub, [_bin_variables(mod) for mod in models], values, range(models[0].p.n_bins))
     sub.maximize(expr)
     check = _solver(settings, 1.0)
     status = check.status_name(check.solve(sub))
     m.clear_hints()
     if status not in ("OPTIMAL", "FEASIBLE") or check.objective_value <= current:
-        for i, x in kept.items():
-            m.add_hint(m.get_int_var_from_proto_index(i), x)
+        _write_hint(m, list(kept), list(kept.values()))
         return {}
-    for i, x in enumerate(check.response_proto.solution):
-        m.add_hint(m.get_int_var_from_proto_index(i), x)
+    solution = list(check.response_proto.solution)
+    _write_hint(m, range(len(solution)), solution)
     return {
         "from": "the first phase's plan with its scans filled",
         "value": check.objective_value,
@@ -1227,7 +1221,10 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
 
 
 def _fix_bins(
-    m: cp_model.CpModel, per_bin: list[list[list[int]]], values: dict[int, int], bins: range
+    m: cp_model.CpModel,
+    per_bin: list[list[list[int]]],
+    values: Mapping[int, int],
+    bins: Sequence[int],
 ) -> None:
     """Fix each decision of ``bins`` (proto indices per bin, per spacecraft) to ``values``,
     in the proto's domains."""
@@ -1292,16 +1289,10 @@ def window_search(
     capped = False
     for lo in starts:
         sub = m.clone()
-        for bins in per_bin:
-            for b, indices in enumerate(bins):
-                if lo <= b < lo + day:
-                    continue
-                for i in indices:
-                    domain = sub.proto.variables[i].domain
-                    domain[0] = domain[1] = values[i]
+        outside = [b for b in range(p.n_bins) if not lo <= b < lo + day]
+        _fix_bins(sub, per_bin, values, outside)
         sub.clear_hints()
-        for i, x in values.items():
-            sub.add_hint(sub.get_int_var_from_proto_index(i), x)
+        _write_hint(sub, list(values), list(values.values()))
         window = _solver(p.settings, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)
         window.parameters.relative_gap_limit = gap
         st = window.status_name(window.solve(sub))
@@ -1322,14 +1313,17 @@ def _longer_than_a_day(p: PlanProblem) -> bool:
     return p.n_bins * p.resolution_s > 86400.0 + 1e-6
 
 
+def _write_hint(m: cp_model.CpModel, indices: Iterable[int], values: Iterable[int]) -> None:
+    """Append hint values by proto index, as ``add_hint`` on each variable would, at once."""
+    hint = m.proto.solution_hint
+    hint.vars.extend(list(indices))
+    hint.values.extend([int(x) for x in values])
+
+
 def hint_values(m: cp_model.CpModel) -> dict[int, int]:
     """The model's hint, by proto index."""
     hint = m.proto.solution_hint
     return dict(zip(hint.vars, hint.values, strict=True))
-
-
-def _all_vars(m: cp_model.CpModel) -> list[cp_model.IntVar]:
-    return [m.get_int_var_from_proto_index(i) for i in range(len(m.proto.variables))]
 
 
 def explain(p: PlanProblem, time_limit_s: float = 10.0) -> list[str]:
