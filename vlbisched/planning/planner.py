@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from typing import Any, Protocol
 
@@ -78,6 +78,14 @@ FAMILY_WORDS = {
     "planner.fringe_finder_first)",
     "want_scan": "at least one scan",
 }
+
+
+def _when(ct: cp_model.Constraint, lits: list[cp_model.IntVar]) -> None:
+    """``ct`` enforced only if ``lits`` (a family's assumption when explaining): the call
+    skipped when there are none, which writes the same proto and saves tens of thousands
+    of calls of a microsecond or two on a day's model."""
+    if lits:
+        ct.only_enforce_if(lits)
 
 
 class _Model:
@@ -132,7 +140,7 @@ class _Model:
         lits = self.lits("windows")
         for r in range(len(p.roll_states)):
             for b in np.flatnonzero(~p.scan_ok[r]).tolist():
-                m.add(self.scan[r][b] == 0).only_enforce_if(lits)
+                _when(m.add(self.scan[r][b] == 0), lits)
 
     def add_attitude_and_slews(self) -> None:
         p, m = self.p, self.m
@@ -158,27 +166,35 @@ class _Model:
         for b in range(nb):
             # Every slew bin belongs to exactly one slew started in the last d bins.
             window = [starts[b - i] for i in range(d) if b - i >= 0]
-            m.add(self.slew[b] == sum(window)).only_enforce_if(lits)
+            _when(m.add(self.slew[b] == sum(window)), lits)
             if b + d > nb:
-                m.add(starts[b] == 0).only_enforce_if(lits)
+                _when(m.add(starts[b] == 0), lits)
             if b >= 1:
                 for r in range(nr):
                     # No roll change without a slew: a roll held at b was held at b - 1,
                     # or a slew was under way.
-                    m.add_bool_or(
-                        [self.att[r][b].Not(), self.att[r][b - 1], self.slew[b - 1]]
-                    ).only_enforce_if(lits)
+                    _when(
+                        m.add_bool_or([self.att[r][b].Not(), self.att[r][b - 1], self.slew[b - 1]]),
+                        lits,
+                    )
                     # A slew must end in another roll state than it began in.
                     if b + d < nb:
-                        m.add_bool_or(
-                            [self.att[r][b - 1].Not(), starts[b].Not(), self.att[r][b + d].Not()]
-                        ).only_enforce_if(lits)
+                        _when(
+                            m.add_bool_or(
+                                [
+                                    self.att[r][b - 1].Not(),
+                                    starts[b].Not(),
+                                    self.att[r][b + d].Not(),
+                                ]
+                            ),
+                            lits,
+                        )
         r0 = p.initial_state()
         if r0 is not None:
             init = self.lits("initial_state")
             for r2 in range(nr):
                 if r2 != r0:
-                    m.add(self.att[r2][0] == 0).only_enforce_if(init)
+                    _when(m.add(self.att[r2][0] == 0), init)
 
     def _timed_slews(self, starts: list[cp_model.IntVar], lits: list[cp_model.IntVar]) -> None:
         """Slews timed per pair of states (``slew_matrix``): ``last[r][b]`` holds when r is
@@ -213,9 +229,7 @@ class _Model:
                         m.add_implication(was, held)
                     continue
                 # No change of state without a slew.
-                m.add_bool_or([held.Not(), self.att[r][b - 1], self.slew[b - 1]]).only_enforce_if(
-                    lits
-                )
+                _when(m.add_bool_or([held.Not(), self.att[r][b - 1], self.slew[b - 1]]), lits)
                 m.add_bool_or([self.slew[b].Not(), last[r][b - 1].Not(), was])
                 m.add_bool_or([was.Not(), held, self.slew[b]])
                 m.add_bool_or([was.Not(), held, last[r][b - 1]])
@@ -266,7 +280,7 @@ class _Model:
                 if p.charge_home:
                     since.append(charging[b])
                 m.add_bool_or([scanned[b].Not(), *since])
-                m.add_implication(starts[b], scanned[b - 1]).only_enforce_if(lits)
+                _when(m.add_implication(starts[b], scanned[b - 1]), lits)
         self.scanned = scanned
         self.slew_starts = starts
 
@@ -294,16 +308,16 @@ class _Model:
         for b in range(nb):
             m.add(count[b + 1] == count[b] + on[b])
             if b + lo > nb:
-                m.add(starts[b] == 0).only_enforce_if(lits)
+                _when(m.add(starts[b] == 0), lits)
             elif lo > 1:
                 m.add(count[b + lo] - count[b] >= lo).only_enforce_if([starts[b], *lits])
         for b in range(nb - hi):
-            m.add(count[b + hi + 1] - count[b] <= hi).only_enforce_if(lits)
+            _when(m.add(count[b + hi + 1] - count[b] <= hi), lits)
         budget = self.lits("budget")
         for day in np.unique(p.day).tolist():
             bins = np.flatnonzero(p.day == day)
             first, last = int(bins[0]), int(bins[-1]) + 1
-            m.add(count[last] - count[first] <= p.budget_for(day)).only_enforce_if(budget)
+            _when(m.add(count[last] - count[first] <= p.budget_for(day)), budget)
         self.scan_starts = starts
         self.scan_count = count
 
@@ -335,7 +349,7 @@ class _Model:
                         use[s2][b + d] for s2 in range(ns) if s2 != s and per_station[s2][b + d]
                     ]
                     if others:
-                        m.add(use[s][b] + sum(others) <= 1).only_enforce_if(lits)
+                        _when(m.add(use[s][b] + sum(others) <= 1), lits)
         # A scan is data taking over a link: a scan bin without data only inside a
         # handover, at most g bins, with scan bins on both sides (so, in the end, data).
         nodata = [self.on[b] - sum(self.data_lits[b]) for b in range(nb)]
@@ -343,26 +357,26 @@ class _Model:
         for b in range(nb):
             # A calibration gap needs no link: with recording blocks, any scan bin may be one.
             if not self.data_lits[b] and not p.record_block_bins:
-                m.add(self.on[b] == 0).only_enforce_if(lits)
+                _when(m.add(self.on[b] == 0), lits)
                 continue
             gap_bin = m.new_bool_var(f"no_data_b{b}")
             m.add(nodata[b] == gap_bin)
             self.gap_bins[b] = gap_bin
             if b == 0 or b == nb - 1 or (g == 0 and not p.record_block_bins):
-                m.add(gap_bin == 0).only_enforce_if(lits)
+                _when(m.add(gap_bin == 0), lits)
                 continue
-            m.add_implication(gap_bin, self.on[b - 1]).only_enforce_if(lits)
-            m.add_implication(gap_bin, self.on[b + 1]).only_enforce_if(lits)
+            _when(m.add_implication(gap_bin, self.on[b - 1]), lits)
+            _when(m.add_implication(gap_bin, self.on[b + 1]), lits)
         # With recording blocks, add_record_blocks writes this rule less its calibration gaps.
         for b in range(nb - g if not p.record_block_bins else 0):
-            m.add(sum(nodata[b : b + g + 1]) <= g).only_enforce_if(lits)
+            _when(m.add(sum(nodata[b : b + g + 1]) <= g), lits)
         if p.state.link_station is not None and g > 0:
             s0 = p.station_index(p.state.link_station)
             for d in range(min(g, nb)):
                 for s2 in range(ns):
                     if s2 != s0:
                         for v in per_station[s2][d]:
-                            m.add(v == 0).only_enforce_if(self.lits("initial_state"))
+                            _when(m.add(v == 0), self.lits("initial_state"))
 
     def add_record_blocks(self) -> None:
         """Recording blocks. ``rest[b]``: bin b lies in a run of at least
@@ -382,17 +396,17 @@ class _Model:
         rest = [m.new_bool_var(f"rest_b{b}") for b in range(nb)]
         for b in range(nb):
             if self.data_lits[b]:
-                m.add(rest[b] + sum(self.data_lits[b]) <= 1).only_enforce_if(lits)
+                _when(m.add(rest[b] + sum(self.data_lits[b]) <= 1), lits)
             if b < gap:
                 # The state carried in does not say when recording last stopped: each
                 # horizon opens with a calibration gap, so blocks never join across one.
-                m.add(rest[b] == 1).only_enforce_if(lits)
+                _when(m.add(rest[b] == 1), lits)
                 continue
             for k in range(1, min(gap, nb - b)):
                 # A run starting at b holds the next gap - 1 bins too.
-                m.add_bool_or([rest[b].Not(), rest[b - 1], rest[b + k]]).only_enforce_if(lits)
+                _when(m.add_bool_or([rest[b].Not(), rest[b - 1], rest[b + k]]), lits)
         for b in range(nb - block):
-            m.add(sum(rest[b : b + block + 1]) >= 1).only_enforce_if(lits)
+            _when(m.add(sum(rest[b : b + block + 1]) >= 1), lits)
         for b, gap_bin in self.gap_bins.items():
             c = m.new_bool_var(f"calibration_b{b}")
             m.add_implication(c, gap_bin)
@@ -401,7 +415,7 @@ class _Model:
             self.cal[b] = c
         handover = [self.gap_bins[b] - self.cal[b] if b in self.cal else 0 for b in range(nb)]
         for b in range(nb - g):
-            m.add(sum(handover[b : b + g + 1]) <= g).only_enforce_if(self.lits("links"))
+            _when(m.add(sum(handover[b : b + g + 1]) <= g), self.lits("links"))
         self.rest = rest
 
     def add_desats(self) -> None:
@@ -428,15 +442,15 @@ class _Model:
         first = gap - init_since  # the bin the first start is due at, at the latest
         init = self.lits("initial_state")
         if first <= 0:
-            m.add(starts[0] == 1).only_enforce_if(init)
+            _when(m.add(starts[0] == 1), init)
         elif first < nb:
-            m.add(count[first + 1] >= 1).only_enforce_if([*init, *lits])
+            _when(m.add(count[first + 1] >= 1), [*init, *lits])
         # A start before bin b (the one carried in, at the latest) has the next one within
         # bins b .. b + gap - 1, unless that window reaches past the horizon end.
         for b in range(1, nb - gap + 1):
-            m.add(count[b + gap] - count[b] >= 1).only_enforce_if(lits)
+            _when(m.add(count[b + gap] - count[b] >= 1), lits)
         for b in p.forced_desat_bins:
-            m.add(starts[b] == 1).only_enforce_if(self.lits("initial_state"))
+            _when(m.add(starts[b] == 1), self.lits("initial_state"))
         self.desat_starts = starts
         self.desat_count = count
 
@@ -444,9 +458,9 @@ class _Model:
         p, m = self.p, self.m
         lits = self.lits("blackouts")
         for b in np.flatnonzero(p.blocked).tolist():
-            m.add(self.pointing[b] == 0).only_enforce_if(lits)
-            m.add(self.slew[b] == 0).only_enforce_if(lits)
-            m.add(self.desat[b] == 0).only_enforce_if(lits)
+            _when(m.add(self.pointing[b] == 0), lits)
+            _when(m.add(self.slew[b] == 0), lits)
+            _when(m.add(self.desat[b] == 0), lits)
 
     def add_power(self) -> None:
         """State of charge per bin boundary, kept at or above the battery's minimum.
@@ -467,6 +481,8 @@ class _Model:
         self.drain: list[cp_model.IntVar] = []
         m.add(soc[0] == e.soc0)
         most = e.bus + e.observing + e.link + e.slew + e.desat
+        # Python integers, not numpy scalars read bin by bin: the same coefficients.
+        gen, low = e.gen.tolist(), e.gen.min(axis=0).tolist()
         for b in range(nb):
             load = (
                 e.bus
@@ -475,17 +491,14 @@ class _Model:
                 + e.slew * self.slew[b]
                 + e.desat * self.desat[b]
             )
-            supply = (
-                sum(int(e.gen[r, b]) * self.att[r][b] for r in range(nr))
-                + int(e.gen[:, b].min()) * self.slew[b]
-            )
+            supply = sum(gen[r][b] * self.att[r][b] for r in range(nr)) + low[b] * self.slew[b]
             charge = m.new_int_var(0, e.max_in, f"charge_b{b}")
             drain = m.new_int_var(0, most, f"drain_b{b}")
             self.charge.append(charge)
             self.drain.append(drain)
             m.add(charge - drain <= supply - load)
             m.add(1000 * soc[b + 1] <= 1000 * soc[b] + e.eff_in * charge - e.eff_out * drain)
-            m.add(soc[b + 1] >= e.floor).only_enforce_if(lits)
+            _when(m.add(soc[b + 1] >= e.floor), lits)
         self.soc = soc
 
     def build(self) -> None:
@@ -519,11 +532,11 @@ class _Model:
                 bins = np.flatnonzero(p.day == day).tolist()
                 total = sum(on[s][b] for b in bins)
                 if hi >= 0:
-                    m.add(total <= hi).only_enforce_if(lits)
+                    _when(m.add(total <= hi), lits)
                 reach = int(legal[rs][:, bins].any(axis=0).sum()) if rs else 0
                 need = min(lo, reach, p.budget_for(day))
                 if need > 0:
-                    m.add(total >= need).only_enforce_if(lits)
+                    _when(m.add(total >= need), lits)
 
         def prefix(expr: list[Any], name: str) -> list[cp_model.IntVar]:
             count = [m.new_int_var(0, nb, f"{name}_b{b}") for b in range(nb + 1)]
@@ -552,7 +565,7 @@ class _Model:
                     v for s, x in enumerate(roles) if x == "target" for v in self.source_data[s][b]
                 ]
                 if target:
-                    m.add(cal[b] - cal[max(0, b - n)] >= sum(target)).only_enforce_if(lits)
+                    _when(m.add(cal[b] - cal[max(0, b - n)] >= sum(target)), lits)
         if p.fringe_first:
             ff = prefix(
                 [
@@ -567,7 +580,7 @@ class _Model:
                 first = bins[0]
                 for b in bins:
                     other = [on[s][b] for s, x in enumerate(roles) if x != "fringe_finder"]
-                    m.add(ff[b] - ff[first] >= sum(other)).only_enforce_if(lits)
+                    _when(m.add(ff[b] - ff[first] >= sum(other)), lits)
         self.source_on = on
 
     # --- objective ---------------------------------------------------------------------------
@@ -878,10 +891,9 @@ def solve(
         if k + 1 < len(objectives):
             # Keep this phase's value and start the next from the complete solution.
             m.add(expr >= round(solver.objective_value))
-            values = [solver.value(v) for v in _all_vars(m)]
+            values = list(solver.response_proto.solution)
             m.clear_hints()
-            for v, x in zip(_all_vars(m), values, strict=True):
-                m.add_hint(v, x)
+            _write_hint(m, range(len(values)), values)
             nxt = objectives[k + 1][1]
             fill = _fill_hint(m, models, pairs, best, nxt, solver.value(nxt), settings)
     elapsed = time.perf_counter() - t0
@@ -969,21 +981,16 @@ def _fill_hint(
     pairs.hint(m, filled)
     values = hint_values(m)
     sub = m.clone()
-    for mod in models:
-        for indices in _bin_variables(mod):
-            for i in indices:
-                domain = sub.proto.variables[i].domain
-                domain[0] = domain[1] = values[i]
+    _fix_bins(sub, [_bin_variables(mod) for mod in models], values, range(models[0].p.n_bins))
     sub.maximize(expr)
     check = _solver(settings, 1.0)
     status = check.status_name(check.solve(sub))
     m.clear_hints()
     if status not in ("OPTIMAL", "FEASIBLE") or check.objective_value <= current:
-        for i, x in kept.items():
-            m.add_hint(m.get_int_var_from_proto_index(i), x)
+        _write_hint(m, list(kept), list(kept.values()))
         return {}
-    for i, x in enumerate(check.response_proto.solution):
-        m.add_hint(m.get_int_var_from_proto_index(i), x)
+    solution = list(check.response_proto.solution)
+    _write_hint(m, range(len(solution)), solution)
     return {
         "from": "the first phase's plan with its scans filled",
         "value": check.objective_value,
@@ -1034,17 +1041,53 @@ def _extract(model: _Model, solver: Values) -> Decisions:
     )
 
 
+class _HintWriter:
+    """A hint gathered in order and written to the model's proto at once: ``add_hint`` one
+    literal at a time costs several microseconds each, and a day's hint has tens of
+    thousands. The proto is the same as with ``add_hint``."""
+
+    def __init__(self) -> None:
+        self.vars: list[int] = []
+        self.values: list[int] = []
+
+    def add(self, v: Any, x: Any) -> None:
+        i = v.index
+        if i >= 0:
+            self.vars.append(i)
+            self.values.append(int(x))
+        else:  # a negated literal, as add_hint writes it
+            self.vars.append(-i - 1)
+            self.values.append(int(not x))
+
+    def many(self, vs: Sequence[Any], xs: Sequence[Any]) -> None:
+        for v, x in zip(vs, xs, strict=True):
+            self.add(v, x)
+
+    def write(self, m: cp_model.CpModel) -> None:
+        hint = m.proto.solution_hint
+        hint.vars.extend(self.vars)
+        hint.values.extend(self.values)
+
+
 def _hint(model: _Model, plan: Decisions) -> None:
     p, m = model.p, model.m
-    for r in range(len(p.roll_states)):
-        for b in range(p.n_bins):
-            m.add_hint(model.att[r][b], bool(plan.roll[b] == r))
-            m.add_hint(model.scan[r][b], bool(plan.scan[b] and plan.roll[b] == r))
-    for b in range(p.n_bins):
-        m.add_hint(model.slew[b], bool(plan.slew[b]))
-        m.add_hint(model.desat[b], bool(plan.desat[b]))
+    nb, nr = p.n_bins, len(p.roll_states)
+    out = _HintWriter()
+    roll = plan.roll.tolist()
+    scan = np.asarray(plan.scan, bool).tolist()
+    station = plan.station.tolist()
+    slew = np.asarray(plan.slew, bool).tolist()
+    desat = np.asarray(plan.desat, bool).tolist()
+    for r in range(nr):
+        att_r, scan_r = model.att[r], model.scan[r]
+        for b in range(nb):
+            out.add(att_r[b], roll[b] == r)
+            out.add(scan_r[b], scan[b] and roll[b] == r)
+    for b in range(nb):
+        out.add(model.slew[b], slew[b])
+        out.add(model.desat[b], desat[b])
     for (r, s, b), v in model.link.items():
-        m.add_hint(v, bool(plan.station[b] == s and plan.roll[b] == r))
+        out.add(v, station[b] == s and roll[b] == r)
     taken = p.taken(plan)
     best: dict[int, int] = {}
     for k in range(len(p.telescopes)):
@@ -1052,87 +1095,86 @@ def _hint(model: _Model, plan: Decisions) -> None:
             if c not in best or p.weights[k] > p.weights[best[c]]:
                 best[c] = k
     for (c, k), y in model.cells.items():
-        m.add_hint(y, best.get(c) == k)
+        out.add(y, best.get(c) == k)
     desat_first: set[int] = set()
     # Timed slews: one slew per run of slew bins (length 0 below).
     slew_length = p.slew_bins if p.uniform_slews else 0
     for flags, starts, length in (
-        (plan.slew, model.slew_starts, slew_length),
-        (plan.desat, model.desat_starts, p.desat_bins),
+        (slew, model.slew_starts, slew_length),
+        (desat, model.desat_starts, p.desat_bins),
     ):
         first = set()
         b = 0
-        while b < p.n_bins:
+        while b < nb:
             if flags[b]:
                 first.add(b)
                 b += length if length else 1
-                while not length and b < p.n_bins and flags[b]:
+                while not length and b < nb and flags[b]:
                     b += 1
             else:
                 b += 1
         for b, v in enumerate(starts):
-            m.add_hint(v, b in first)
+            out.add(v, b in first)
         desat_first = first
     # Counters and the battery, so that the hint is complete and accepted at once.
-    for b in range(p.n_bins):
-        m.add_hint(model.on[b], bool(plan.scan[b]))
-        m.add_hint(model.scan_starts[b], bool(plan.scan[b] and (b == 0 or not plan.scan[b - 1])))
+    for b in range(nb):
+        out.add(model.on[b], scan[b])
+        out.add(model.scan_starts[b], scan[b] and (b == 0 or not scan[b - 1]))
     for b, v in model.gap_bins.items():
-        m.add_hint(v, bool(plan.scan[b] and plan.station[b] < 0))
+        out.add(v, scan[b] and station[b] < 0)
     if model.rest:
-        rest = rest_mask(p, plan.data)
-        for b, v in enumerate(model.rest):
-            m.add_hint(v, bool(rest[b]))
+        rest = np.asarray(rest_mask(p, plan.data), bool).tolist()
+        out.many(model.rest, rest[: len(model.rest)])
         for b, v in model.cal.items():
-            m.add_hint(v, bool(rest[b] and plan.scan[b] and plan.station[b] < 0))
+            out.add(v, rest[b] and scan[b] and station[b] < 0)
+    scanned_before = np.concatenate(([0], np.cumsum(plan.scan, dtype=np.int64))).tolist()
     for b, v in enumerate(model.scan_count):
-        m.add_hint(v, int(plan.scan[:b].sum()))
-    charge = np.array([r >= 0 and p.is_charge(int(r)) for r in plan.roll], bool)
+        out.add(v, scanned_before[b])
+    charge = [r >= 0 and p.is_charge(r) for r in roll]
     if p.charge_home:
         for b, v in enumerate(model.charging):
-            m.add_hint(v, bool(charge[b]))
+            out.add(v, charge[b])
     since_slew = True
-    for b in range(p.n_bins):
-        since_slew = bool(plan.scan[b] or charge[b]) or (since_slew and not plan.slew[b])
-        m.add_hint(model.scanned[b], since_slew)
+    for b in range(nb):
+        since_slew = bool(scan[b] or charge[b]) or (since_slew and not slew[b])
+        out.add(model.scanned[b], since_slew)
     roll_source = np.asarray(p.state_source)[np.maximum(plan.roll, 0)]
     for role, counts in model.role_counts:
         roles = np.array([p.role(int(x)) == role for x in roll_source])
-        prefix = np.concatenate(([0], np.cumsum(plan.scan & roles)))
+        prefix = np.concatenate(([0], np.cumsum(plan.scan & roles))).tolist()
         for b, v in enumerate(counts):
-            m.add_hint(v, int(prefix[b]))
+            out.add(v, prefix[b])
     if model.last:
         held = p.initial_state()
         run = 0
-        for b in range(p.n_bins):
-            held = int(plan.roll[b]) if plan.roll[b] >= 0 else held
-            run = run + 1 if plan.slew[b] else 0
-            m.add_hint(model.slew_run[b], run)
-            for r in range(len(p.roll_states)):
-                m.add_hint(model.last[r][b], held == r)
+        for b in range(nb):
+            held = roll[b] if roll[b] >= 0 else held
+            run = run + 1 if slew[b] else 0
+            out.add(model.slew_run[b], run)
+            for r in range(nr):
+                out.add(model.last[r][b], held == r)
     total = 0
     for b, v in enumerate(model.desat_count):
-        m.add_hint(v, total)
+        out.add(v, total)
         total += b in desat_first
     if model.soc is not None:
         e = p.energy
         assert e is not None
         soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
         low = e.gen.min(axis=0)
-        for b in range(p.n_bins):
-            supply = low[b] if plan.roll[b] < 0 else e.gen[plan.roll[b], b]
-            load = (
-                e.bus
-                + e.observing * plan.scan[b]
-                + e.link * (plan.station[b] >= 0)
-                + e.slew * plan.slew[b]
-                + e.desat * plan.desat[b]
-            )
-            net = int(supply - load)
-            m.add_hint(model.charge[b], min(max(net, 0), e.max_in))
-            m.add_hint(model.drain[b], max(-net, 0))
-        for b, v in enumerate(model.soc):
-            m.add_hint(v, int(soc[b]))
+        supply = np.where(plan.roll < 0, low, e.gen[np.maximum(plan.roll, 0), np.arange(nb)])
+        load = (
+            e.bus
+            + e.observing * np.asarray(plan.scan, np.int64)
+            + e.link * (plan.station >= 0).astype(np.int64)
+            + e.slew * np.asarray(plan.slew, np.int64)
+            + e.desat * np.asarray(plan.desat, np.int64)
+        )
+        for b, net in enumerate((supply - load).tolist()):
+            out.add(model.charge[b], min(max(net, 0), e.max_in))
+            out.add(model.drain[b], max(-net, 0))
+        out.many(model.soc, soc.tolist())
+    out.write(m)
 
 
 class Solution:
@@ -1178,6 +1220,24 @@ def _bin_variables(mod: _Model) -> list[list[int]]:
     return out
 
 
+def _fix_bins(
+    m: cp_model.CpModel,
+    per_bin: list[list[list[int]]],
+    values: Mapping[int, int],
+    bins: Sequence[int],
+) -> None:
+    """Fix each decision of ``bins`` (proto indices per bin, per spacecraft) to ``values``,
+    in the proto's domains."""
+    variables = m.proto.variables
+    for indices_by_bin in per_bin:
+        for b in bins:
+            for i in indices_by_bin[b]:
+                x = values[i]
+                domain = variables[i].domain
+                domain[0] = x
+                domain[1] = x
+
+
 def _pin(
     m: cp_model.CpModel, models: list[_Model], values: dict[int, int], fixed: int, settings: Any
 ) -> bool:
@@ -1185,18 +1245,12 @@ def _pin(
     proto index); return whether the hint is feasible as a whole, which a model with every
     bin pinned shows in presolve, so that a repaired hint is trusted only when it holds."""
     per_bin = [_bin_variables(mod) for mod in models]
-
-    def fix(model: cp_model.CpModel, upto: int) -> None:
-        for bins in per_bin:
-            for indices in bins[:upto]:
-                for i in indices:
-                    domain = model.proto.variables[i].domain
-                    domain[0] = domain[1] = values[i]
-
+    n_bins = len(per_bin[0])
+    # The prefix first, then a copy with the rest fixed too: each bin is fixed once.
+    _fix_bins(m, per_bin, values, range(min(fixed, n_bins)))
     check = m.clone()
-    fix(check, len(per_bin[0]))
+    _fix_bins(check, per_bin, values, range(min(fixed, n_bins), n_bins))
     status = _solver(settings, 1.0).solve(check)
-    fix(m, fixed)
     return status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
 
 
@@ -1235,16 +1289,10 @@ def window_search(
     capped = False
     for lo in starts:
         sub = m.clone()
-        for bins in per_bin:
-            for b, indices in enumerate(bins):
-                if lo <= b < lo + day:
-                    continue
-                for i in indices:
-                    domain = sub.proto.variables[i].domain
-                    domain[0] = domain[1] = values[i]
+        outside = [b for b in range(p.n_bins) if not lo <= b < lo + day]
+        _fix_bins(sub, per_bin, values, outside)
         sub.clear_hints()
-        for i, x in values.items():
-            sub.add_hint(sub.get_int_var_from_proto_index(i), x)
+        _write_hint(sub, list(values), list(values.values()))
         window = _solver(p.settings, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)
         window.parameters.relative_gap_limit = gap
         st = window.status_name(window.solve(sub))
@@ -1265,14 +1313,17 @@ def _longer_than_a_day(p: PlanProblem) -> bool:
     return p.n_bins * p.resolution_s > 86400.0 + 1e-6
 
 
+def _write_hint(m: cp_model.CpModel, indices: Iterable[int], values: Iterable[int]) -> None:
+    """Append hint values by proto index, as ``add_hint`` on each variable would, at once."""
+    hint = m.proto.solution_hint
+    hint.vars.extend(list(indices))
+    hint.values.extend([int(x) for x in values])
+
+
 def hint_values(m: cp_model.CpModel) -> dict[int, int]:
     """The model's hint, by proto index."""
     hint = m.proto.solution_hint
     return dict(zip(hint.vars, hint.values, strict=True))
-
-
-def _all_vars(m: cp_model.CpModel) -> list[cp_model.IntVar]:
-    return [m.get_int_var_from_proto_index(i) for i in range(len(m.proto.variables))]
 
 
 def explain(p: PlanProblem, time_limit_s: float = 10.0) -> list[str]:
