@@ -30,7 +30,6 @@ from .conftest import BHEX, DAY0, arcminute, arcsecond, meter, one_second
 
 EDGE_SLACK_S = 2 * one_second
 SAMPLE_S = 60 * one_second
-#: a day at 1 s for both roll states was measured at 2-3 s; a loop over epochs takes minutes
 #: the Sun near the orbit plane, so the day has eclipses (the January day has none)
 ECLIPSE_DAY = datetime(2025, 12, 1, tzinfo=UTC)
 #: in Sgr A*'s season the Earth's limb crosses the antenna's cone

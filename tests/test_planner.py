@@ -122,6 +122,42 @@ def test_two_cells_in_one_window() -> None:
     assert np.flatnonzero(r.plans[0].scan).tolist() == [4, 5, 6, 7]
 
 
+def test_the_tie_break_is_proven_at_its_data_bound_with_no_search() -> None:
+    # Greedy's plan of test_two_cells_in_one_window takes every bin of data the day has,
+    # with no slew, desaturation or gap: the second phase starts at its bound, so nothing
+    # is searched.
+    a = arrays()
+    a.scan_ok[0, 2:12] = a.link_ok[0, 0, 2:12] = True
+    put_cells(a, 0, [4, 5, 6, 7], [0, 0, 1, 1])
+    p = tiny(a)
+    tie = solve(p, hints=greedy_result([p]).plans).phases[1]
+    assert tie["status"] == "OPTIMAL" and tie["value"] == tie["bound"]
+    assert "proof" in tie and "branches" not in tie
+
+
+def test_the_data_bound_holds_above_the_optimum() -> None:
+    # Budget 4 bins over data of weights 100 and 300 in two windows a roll change apart:
+    # the bound takes the 4 heaviest bins wherever they are; the optimum pays a slew and
+    # the minimum scan, so it stays below the bound and the phase is searched to its proof.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _Model
+
+    a = arrays(n_rolls=2, n_tel=2)
+    a.scan_ok[0, 1:9] = a.link_ok[0, 0, 1:9] = True
+    a.scan_ok[1, 12:20] = a.link_ok[1, 0, 12:20] = True
+    put_cells(a, 0, [2, 3, 4, 5, 6], [0, 0, 1, 1, 2])
+    put_cells(a, 1, [14, 15, 16], [3, 3, 4])
+    p = tiny(a, budget_bins=4, min_scan_bins=3)
+    mod = _Model(p, model=cp_model.CpModel())
+    mod.build()
+    r = solve(p)
+    tie = r.phases[1]
+    assert tie["status"] == "OPTIMAL" and "branches" in tie  # a search proved it
+    assert tie["value"] <= tidy_scale([p]) * mod.data_bound()
+    assert mod.data_bound() == 3 * 300 + 100  # the three heavy bins and one light one
+
+
 def test_budget_picks_the_heavier_telescope() -> None:
     # Budget 3 bins: T1 (weight 1) has a cell at bins 2-4, T2 (weight 3) at bins 15-17.
     a = arrays(n_tel=2)

@@ -160,8 +160,8 @@ def test_the_filled_plan_is_used_only_when_it_obeys_every_rule() -> None:
         mod.build()
         pairs = _Couplings(m, [mod], [])
         expr = 100 * mod.time_expr() + mod.tidy_expr()
-        fill = _fill_hint(m, [mod], pairs, [plan], expr, 100 * 300 - 6, p.settings)
-        assert bool(fill) is used
+        fill, filled = _fill_hint(m, [mod], pairs, [plan], expr, 100 * 300 - 6, p.settings)
+        assert bool(fill) is used and (filled is not None) is used
         hinted = dict(zip(m.proto.solution_hint.vars, m.proto.solution_hint.values, strict=True))
         data = [b for (_, _, b), v in mod.link.items() if hinted.get(v.index)]
         assert data == (list(range(2, 16)) if used else [])

@@ -606,22 +606,49 @@ class _Model:
             m.add_at_most_one(ys)
         return terms
 
-    def time_expr(self) -> Any:
+    def _source_weights(self) -> list[np.ndarray]:
+        p = self.p
+        return [p.uv_weight[p.row_source == s].sum(axis=0) for s in range(len(self.source_data))]
+
+    def time_terms(self) -> list[tuple[int, Any]]:
         """Weighted data per bin (``uv_weight``: every visible baseline, each row on its own
         source's data), so short baselines are kept while the budget is free and long ones
-        win where it binds."""
-        p = self.p
-        terms = []
-        for s, by_bin in enumerate(self.source_data):
-            w = p.uv_weight[p.row_source == s].sum(axis=0)
-            terms += [int(w[b]) * v for b, lits in by_bin.items() for v in lits if w[b]]
-        return sum(terms)
+        win where it binds; as (weight, data literal) pairs."""
+        out = []
+        for w, by_bin in zip(self._source_weights(), self.source_data, strict=True):
+            out += [(int(w[b]), v) for b, lits in by_bin.items() for v in lits if w[b]]
+        return out
 
-    def tidy_expr(self) -> Any:
+    def time_expr(self) -> Any:
+        return sum(c * v for c, v in self.time_terms())
+
+    def tidy_terms(self) -> list[tuple[int, Any]]:
         """The tie-break among plans of equal weighted data: -2 per scan bin without data
         (handover gaps), -1 per slew and per desaturation. Between -3 and 0 per bin, so
         ``tidy_scale`` keeps it below one unit of weighted data."""
-        return -2 * sum(self.gap_bins.values()) - sum(self.slew_starts) - sum(self.desat_starts)
+        return [
+            *((-2, v) for v in self.gap_bins.values()),
+            *((-1, v) for v in self.slew_starts),
+            *((-1, v) for v in self.desat_starts),
+        ]
+
+    def tidy_expr(self) -> Any:
+        return sum(c * v for c, v in self.tidy_terms())
+
+    def data_bound(self) -> int:
+        """An upper bound on :meth:`time_expr`: on each UTC day, its budget's worth of the
+        bins of most weight that any data literal holds (at most one a bin carries data,
+        and only scan bins do)."""
+        p = self.p
+        best = np.zeros(p.n_bins, np.int64)
+        for w, by_bin in zip(self._source_weights(), self.source_data, strict=True):
+            held = np.array([bool(by_bin[b]) for b in range(p.n_bins)], bool)
+            best = np.maximum(best, np.where(held, w.astype(np.int64), 0))
+        total = 0
+        for day in np.unique(p.day).tolist():
+            on_day = np.sort(best[p.day == day])[::-1]
+            total += int(on_day[: max(0, p.budget_for(int(day)))].sum())
+        return total
 
 
 # Only the deterministic limit should end a search, so that a plan does not depend on the
@@ -807,6 +834,7 @@ def solve(
     best: list[Decisions] | None = None
     wall_stop = False
     fill: dict[str, Any] = {}
+    filled: list[Decisions] | None = None  # the next phase's start, when the fill made it
     for k, (label, expr) in enumerate(objectives):
         is_cells = k == 0 and cells_phase
         if is_cells and hint_ok and hint_cells == cap:
@@ -826,6 +854,29 @@ def solve(
             m.add(expr >= cap)
             best = list(hints)
             continue
+        if not is_cells and not couplings and best is not None:
+            # Where the start is already within the gap of a bound known without a search
+            # (on most days: greedy takes each day's best data bins), none is needed.
+            known = _within_data_bound(m, models, gap)
+            if known is not None:
+                start_value, data_bound = known
+                best = filled if filled is not None else best
+                phases.append(
+                    {
+                        "objective": label,
+                        "status": "OPTIMAL" if start_value >= data_bound else "FEASIBLE",
+                        "value": float(start_value),
+                        "bound": float(data_bound),
+                        "solve_time_s": 0.0,
+                        "proof": "each day's budget of its bins of most weighted data",
+                    }
+                )
+                if start_value < data_bound:
+                    phases[-1]["note"] = (
+                        f"stopped within planner.tie_break_gap = {gap:g} of its bound, "
+                        "with no search"
+                    )
+                continue
         # Fixed shares of the limit (not what is left), so that a run is reproducible.
         share = limit if len(objectives) == 1 else limit * (1 / 3 if k else 2 / 3)
         if windows:
@@ -895,7 +946,7 @@ def solve(
             m.clear_hints()
             _write_hint(m, range(len(values)), values)
             nxt = objectives[k + 1][1]
-            fill = _fill_hint(m, models, pairs, best, nxt, solver.value(nxt), settings)
+            fill, filled = _fill_hint(m, models, pairs, best, nxt, solver.value(nxt), settings)
     elapsed = time.perf_counter() - t0
     for ph in phases:
         # Each phase's own gap, so a tie-break that did not finish shows as such.
@@ -964,16 +1015,16 @@ def _fill_hint(
     expr: Any,
     current: float,
     settings: Any,
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], list[Decisions] | None]:
     """Start the next phase from ``plans`` with every scan filled with the data it can take
     (:func:`fill_data`), when that obeys every rule and scores higher on ``expr``: the
     search alone, starting from a first phase that counted cells only, leaves most of a
     free budget unused on hard days. Checked by CP-SAT with every per-bin decision fixed,
     so a filled plan that breaks a rule (the battery, a shared station) is never used.
-    Returns what the fill did (empty when it was not used)."""
+    Returns what the fill did and the filled plans (empty and None when it was not used)."""
     filled = [fill_data(mod.p, d) for mod, d in zip(models, plans, strict=True)]
     if all(np.array_equal(f.data, d.data) for f, d in zip(filled, plans, strict=True)):
-        return {}
+        return {}, None
     kept = hint_values(m)
     m.clear_hints()
     for mod, plan in zip(models, filled, strict=True):
@@ -988,15 +1039,16 @@ def _fill_hint(
     m.clear_hints()
     if status not in ("OPTIMAL", "FEASIBLE") or check.objective_value <= current:
         _write_hint(m, list(kept), list(kept.values()))
-        return {}
+        return {}, None
     solution = list(check.response_proto.solution)
     _write_hint(m, range(len(solution)), solution)
-    return {
+    info = {
         "from": "the first phase's plan with its scans filled",
         "value": check.objective_value,
         "was": current,
         "deterministic_time_s": round(check.deterministic_time, 3),
     }
+    return info, filled
 
 
 def tidy_scale(problems: Sequence[PlanProblem]) -> int:
@@ -1318,6 +1370,32 @@ def _write_hint(m: cp_model.CpModel, indices: Iterable[int], values: Iterable[in
     hint = m.proto.solution_hint
     hint.vars.extend(list(indices))
     hint.values.extend([int(x) for x in values])
+
+
+def _within_data_bound(
+    m: cp_model.CpModel, models: list[_Model], gap: float
+) -> tuple[int, int] | None:
+    """The model's hint's value on the second phase and a bound of that phase, when the
+    hint is within ``gap`` of it: weighted data at most each day's budget of its best bins,
+    the tie-break at most 0. None when it is not, or the hint is not complete."""
+    values = hint_values(m)
+    scale = tidy_scale([mod.p for mod in models])
+
+    def total(terms: list[tuple[int, Any]]) -> int:
+        out = 0
+        for c, v in terms:
+            i = v.index
+            out += c * (values[i] if i >= 0 else 1 - values[-i - 1])
+        return out
+
+    try:
+        value = sum(scale * total(mod.time_terms()) + total(mod.tidy_terms()) for mod in models)
+    except KeyError:
+        return None
+    bound = scale * sum(mod.data_bound() for mod in models)
+    if bound <= 0 or value < (1 - gap) * bound:
+        return None
+    return value, bound
 
 
 def hint_values(m: cp_model.CpModel) -> dict[int, int]:
