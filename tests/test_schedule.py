@@ -179,3 +179,7 @@ def test_an_unfinished_phase_gives_its_own_gap() -> None:
     # A tiny gap is not rounded away into a FEASIBLE beside 0.00 %.
     assert "0.004 %" in _phase_state({"status": "FEASIBLE", "gap": 4e-5})
     assert _phase_state({"status": "FEASIBLE"}) == "FEASIBLE (unfinished)"
+    # A bound of 0 (a day with no data to take: the tie-break counts slews and
+    # desaturations only) has no meaningful share: the distance itself.
+    empty = {"status": "FEASIBLE", "value": -3.0, "bound": 0.0, "gap": 3.0}
+    assert _phase_state(empty) == "FEASIBLE (unfinished, 3 below its bound of 0)"

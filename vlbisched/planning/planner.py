@@ -951,7 +951,8 @@ def solve(
     for ph in phases:
         # Each phase's own gap, so a tie-break that did not finish shows as such.
         if ph.get("value") is not None and ph.get("bound") is not None:
-            ph["gap"] = round(abs(ph["bound"] - ph["value"]) / max(abs(ph["bound"]), 1e-9), 9)
+            # Relative to the bound, or absolute where it is under 1 (CP-SAT's convention).
+            ph["gap"] = round(abs(ph["bound"] - ph["value"]) / max(abs(ph["bound"]), 1.0), 9)
     done = len(phases) == len(objectives) and phases[-1]["value"] is not None
     if done and all(ph["status"] == "OPTIMAL" for ph in phases):
         overall = "OPTIMAL"
