@@ -158,6 +158,30 @@ def test_the_data_bound_holds_above_the_optimum() -> None:
     assert mod.data_bound() == 3 * 300 + 100  # the three heavy bins and one light one
 
 
+def test_the_data_bound_reads_the_plan_the_day_windows_found() -> None:
+    # Two days of 12 two-hour bins, so each phase searches day windows. The hint scans
+    # three bins of heavy data (weight 300, no cell) and reaches the data bound; the first
+    # phase moves to the two cells at bins 9-10, whose best data is 9-11 (100 + 100 + 300).
+    # The second phase must start from that plan, not claim the hint's value as proven.
+    a = arrays(n_tel=2)
+    a.scan_ok[0, :] = a.link_ok[0, 0, :] = True
+    put_cells(a, 0, [9, 10], [1, 2])
+    uv = np.zeros((2, NB), np.int64)
+    uv[0, [9, 10]] = 100
+    for b in (2, 3, 4, 11):
+        a.visible[1, b] = True
+        uv[1, b] = 300
+    p = tiny(a, resolution_s=7200.0, day=np.repeat([0, 1], 12), budget_bins=3, uv_weight=uv)
+    hint = Decisions.idle(NB)
+    hint.roll[:] = 0
+    hint.scan[2:5] = True
+    hint.station[2:5] = 0
+    r = solve(p, hints=[hint])
+    assert "windows" in r.phases[0]["search"]
+    assert r.phases[1]["value"] == tidy_scale([p]) * 500
+    assert np.flatnonzero(r.plans[0].data).tolist() == [9, 10, 11]
+
+
 def test_budget_picks_the_heavier_telescope() -> None:
     # Budget 3 bins: T1 (weight 1) has a cell at bins 2-4, T2 (weight 3) at bins 15-17.
     a = arrays(n_tel=2)

@@ -903,6 +903,10 @@ def solve(
             best = [_extract(mod, found) for mod in models]
             if k + 1 < len(objectives):
                 m.add(expr >= round(value))
+                # The next phase's start is this plan: the bound check reads the model's
+                # hint, which must describe ``best``, not the plan the windows began from.
+                m.clear_hints()
+                _write_hint(m, list(window_values), list(window_values.values()))
             continue
         m.maximize(expr)
         solver = _solver(settings, share)
