@@ -193,3 +193,31 @@ def test_validator_integrates_the_battery_itself(small_battery: Path) -> None:
     )
     rules = {v.rule for v in validate(replace(s, scenario=scenario))}
     assert "power" in rules
+
+
+def test_validator_battery_starts_a_free_roll_where_its_first_slew_leaves() -> None:
+    """With no roll carried in and a slew as the first move, the attitude held until that
+    slew is the one it leaves (``from_roll_deg``), not the one it reaches: on a panel whose
+    output depends on the roll, the battery is that of the same day started at that roll."""
+    from vlbisched.schedules.validate import _soc, schedule_sky
+
+    from .conftest import REFERENCE
+
+    s = load_schedule(REFERENCE / "BHEX" / "schedule.json")
+    craft = s.scenario.spacecraft[0]
+    tilted = craft.solar_panel.model_copy(update={"normal": (0.6, 0.0, -0.8)})
+    scenario = s.scenario.model_copy(
+        update={"spacecraft": [craft.model_copy(update={"solar_panel": tilted})]}
+    )
+    first = next(a for a in s.activities if a.kind == "scan")
+    assert first.start_s == 0.0
+    # The day less its first scan (and what ran in it): it opens idle, then slews.
+    acts = [a for a in s.activities if a.end_s <= 0.0 or a.start_s >= first.end_s]
+    moves = [a for a in acts if a.kind in ("scan", "slew")]
+    assert moves[0].kind == "slew" and moves[0].from_roll_deg != moves[0].roll_deg
+    day = replace(s, scenario=scenario, activities=acts)
+    states = [(s.source, r) for r in craft.attitude.roll_states_deg]
+    grid = schedule_sky(day)
+    _, free = _soc(day, grid, None, states)
+    _, held = _soc(day, grid, (s.source, moves[0].from_roll_deg), states)
+    np.testing.assert_allclose(free, held)

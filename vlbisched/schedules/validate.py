@@ -176,8 +176,14 @@ def _soc(
         (a for a in schedule.activities if a.kind in ("scan", "slew")), key=lambda a: a.start_s
     )
     current: tuple[str, float | None] = start if start is not None else (schedule.sources[0], None)
-    if current[1] is None and moves:  # a free roll at the start: the first move's attitude
-        current = (moves[0].source or current[0], moves[0].roll_deg)
+    if current[1] is None and moves:
+        # A free roll at the start: the attitude the first move leaves (a slew's origin,
+        # named in the schedule when a roll was held before it), else the one it takes.
+        a = moves[0]
+        if a.kind == "slew" and a.from_roll_deg is not None:
+            current = (a.from_source or current[0], a.from_roll_deg)
+        else:
+            current = (a.source or current[0], a.roll_deg)
     edges: list[float] = [0.0]
     held: list[tuple[str, float | None] | None] = [current]
     for a in moves:
