@@ -221,3 +221,15 @@ def test_validator_battery_starts_a_free_roll_where_its_first_slew_leaves() -> N
     _, free = _soc(day, grid, None, states)
     _, held = _soc(day, grid, (s.source, moves[0].from_roll_deg), states)
     np.testing.assert_allclose(free, held)
+
+
+def test_a_free_start_holds_the_roll_its_first_slew_leaves() -> None:
+    from vlbisched.core.power import roll_at
+    from vlbisched.schedules.schedule import Activity
+
+    acts = [
+        Activity("slew", 100.0, 200.0, roll_deg=0.0, from_roll_deg=180.0),
+        Activity("scan", 200.0, 300.0, roll_deg=0.0),
+    ]
+    roll = roll_at(np.array([0.0, 99.0, 150.0, 250.0]), acts, None)
+    assert roll[:2].tolist() == [180.0, 180.0] and np.isnan(roll[2]) and roll[3] == 0.0

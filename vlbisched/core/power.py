@@ -156,7 +156,12 @@ def roll_at(t: FloatArray, activities: list[Activity], start_roll: float | None)
     """Roll held at times ``t``: a scan's roll during it and until the next slew ends; NaN
     while slewing (the caller takes the worse of the two states there)."""
     scans = sorted((a for a in activities if a.kind in ("scan", "slew")), key=lambda a: a.start_s)
-    first = next((a.roll_deg for a in scans if a.roll_deg is not None), 0.0)
+    # A free roll at the start: the one the first move leaves (a slew's origin), else takes.
+    lead = scans[0] if scans else None
+    if lead is not None and lead.kind == "slew" and lead.from_roll_deg is not None:
+        first = lead.from_roll_deg
+    else:
+        first = next((a.roll_deg for a in scans if a.roll_deg is not None), 0.0)
     roll = np.full(t.shape, start_roll if start_roll is not None else first, dtype=np.float64)
     for a in scans:
         if a.kind == "slew":
