@@ -233,3 +233,32 @@ def test_a_free_start_holds_the_roll_its_first_slew_leaves() -> None:
     ]
     roll = roll_at(np.array([0.0, 99.0, 150.0, 250.0]), acts, None)
     assert roll[:2].tolist() == [180.0, 180.0] and np.isnan(roll[2]) and roll[3] == 0.0
+
+
+def test_validator_battery_is_not_reused_for_another_panel_on_the_same_sky() -> None:
+    """Two designs of one orbit and day share the validator's sky: the array's output
+    cached for one is not the other's (a sweep over panels validates both in one process)."""
+    from vlbisched.schedules.validate import _soc, schedule_sky
+
+    from .conftest import REFERENCE
+
+    s = load_schedule(REFERENCE / "BHEX" / "schedule.json")
+    craft = s.scenario.spacecraft[0]
+    small = craft.solar_panel.model_copy(update={"area_m2": craft.solar_panel.area_m2 / 4})
+    other = replace(
+        s,
+        scenario=s.scenario.model_copy(
+            update={"spacecraft": [craft.model_copy(update={"solar_panel": small})]}
+        ),
+    )
+    states = [(s.source, r) for r in craft.attitude.roll_states_deg]
+    grid = schedule_sky(s)
+    assert schedule_sky(other) is grid  # the sky does not depend on the panel
+    _, first = _soc(s, grid, None, states)
+    _, second = _soc(other, grid, None, states)
+    from vlbisched.schedules import validate as v
+
+    v._GENERATION.clear()
+    _, fresh = _soc(other, grid, None, states)
+    np.testing.assert_allclose(second, fresh)
+    assert fresh.min() < first.min()

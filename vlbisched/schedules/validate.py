@@ -160,8 +160,16 @@ def _soc(
     h = schedule.horizon()
     t = np.arange(0.0, h.duration_s, STEP_S)
     sky = grid.at(t)
-    # The grid itself is kept with its figures, so its id cannot name another meanwhile.
-    key = (id(grid), schedule.source, h.duration_s)
+    # The grid itself is kept with its figures, so its id cannot name another meanwhile; the
+    # rest is what the output depends on beyond the sky (designs of one orbit share a grid).
+    key = (
+        id(grid),
+        craft.solar_panel.model_dump_json(),
+        craft.attitude.reference_axis,
+        sc.mission.earth.model_dump_json(),
+        tuple(sc.source(n).model_dump_json() for n in schedule.sources),
+        h.duration_s,
+    )
     cached = _GENERATION.get(key)
     if cached is None or cached[0] is not grid or not set(states) <= set(cached[1]):
         cached = (grid, {(n, r): array_power_w(sc, craft.name, n, sky, r) for n, r in states})
