@@ -193,3 +193,72 @@ def test_validator_integrates_the_battery_itself(small_battery: Path) -> None:
     )
     rules = {v.rule for v in validate(replace(s, scenario=scenario))}
     assert "power" in rules
+
+
+def test_validator_battery_starts_a_free_roll_where_its_first_slew_leaves() -> None:
+    """With no roll carried in and a slew as the first move, the attitude held until that
+    slew is the one it leaves (``from_roll_deg``), not the one it reaches: on a panel whose
+    output depends on the roll, the battery is that of the same day started at that roll."""
+    from vlbisched.schedules.validate import _soc, schedule_sky
+
+    from .conftest import REFERENCE
+
+    s = load_schedule(REFERENCE / "BHEX" / "schedule.json")
+    craft = s.scenario.spacecraft[0]
+    tilted = craft.solar_panel.model_copy(update={"normal": (0.6, 0.0, -0.8)})
+    scenario = s.scenario.model_copy(
+        update={"spacecraft": [craft.model_copy(update={"solar_panel": tilted})]}
+    )
+    first = next(a for a in s.activities if a.kind == "scan")
+    assert first.start_s == 0.0
+    # The day less its first scan (and what ran in it): it opens idle, then slews.
+    acts = [a for a in s.activities if a.end_s <= 0.0 or a.start_s >= first.end_s]
+    moves = [a for a in acts if a.kind in ("scan", "slew")]
+    assert moves[0].kind == "slew" and moves[0].from_roll_deg != moves[0].roll_deg
+    day = replace(s, scenario=scenario, activities=acts)
+    states = [(s.source, r) for r in craft.attitude.roll_states_deg]
+    grid = schedule_sky(day)
+    _, free = _soc(day, grid, None, states)
+    _, held = _soc(day, grid, (s.source, moves[0].from_roll_deg), states)
+    np.testing.assert_allclose(free, held)
+
+
+def test_a_free_start_holds_the_roll_its_first_slew_leaves() -> None:
+    from vlbisched.core.power import roll_at
+    from vlbisched.schedules.schedule import Activity
+
+    acts = [
+        Activity("slew", 100.0, 200.0, roll_deg=0.0, from_roll_deg=180.0),
+        Activity("scan", 200.0, 300.0, roll_deg=0.0),
+    ]
+    roll = roll_at(np.array([0.0, 99.0, 150.0, 250.0]), acts, None)
+    assert roll[:2].tolist() == [180.0, 180.0] and np.isnan(roll[2]) and roll[3] == 0.0
+
+
+def test_validator_battery_is_not_reused_for_another_panel_on_the_same_sky() -> None:
+    """Two designs of one orbit and day share the validator's sky: the array's output
+    cached for one is not the other's (a sweep over panels validates both in one process)."""
+    from vlbisched.schedules.validate import _soc, schedule_sky
+
+    from .conftest import REFERENCE
+
+    s = load_schedule(REFERENCE / "BHEX" / "schedule.json")
+    craft = s.scenario.spacecraft[0]
+    small = craft.solar_panel.model_copy(update={"area_m2": craft.solar_panel.area_m2 / 4})
+    other = replace(
+        s,
+        scenario=s.scenario.model_copy(
+            update={"spacecraft": [craft.model_copy(update={"solar_panel": small})]}
+        ),
+    )
+    states = [(s.source, r) for r in craft.attitude.roll_states_deg]
+    grid = schedule_sky(s)
+    assert schedule_sky(other) is grid  # the sky does not depend on the panel
+    _, first = _soc(s, grid, None, states)
+    _, second = _soc(other, grid, None, states)
+    from vlbisched.schedules import validate as v
+
+    v._GENERATION.clear()
+    _, fresh = _soc(other, grid, None, states)
+    np.testing.assert_allclose(second, fresh)
+    assert fresh.min() < first.min()

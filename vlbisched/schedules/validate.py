@@ -160,8 +160,16 @@ def _soc(
     h = schedule.horizon()
     t = np.arange(0.0, h.duration_s, STEP_S)
     sky = grid.at(t)
-    # The grid itself is kept with its figures, so its id cannot name another meanwhile.
-    key = (id(grid), schedule.source, h.duration_s)
+    # The grid itself is kept with its figures, so its id cannot name another meanwhile; the
+    # rest is what the output depends on beyond the sky (designs of one orbit share a grid).
+    key = (
+        id(grid),
+        craft.solar_panel.model_dump_json(),
+        craft.attitude.reference_axis,
+        sc.mission.earth.model_dump_json(),
+        tuple(sc.source(n).model_dump_json() for n in schedule.sources),
+        h.duration_s,
+    )
     cached = _GENERATION.get(key)
     if cached is None or cached[0] is not grid or not set(states) <= set(cached[1]):
         cached = (grid, {(n, r): array_power_w(sc, craft.name, n, sky, r) for n, r in states})
@@ -176,8 +184,14 @@ def _soc(
         (a for a in schedule.activities if a.kind in ("scan", "slew")), key=lambda a: a.start_s
     )
     current: tuple[str, float | None] = start if start is not None else (schedule.sources[0], None)
-    if current[1] is None and moves:  # a free roll at the start: the first move's attitude
-        current = (moves[0].source or current[0], moves[0].roll_deg)
+    if current[1] is None and moves:
+        # A free roll at the start: the attitude the first move leaves (a slew's origin,
+        # named in the schedule when a roll was held before it), else the one it takes.
+        a = moves[0]
+        if a.kind == "slew" and a.from_roll_deg is not None:
+            current = (a.from_source or current[0], a.from_roll_deg)
+        else:
+            current = (a.source or current[0], a.roll_deg)
     edges: list[float] = [0.0]
     held: list[tuple[str, float | None] | None] = [current]
     for a in moves:
