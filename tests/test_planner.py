@@ -135,6 +135,24 @@ def test_the_tie_break_is_proven_at_its_data_bound_with_no_search() -> None:
     assert "proof" in tie and "branches" not in tie
 
 
+def test_a_start_the_model_rejects_is_searched_from_not_kept() -> None:
+    # The hint reaches the cell bound and the data bound, but also scans bin 20, where no
+    # scan is allowed: the model must see it before it is kept, and it is searched instead.
+    from dataclasses import replace
+
+    a = arrays()
+    a.scan_ok[0, 2:12] = a.link_ok[0, 0, 2:12] = True
+    put_cells(a, 0, [4, 5, 6, 7], [0, 0, 1, 1])
+    p = tiny(a)
+    good = greedy_result([p]).plans[0]
+    scan = good.scan.copy()
+    scan[20:22] = True
+    bad = replace(good, scan=scan, roll=np.where(scan, 0, good.roll))
+    r = solve(p, hints=[bad])
+    assert not r.plans[0].scan[20:22].any()
+    assert "branches" in r.phases[1]
+
+
 def test_the_data_bound_holds_above_the_optimum() -> None:
     # Budget 4 bins over data of weights 100 and 300 in two windows a roll change apart:
     # the bound takes the 4 heaviest bins wherever they are; the optimum pays a slew and

@@ -835,6 +835,7 @@ def solve(
     wall_stop = False
     fill: dict[str, Any] = {}
     filled: list[Decisions] | None = None  # the next phase's start, when the fill made it
+    checked = True  # the start of the next phase is a solution CP-SAT has accepted
     for k, (label, expr) in enumerate(objectives):
         is_cells = k == 0 and cells_phase
         if is_cells and hint_ok and hint_cells == cap:
@@ -853,11 +854,14 @@ def solve(
             )
             m.add(expr >= cap)
             best = list(hints)
+            checked = False  # the hints obey greedy's rules; the model has not seen them
             continue
         if not is_cells and not couplings and best is not None:
             # Where the start is already within the gap of a bound known without a search
             # (on most days: greedy takes each day's best data bins), none is needed.
             known = _within_data_bound(m, models, gap)
+            if known is not None and not checked and not _hint_feasible(m, models, settings):
+                known = None  # a start no CP-SAT run has checked, and it fails: search
             if known is not None:
                 start_value, data_bound = known
                 best = filled if filled is not None else best
@@ -1375,6 +1379,15 @@ def _write_hint(m: cp_model.CpModel, indices: Iterable[int], values: Iterable[in
     hint = m.proto.solution_hint
     hint.vars.extend(list(indices))
     hint.values.extend([int(x) for x in values])
+
+
+def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> bool:
+    """Whether the model's hint, every per-bin decision fixed to it, satisfies the model."""
+    sub = m.clone()
+    bins = range(models[0].p.n_bins)
+    _fix_bins(sub, [_bin_variables(mod) for mod in models], hint_values(m), bins)
+    check = _solver(settings, 1.0)
+    return check.status_name(check.solve(sub)) in ("OPTIMAL", "FEASIBLE")
 
 
 def _within_data_bound(
