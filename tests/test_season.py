@@ -82,6 +82,21 @@ def test_season_carries_state_and_resumes(bhex, m87_season, tmp_path: Path) -> N
     pd.testing.assert_frame_equal(stable(again), stable(table))
 
 
+def test_a_day_after_an_unfinished_one_is_planned_again(  # type: ignore[no-untyped-def]
+    bhex, m87_season, tmp_path: Path
+) -> None:
+    """A check that failed on day 1 while day 2's finished leaves day 2 complete: a rerun
+    plans day 1 and then day 2 again, from the state day 1 now leaves."""
+    season, table = m87_season
+    shutil.copytree(season, tmp_path, dirs_exist_ok=True)
+    (tmp_path / "days" / "2025-01-01" / "row.json").unlink()
+    second = tmp_path / "days" / "2025-01-02" / "row.json"
+    before = second.stat().st_mtime_ns
+    again = run_season(bhex, bhex.source("M87"), D0, D1, tmp_path, SHORT_LIMIT_S, progress=False)
+    assert second.stat().st_mtime_ns != before
+    pd.testing.assert_frame_equal(stable(again), stable(table))
+
+
 def test_days_validated_beside_planning_are_the_days_of_one_process(  # type: ignore[no-untyped-def]
     bhex, m87_season, tmp_path: Path
 ) -> None:

@@ -96,7 +96,8 @@ def plan_day(
     its summary row and its (u,v) samples. ``events`` (outages, safe modes, blackouts,
     forced desaturations) apply where they fall in the day. Several sources (a list) make a
     day of several for one spacecraft, its (source, roll) state carried in ``states``.
-    Without ``validate`` the row's verdict is left unknown (valid None)."""
+    Without ``validate`` the row's verdict is the caller's to fill in (it says valid False,
+    0 violations)."""
     day = utc_datetime(day, "day")
     todays = tuple(e for e in events or [] if e.kind in DAY_EVENTS)
     request = PlanRequest(
@@ -339,15 +340,17 @@ def run_season(
             bar.step(f"{row.date}: {row.weighted_cells:g} weighted cells")
             done += 1
 
+    planned = False  # once a day is planned, every later one is: an older one's state may differ
     try:
         for day in days:
             folder = out / "days" / f"{day:%Y-%m-%d}"
             row_file = folder / "row.json"
-            if row_file.is_file():
+            if row_file.is_file() and not planned:
                 rows.append(read_model(row_file, SeasonRow))
                 schedules = load_plan(folder)[1]
             else:
                 bar.note(f"planning {day:%Y-%m-%d}")
+                planned = True
                 plan, row, samples = plan_day(
                     scenario,
                     source,
