@@ -103,11 +103,31 @@ def test_steerable_panel_faces_the_sun(bhex) -> None:  # type: ignore[no-untyped
     snap = geo.at(np.array([0.0]))
     fixed = SolarPanel(normal=(0.0, 0.0, -1.0))
     sun_body = snap.pointing(0.0).matrix()[0] @ snap.sun.direction[:, 0]
-    # An axis perpendicular to the Sun lets the panel face it exactly.
-    axis = np.cross(sun_body, [1.0, 0.0, 0.0])
+    # An axis perpendicular to both the Sun and the normal lets the panel face it exactly.
+    axis = np.cross(sun_body, [0.0, 0.0, -1.0])
     steer = SolarPanel(normal=(0.0, 0.0, -1.0), steerable_axis=tuple(axis))
     assert float(incidence_deg(snap, 0.0, steer)[0]) == pytest.approx(0.0, abs=1e-6)
     assert float(incidence_deg(snap, 0.0, fixed)[0]) > 60.0
+
+
+def test_a_tilted_steerable_panel_reaches_the_sun_only_as_its_cone_allows(bhex) -> None:  # type: ignore[no-untyped-def]
+    # A normal 37 deg from its axis sweeps a cone about it: the best incidence, found here by
+    # turning the normal about the axis in 0.01 deg steps, is the Sun's angle from that cone.
+    snap = Geometry(bhex, bhex.source("M87"), Horizon(DAY0, 3600.0)).at(np.array([0.0]))
+    sun_body = snap.pointing(0.0).matrix()[0] @ snap.sun.direction[:, 0]
+    axis = np.array([0.6, 0.0, 0.8])
+    normal = (0.0, 0.0, -1.0)
+    panel = SolarPanel(normal=normal, steerable_axis=tuple(axis))
+    k = np.radians(np.arange(0.0, 360.0, 0.01))
+    n = np.asarray(normal)
+    # Rodrigues: the normal turned by each angle about the (unit) axis.
+    turned = (
+        n[None, :] * np.cos(k)[:, None]
+        + np.cross(axis, n)[None, :] * np.sin(k)[:, None]
+        + axis[None, :] * (axis @ n) * (1 - np.cos(k))[:, None]
+    )
+    best = np.degrees(np.arccos(np.clip(turned @ sun_body, -1, 1))).min()
+    assert float(incidence_deg(snap, 0.0, panel)[0]) == pytest.approx(best, abs=0.01)
 
 
 def test_power_command(capsys: pytest.CaptureFixture[str]) -> None:

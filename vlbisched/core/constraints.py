@@ -37,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vlbisched.core.geometry import Body, Snapshot, angle_deg
+from vlbisched.core.power import incidence_deg
 
 if TYPE_CHECKING:
     from vlbisched.scenario import BodyCone, Scenario, Spacecraft
@@ -189,13 +190,13 @@ def build_constraints(scenario: Scenario, craft: Spacecraft) -> list[Constraint]
     panel = craft.solar_panel
 
     def incidence(snap: Snapshot, roll: Roll) -> FloatArray:
-        n = snap.body_vector(panel.normal, roll)
-        return panel.max_incidence_deg - angle_deg(n, snap.sun.direction)
+        # A steerable panel at its best setting about its axis, as the power model has it.
+        return panel.max_incidence_deg - incidence_deg(snap, roll, panel)
 
     add(
         "panel_incidence",
         "power",
-        not _along_boresight(panel.normal),
+        not _along_boresight(panel.steerable_axis or panel.normal),
         incidence,
         description=f"Sun within {panel.max_incidence_deg:g} deg of the panel normal",
     )

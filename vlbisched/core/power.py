@@ -76,10 +76,12 @@ def incidence_deg(snap: Snapshot, roll: float | FloatArray, panel: SolarPanel) -
     if panel.steerable_axis is None:
         return angle_deg(snap.body_vector(panel.normal, roll), snap.sun.direction)
     axis = snap.body_vector(panel.steerable_axis, roll)
-    # Turning about the axis, the normal can reach any direction perpendicular to it: the
-    # best incidence is the Sun's angle from that plane.
-    along = np.clip(np.abs(dot(axis, snap.sun.direction)), 0.0, 1.0)
-    return np.degrees(np.arcsin(along))
+    # Turning about the axis, the normal sweeps a cone of its own angle from the axis: the
+    # best incidence is the Sun's angle from that cone (from the plane, for a normal
+    # perpendicular to the axis).
+    n, a = np.asarray(panel.normal, float), np.asarray(panel.steerable_axis, float)
+    cone = np.degrees(np.arccos(np.clip(n @ a / (np.linalg.norm(n) * np.linalg.norm(a)), -1, 1)))
+    return np.abs(angle_deg(axis, snap.sun.direction) - cone)
 
 
 def generation_w(snap: Snapshot, roll: float | FloatArray, panel: SolarPanel) -> FloatArray:
