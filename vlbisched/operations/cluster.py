@@ -42,7 +42,8 @@ CONNECT_TIMEOUT_S = 10.0
 
 
 class ClusterError(VlbischedError):
-    """A Dask cluster that cannot be used: unreachable, no workers, other package versions."""
+    """A Dask cluster that cannot be used: unreachable, no workers, other package versions,
+    or a worker that sent back a file outside its folder."""
 
 
 def scenario_data(scenario: Scenario) -> tuple[dict[str, Any], dict[int, str]]:

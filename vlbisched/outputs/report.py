@@ -45,7 +45,7 @@ from vlbisched.outputs.plots import (
 from vlbisched.outputs.summary import field_metrics_line, windows_text
 from vlbisched.schedules.files import PlanManifest, package_version, scenario_sha256
 from vlbisched.schedules.schedule import Schedule, load_plan
-from vlbisched.schedules.validate import validate_plan
+from vlbisched.schedules.validate import validate_plan, verdict
 
 __all__ = [
     "render_report",
@@ -173,12 +173,8 @@ def _verdict(manifest: PlanManifest | None, schedules: list[Schedule], revalidat
         valid, count, first = v.valid, v.violations, v.first
         how = "verdict recorded in plan.json when the plan was written"
     else:
-        found = validate_plan(manifest, schedules)
-        valid, count = not found, len(found)
-        first = None
-        if found:
-            who, viol = found[0]
-            first = f"{who}: {viol.rule} at {schedules[0].horizon().iso(viol.t_s)}: {viol.message}"
+        v = verdict(validate_plan(manifest, schedules), schedules)
+        valid, count, first = v.valid, v.violations, v.first
         how = "checked again now against geometry at 1 s"
     head = (
         f"VALID: {n} activities of {len(schedules)} spacecraft break no rule"

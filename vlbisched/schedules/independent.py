@@ -704,18 +704,23 @@ def _downlinks(
 def _power(scenario: Scenario, craft: Spacecraft, sky: Sky, a: FloatArray) -> dict[str, BoolArray]:
     panel = craft.solar_panel
     to_sun = sky.sun_seen_km
-    if panel.steerable_axis is None:
-        incidence = _angle_deg(_to_gcrs(a, panel.normal), to_sun)
-    else:
-        # The normal sweeps a cone about the axis; the Sun's nearest approach to that cone.
-        half = _fixed_angle_deg(panel.normal, panel.steerable_axis)
-        incidence = np.abs(_angle_deg(_to_gcrs(a, panel.steerable_axis), to_sun) - half)
+    incidence = _incidence_deg(craft, a, to_sun)
     sun_deg = _radius_deg(SUN_RADIUS_KM, _norm(to_sun))
     earth_deg = _radius_deg(scenario.mission.earth.radius_km, _norm(sky.craft_km))
     return {
         "panel_incidence": np.asarray(incidence <= panel.max_incidence_deg),
         "sunlit": np.asarray(_angle_deg(to_sun, -sky.craft_km) >= sun_deg + earth_deg),
     }
+
+
+def _incidence_deg(craft: Spacecraft, a: FloatArray, to_sun: FloatArray) -> FloatArray:
+    """The Sun's angle from the panel normal, or for a steerable panel from the cone the
+    normal sweeps about its axis (its nearest approach), at attitudes ``a``."""
+    panel = craft.solar_panel
+    if panel.steerable_axis is None:
+        return _angle_deg(_to_gcrs(a, panel.normal), to_sun)
+    half = _fixed_angle_deg(panel.normal, panel.steerable_axis)
+    return np.abs(_angle_deg(_to_gcrs(a, panel.steerable_axis), to_sun) - half)
 
 
 def array_power_w(
@@ -739,12 +744,7 @@ def array_power_w(
         src = scenario.source(source_name)
         roll = np.broadcast_to(np.asarray(roll_deg, dtype=np.float64), sky.t_s.shape)
         a = attitude(src.ra_deg, src.dec_deg, roll, craft.attitude.reference_axis)
-        if panel.steerable_axis is None:
-            incidence = _angle_deg(_to_gcrs(a, panel.normal), to_sun)
-        else:
-            half = _fixed_angle_deg(panel.normal, panel.steerable_axis)
-            incidence = np.abs(_angle_deg(_to_gcrs(a, panel.steerable_axis), to_sun) - half)
-        facing = np.maximum(np.cos(np.radians(incidence)), 0.0)
+        facing = np.maximum(np.cos(np.radians(_incidence_deg(craft, a, to_sun))), 0.0)
     flux = SOLAR_CONSTANT_W_M2 * (AU_KM / _norm(to_sun)) ** 2
     lit = sunlit_fraction(sky, scenario.mission.earth.radius_km)
     return np.asarray(flux * panel.area_m2 * panel.efficiency * panel.degradation * facing * lit)
