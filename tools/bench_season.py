@@ -52,7 +52,11 @@ def main() -> None:
         f"{args.time_limit:g} s solver limit a day, {args.workers} process(es):"
     )
     print(f"  wall time                 {total:8.1f} s ({total / 60:.1f} min)")
-    print(f"  per day: median {statistics.median(per_day):.2f} s, slowest {max(per_day):.2f} s")
+    # With a second process, days are reported as their checks finish: the mean is the rate.
+    print(
+        f"  per day: mean {total / len(per_day):.2f} s, median {statistics.median(per_day):.2f} s, "
+        f"slowest {max(per_day):.2f} s"
+    )
     print(f"  days proven optimal       {(table.status == 'OPTIMAL').sum():5d} of {len(table)}")
     print(f"  first phase optimal       {(table.gap == 0).sum():5d} of {len(table)}")
     print(
