@@ -454,13 +454,9 @@ def test_a_planner_margin_flip_moves_the_planner_not_the_check(
     assert np.any(after["antenna_sun"] != broken.window("antenna_sun").contains(t))
 
 
-def test_the_module_imports_no_planner_geometry_or_margins() -> None:
-    tree = ast.parse(Path(ind.__file__).read_text(encoding="utf-8"))
-    allowed = {
-        "vlbisched.scenario": None,  # the input: any name
-        "vlbisched.core.orbit": {"make_orbit"},
-        "vlbisched.core.ephemeris": {"Horizon"},  # to hand the orbit model its span
-    }
+def _assert_imports(module: Any, allowed: dict[str, set[str] | None]) -> None:
+    """Every vlbisched import of ``module`` is of an allowed module (and names, where given)."""
+    tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             assert not any(a.name.startswith("vlbisched") for a in node.names)
@@ -470,23 +466,31 @@ def test_the_module_imports_no_planner_geometry_or_margins() -> None:
             assert names is None or {a.name for a in node.names} <= names, node.module
 
 
+def test_the_module_imports_no_planner_geometry_or_margins() -> None:
+    _assert_imports(
+        ind,
+        {
+            "vlbisched.scenario": None,  # the input: any name
+            "vlbisched.core.orbit": {"make_orbit"},
+            "vlbisched.core.ephemeris": {"Horizon"},  # to hand the orbit model its span
+        },
+    )
+
+
 def test_the_validator_imports_no_planner_geometry_or_power() -> None:
     """The battery and every rule come from this module's sky, not the planner's."""
     from vlbisched.schedules import validate
 
-    tree = ast.parse(Path(validate.__file__).read_text(encoding="utf-8"))
-    allowed = {
-        "vlbisched.core.intervals",  # interval algebra: no physics
-        "vlbisched.errors",
-        "vlbisched.schedules.files",
-        "vlbisched.schedules.independent",
-        "vlbisched.schedules.schedule",  # the schedule read, not how it was planned
-    }
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            assert not any(a.name.startswith("vlbisched") for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("vlbisched"):
-            assert node.module in allowed, node.module
+    _assert_imports(
+        validate,
+        {
+            "vlbisched.core.intervals": None,  # interval algebra: no physics
+            "vlbisched.errors": None,
+            "vlbisched.schedules.files": None,
+            "vlbisched.schedules.independent": None,
+            "vlbisched.schedules.schedule": None,  # the schedule read, not how it was planned
+        },
+    )
 
 
 # --- attitude --------------------------------------------------------------------------------
