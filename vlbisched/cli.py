@@ -324,9 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument(
         "--workers",
         type=positive_int("--workers"),
-        default=1,
+        default=min(2, os.cpu_count() or 1),
         help="processes: with N > 1, N-1 others validate each finished day while the next "
-        "is planned; the days are the same (default 1; 2 on a 2-core machine)",
+        "is planned; the days are the same (default 2, or 1 on a 1-core machine)",
     )
     se.set_defaults(func=cmd_season)
 
