@@ -713,3 +713,39 @@ def test_blackouts_of_every_origin_live_in_the_embedded_scenario(base: Schedule)
     assert again.craft(base.spacecraft).operations.blackouts == (
         once.craft(base.spacecraft).operations.blackouts
     )
+
+
+def test_a_charge_at_the_start_needs_one_carried_in(base: Schedule) -> None:
+    """The reference day less its first scan, the array at the Sun from the start at that
+    scan's roll and turned back before the first slew: refused unless the state carried in
+    is that charge (``state_in.charging`` at that roll), and refused when it names another
+    roll; a charge carried in must be held from the start or turned back from at once."""
+    first = base.of_kind("scan")[0]
+    assert first.start_s == 0.0 and first.roll_deg is not None
+    inside = [a for a in base.activities if a.start_s < first.end_s and a.kind != "blackout"]
+    metrics = {k: v for k, v in base.metrics.items() if k != "data_hours"}
+    rest = replace(
+        base, activities=[a for a in base.activities if a not in inside], metrics=metrics
+    )
+    r = first.roll_deg
+    slew = rest.of_kind("slew")[0]
+    assert slew.from_roll_deg in (None, r)
+    back = Activity(
+        "slew",
+        slew.start_s - 660.0,
+        slew.start_s,
+        roll_deg=r,
+        from_roll_deg=r,
+        source="M87",
+        from_source="M87",
+        label="from sun-pointing",
+    )
+    charge = Activity("charge", 0.0, back.start_s, roll_deg=r, source="M87")
+    opened = add(rest, charge, back)
+    assert "charge" in families(opened)
+    carried = replace(opened, state_in=replace(opened.state_in, roll_deg=r, charging=True))
+    assert validate(carried) == []
+    other = replace(carried, state_in=replace(carried.state_in, roll_deg=(r + 180.0) % 360))
+    assert "charge" in families(other)
+    bare = replace(base, state_in=replace(base.state_in, roll_deg=r, charging=True))
+    assert "charge" in families(bare)

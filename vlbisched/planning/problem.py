@@ -78,6 +78,9 @@ class PlanState:
     #: time since the last calibrator scan ended (the calibrator clock); None: no
     #: calibrator scan known, so target data waits for one inside the horizon
     since_calibrator_s: float | None = None
+    #: the array is turned to the Sun from the ``roll_deg``/``source`` attitude (a charge
+    #: under way): the horizon starts in that attitude's charge state
+    charging: bool = False
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,9 @@ class StateRecord(Record):
     since_earth_exit_s: Annotated[float, Field(ge=0)] | None = None
     #: seconds since the last calibrator scan ended; None when no calibrator scan is known
     since_calibrator_s: Annotated[float, Field(ge=0)] | None = None
+    #: the array turned to the Sun from the ``roll_deg``/``source`` attitude (a charge
+    #: under way across the boundary)
+    charging: bool = False
 
 
 class ActivityRecord(Record):

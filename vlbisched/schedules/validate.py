@@ -210,8 +210,12 @@ def _soc(
         if match:
             at = index == k
             gen[at] = gens[match[0]][at]
-    for c in schedule.of_kind("charge"):
-        at = (t >= c.start_s) & (t < c.end_s)
+    sun_facing = [(c.start_s, c.end_s) for c in schedule.of_kind("charge")]
+    if schedule.state_in.charging:
+        # A charge carried in: facing the Sun from the start up to the first move.
+        sun_facing.append((0.0, moves[0].start_s if moves else h.duration_s))
+    for lo, hi in sun_facing:
+        at = (t >= lo) & (t < hi)
         if at.any():
             gen[at] = array_power_w(sc, craft.name, None, grid.at(t[at]))
     loads = craft.power.loads
@@ -723,7 +727,37 @@ def validate(
                 f"{ops.slew_settle_s:g}",
             )
     # Charges: out of a state to the Sun and back to it, each turn as long as it needs.
+    # A charge carried in (``state_in.charging``) is under way at the start: the schedule
+    # opens in it (no turn out) or with the turn back; one that reaches the horizon end
+    # needs no turn back (the next horizon carries it on).
     panel = craft.solar_panel
+    carried_in = schedule.state_in.charging
+    frames: list[tuple[tuple[str, float], list[tuple[Activity, tuple[str, float] | None]]]] = []
+    if carried_in:
+        opening = [c for c in charges if c.start_s <= EPS_S] + [
+            x for x in turns if x.label == "from sun-pointing" and x.start_s <= EPS_S
+        ]
+        if not opening or start_state is None:
+            report(
+                "charge",
+                0.0,
+                "the state carried in is a charge, but the schedule does not open in one "
+                "or with the turn back from it",
+            )
+        else:
+            a = opening[0]
+            opens = as_state(a.source, a.roll_deg)
+            if a.kind == "slew":
+                opens = as_state(a.from_source, a.from_roll_deg)
+            if opens is None or not same(opens, start_state):
+                report(
+                    "charge",
+                    0.0,
+                    f"the charge carried in turned from {named(start_state)}, but the "
+                    "schedule opens in another",
+                )
+            elif a.kind == "slew":
+                frames.append((start_state, [(a, as_state(a.source, a.roll_deg))]))
     for c in charges:
         home = as_state(c.source, c.roll_deg)
         out_ = [
@@ -732,17 +766,19 @@ def validate(
         back = [
             x for x in turns if x.label == "from sun-pointing" and abs(x.start_s - c.end_s) <= EPS_S
         ]
-        if home is None or len(out_) != 1 or len(back) != 1:
+        no_out = carried_in and c.start_s <= EPS_S and not out_
+        no_back = c.end_s >= horizon.duration_s - EPS_S and not back
+        if home is None or len(out_) != 1 - no_out or len(back) != 1 - no_back:
             report(
                 "charge",
                 c.start_s,
                 "a charge needs a slew to the Sun before it and one back after it",
             )
             continue
-        framing = [
-            (out_[0], as_state(out_[0].from_source, out_[0].from_roll_deg)),
-            (back[0], as_state(back[0].source, back[0].roll_deg)),
-        ]
+        framing = [(x, as_state(x.from_source, x.from_roll_deg)) for x in out_]
+        framing += [(x, as_state(x.source, x.roll_deg)) for x in back]
+        frames.append((home, framing))
+    for home, framing in frames:
         for x, state_at in framing:
             if state_at is None or not same(state_at, home):
                 report(
@@ -779,7 +815,8 @@ def validate(
                     f"slew_settle_s = {ops.slew_settle_s:g}",
                 )
     for x in turns:
-        if not any(
+        opens_in = carried_in and x.label == "from sun-pointing" and x.start_s <= EPS_S
+        if not opens_in and not any(
             abs(x.end_s - c.start_s) <= EPS_S or abs(x.start_s - c.end_s) <= EPS_S for c in charges
         ):
             report("charge", x.start_s, f"a slew {x.label} with no charge next to it")
