@@ -225,9 +225,10 @@ def test_a_charge_attitude_keeps_the_battery_up() -> None:
     d = r.plans[0]
     assert power_ok(charged, d)
     at_sun = d.roll == 1
-    assert at_sun.any() and d.roll[-1] == 0  # it charges, and ends pointing again
+    assert at_sun.any()  # it charges (and may end at the Sun: the next horizon carries it)
     slews = [b - a for a, b in runs(d.slew)]
-    assert slews and all(n == 2 for n in slews) and len(slews) % 2 == 0
+    assert slews and all(n == 2 for n in slews)
+    assert len(slews) % 2 == (1 if d.roll[-1] == 1 else 0)
 
 
 def test_greedy_charges_in_idle_stretches() -> None:
@@ -240,12 +241,38 @@ def test_greedy_charges_in_idle_stretches() -> None:
     assert not power_ok(charged, idle)
     plan = add_charges(charged, idle)
     assert power_ok(charged, plan)
-    # Out after the first bin (which names the attitude), back just before the end.
-    assert runs(plan.slew) == [(1, 3), (NB - 3, NB - 1)]
-    assert (plan.roll[3 : NB - 3] == 1).all() and plan.roll[-1] == 0
+    # Out after the first bin (which names the attitude), and at the Sun to the end: the
+    # state carried on is the charge.
+    assert runs(plan.slew) == [(1, 3)]
+    assert (plan.roll[3:] == 1).all()
     # A complete hint the model accepts as it is.
     r = solve(charged, hints=[plan], time_limit_s=0.01)
     assert r.feasible and r.phases[0].get("note") is None
+
+
+def test_a_charge_carried_in_starts_the_horizon_at_the_sun() -> None:
+    """A horizon whose state carried in is a charge starts in the charge state: held, or
+    turned back from before anything else; greedy holds it through the idle horizon."""
+    from dataclasses import replace
+
+    from vlbisched.planning.greedy import add_charges
+    from vlbisched.planning.problem import PlanState, add_charge_states
+    from vlbisched.planning.result import power_ok
+
+    charged = add_charge_states(_drained(), np.array([2]), np.full(NB, 30, dtype=np.int64))
+    roll = charged.roll_states[0]
+    carried = replace(charged, state=PlanState(roll_deg=roll, charging=True))
+    pointing = replace(charged, state=PlanState(roll_deg=roll))
+    assert carried.initial_state() == 1 and pointing.initial_state() == 0
+    (idle,) = greedy_result([carried]).plans
+    assert (idle.roll == 1).all() and not idle.slew.any() and power_ok(carried, idle)
+    assert add_charges(carried, idle).roll.tolist() == idle.roll.tolist()
+    r = solve(carried, hints=[idle], time_limit_s=0.01)
+    assert r.feasible and r.phases[0].get("note") is None
+    d = solve(carried).plans[0]
+    assert d.roll[0] == 1 or (d.slew[0] and d.roll[2] == 0)
+    # Without the charge carried in, a horizon may not start at the Sun.
+    assert solve(pointing).plans[0].roll[0] != 1
 
 
 def test_a_half_day_ends_on_its_desaturation_deadline(bhex) -> None:  # type: ignore[no-untyped-def]

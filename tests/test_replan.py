@@ -154,7 +154,8 @@ def test_a_repair_that_cannot_hold_falls_back_to_from_scratch() -> None:
 def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: ignore[no-untyped-def]
     """M87 on 1 July: the battery needs the array at the Sun all day. The schedule reads
     back as the planned decisions, charge states included, so a repair pins the charge
-    under way at the replan instant; a blackout over its turn back moves that earlier."""
+    under way at the replan instant; it runs to the horizon end (the next day carries it on),
+    so a blackout over the day's last minutes leaves it as it was, with no turn back."""
     start = datetime(2025, 7, 1, tzinfo=UTC)
     request = PlanRequest(
         bhex, "M87", start, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
@@ -185,11 +186,10 @@ def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: igno
     (old,) = [a for a in s.of_kind("charge") if a.start_s < t < a.end_s]
     (new,) = [a for a in done.schedule.of_kind("charge") if a.start_s < t]
     assert (new.start_s, new.roll_deg) == (old.start_s, old.roll_deg)
-    lo = h.seconds_since_start(blackout.start_utc)
-    assert old.end_s > lo  # the old turn back falls in the blackout
+    assert old.end_s == new.end_s == h.duration_s
+    assert done.schedule.state_out.charging
     turns = [a for a in done.schedule.of_kind("slew") if a.label == "from sun-pointing"]
-    assert [a.start_s for a in turns] == [new.end_s] and t < new.end_s < turns[0].end_s <= lo
-    assert any(c.change == "moved" and c.kind == "charge" for c in done.changes)
+    assert turns == []
 
 
 def test_the_thermal_state_is_carried_into_the_rest(bhex) -> None:  # type: ignore[no-untyped-def]

@@ -202,6 +202,10 @@ def _plan(
         used = request.used_scan_s.get(craft.name, {})
         if used:
             problem = replace(problem, budget_by_day=_budget_left(problem, tl.horizon, used))
+        if problem.state.charging:
+            # A charge carried in: the horizon starts in its charge state, whatever the
+            # battery needs later.
+            problem = with_charge_states(problem, tls)
         timelines.append(tl)
         problems.append(problem)
         log += [f"{craft.name}: {line}" if len(crafts) > 1 else line for line in lines]

@@ -79,7 +79,10 @@ def _in_turn(
     for p in problems:
         full = np.array([held[s] >= p.terminals_at(s) for s in range(len(p.stations))])
         free = p if not full.any() else replace(p, link_ok=p.link_ok & ~full[None, :, :])
-        plan = chooser(free)
+        start = pointed(free)
+        plan = chooser(start)
+        if start is not free:
+            plan = _charged_start(free, plan)
         plans.append(plan)
         for s in range(len(p.stations)):
             held[s] += plan.station == s
@@ -636,8 +639,9 @@ def _roll_track(
 def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
     """The plan with the array turned to the Sun in every idle stretch that can hold a
     turn out, a charge and a turn back (desaturations may go on while charging, not while
-    turning); the horizon still ends pointing. Stretches next to a slew are left alone:
-    a charge is a slew out and back, and two slews need a scan or a charge between."""
+    turning); a stretch that reaches the horizon end needs no turn back (the next horizon
+    carries the charge on). Stretches next to a slew are left alone: a charge is a slew
+    out and back, and two slews need a scan or a charge between."""
     if not p.charge_home:
         return plan
     nb = p.n_bins
@@ -652,19 +656,59 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
         t = p.slew_between(home, c)
         # With no attitude carried in, the horizon's first bin names it: no slew there.
         lo = a if a > 0 or p.initial_state() is not None else 1
-        hi = b if b < nb else nb - 1
+        back = 0 if b == nb else t  # the turn back
+        hi = b
         while lo + t <= hi and plan.desat[lo : lo + t].any():
             lo += 1
-        while hi - t >= lo and plan.desat[hi - t : hi].any():
+        while back and hi - t >= lo and plan.desat[hi - t : hi].any():
             hi -= 1
-        if hi - lo < 2 * t + 1:
+        if hi - lo < t + back + 1:
             continue
         slew[lo : lo + t] = True
         roll[lo : lo + t] = -1
-        roll[lo + t : hi - t] = c
-        slew[hi - t : hi] = True
-        roll[hi - t : hi] = -1
+        roll[lo + t : hi - back] = c
+        slew[hi - back : hi] = True
+        roll[hi - back : hi] = -1
     return Decisions(roll=roll, scan=plan.scan, station=plan.station, desat=plan.desat, slew=slew)
+
+
+def _charged_start(p: PlanProblem, plan: Decisions) -> Decisions:
+    """A plan made from the attitude a carried-in charge turned from (:func:`pointed`)
+    starting in that charge: held up to the turn back, which ends where the first slew
+    or scan begins (the whole horizon when there is none)."""
+    c = p.initial_state()
+    assert c is not None and p.is_charge(c)
+    nb, t = p.n_bins, p.slew_between(c, p.charge_home[c])
+    busy = np.flatnonzero(plan.scan | plan.slew)
+    k = int(busy[0]) if busy.size else nb
+    roll, slew = plan.roll.copy(), plan.slew.copy()
+    if k == nb:
+        roll[:] = c
+        return replace(plan, roll=roll, slew=slew)
+    s = k - t
+    while s > 0 and (plan.desat[s : s + t].any() or p.blocked[s : s + t].any()):
+        s -= 1
+    s = max(s, 0)
+    roll[:s] = c
+    roll[s : s + t] = -1
+    slew[s : s + t] = True
+    return replace(plan, roll=roll, slew=slew)
+
+
+def pointed(p: PlanProblem) -> PlanProblem:
+    """For a horizon that carries a charge in: the problem as if it started at the charge's
+    attitude, no scan before the turn back and a slew from there could end (a
+    desaturation may go on at the Sun). Otherwise ``p``."""
+    c = p.initial_state()
+    if c is None or not p.is_charge(c):
+        return p
+    home = p.charge_home[c]
+    assert p.slew_matrix is not None
+    t = p.slew_between(c, home) + int(p.slew_matrix[home].max(initial=0))
+    scan_ok, link_ok = p.scan_ok.copy(), p.link_ok.copy()
+    scan_ok[:, :t] = False
+    link_ok[:, :, :t] = False
+    return replace(p, state=replace(p.state, charging=False), scan_ok=scan_ok, link_ok=link_ok)
 
 
 def fill_data(p: PlanProblem, plan: Decisions) -> Decisions:

@@ -256,9 +256,12 @@ class _Model:
                 c = m.new_bool_var(f"charging_b{b}")
                 m.add(c == sum(self.att[r][b] for r in p.charge_states))
                 charging[b] = c
-            # A horizon starts and ends pointing (the state carried on is a pointing).
-            m.add(charging[0] == 0)
-            m.add(charging[nb - 1] == 0)
+            # A horizon starts pointing unless it carries a charge in (then it starts in
+            # that charge state, or turning back from it); it may end in a charge, which
+            # the next horizon carries on.
+            r0 = p.initial_state()
+            if r0 is None or not p.is_charge(r0):
+                m.add(charging[0] == 0)
         self.charging = charging
         # Slews as late as possible: a slew ends just before a scan, a desaturation or a
         # blackout. Any plan can be shifted to this form, and it removes idle symmetry.

@@ -339,9 +339,15 @@ class PlanProblem:
         )
 
     def initial_state(self) -> int | None:
-        """The attitude state carried in, if any."""
+        """The attitude state carried in, if any: with a charge under way, the charge state
+        of its attitude (without charge states, the attitude itself)."""
         st = self.state
-        return None if st.roll_deg is None else self.roll_index(st.roll_deg, st.source)
+        if st.roll_deg is None:
+            return None
+        home = self.roll_index(st.roll_deg, st.source)
+        if st.charging and self.charge_home:
+            return self.charge_home.index(home)
+        return home
 
     def slew_between(self, i: int, j: int) -> int:
         """Bins of the slew from attitude state i to j."""

@@ -600,4 +600,5 @@ def _state_out(
         soc_wh=round(float(soc[1][-1]), 3) if soc is not None else None,
         since_earth_exit_s=float(end - exit_s) if exit_s is not None else None,
         since_calibrator_s=float(since_cal) if since_cal is not None else None,
+        charging=last_roll is not None and problem.is_charge(last_roll),
     )
