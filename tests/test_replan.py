@@ -192,6 +192,39 @@ def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: igno
     assert turns == []
 
 
+def test_a_replan_from_scratch_keeps_the_charge_under_way(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """M87 on 1 July, the array at the Sun all day; a new orbit from 10:00 forces a replan
+    from scratch at the charge's middle. The state at the instant is the charge, so the rest
+    starts in it: one charge from the old start on, no turn back and out at the instant,
+    and the whole day valid."""
+    start = datetime(2025, 7, 1, tzinfo=UTC)
+    request = PlanRequest(
+        bhex, "M87", start, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
+    )
+    s = plan_horizon(request).schedules[0]
+    ev = tmp_path / "orbit.toml"
+    ev.write_text(
+        '[[events]]\nkind = "new_orbit"\nvalid_from_utc = 2025-07-01T10:00:00Z\n'
+        '[events.orbit]\nkind = "kepler"\nepoch_utc = 2025-01-01T00:00:00Z\n'
+        "semi_major_axis_km = 26563.88\neccentricity = 0.001\ninclination_deg = 90.0\n"
+        "raan_deg = 247.7\narg_perigee_deg = 0.0\ntrue_anomaly_deg = 40.0\n"
+    )
+    h = s.horizon()
+    events = load_events(ev, s.scenario, (h.start_utc, h.end_utc))
+    t = 10 * 3600.0
+    (old,) = [a for a in s.of_kind("charge") if a.start_s < t < a.end_s]
+    kept = [a for a in s.activities if a.kind in ("scan", "slew") and a.start_s < t]
+    state = _state_at(s, kept, t)
+    assert state.charging and state.roll_deg == old.roll_deg
+    done = replan(s, events, start.replace(hour=8), 2 * 3600, time_limit_s=SHORT_LIMIT_S)
+    assert done.method == "from scratch"
+    new = done.schedule
+    (kept_on,) = [a for a in new.of_kind("charge") if a.start_s < t]
+    assert kept_on.start_s == old.start_s and kept_on.end_s > t
+    assert not [a for a in new.of_kind("slew") if abs(a.start_s - t) < 1 or abs(a.end_s - t) < 1]
+    assert validate(new) == []
+
+
 def test_the_thermal_state_is_carried_into_the_rest(bhex) -> None:  # type: ignore[no-untyped-def]
     """Sgr A* on 1 January: the Earth leaves the antenna's cone twice; the state at a
     replan instant after an exit holds the time since it, so that the rest (on its own

@@ -138,9 +138,14 @@ def _since_earth_exit(schedule: Schedule, t: float) -> float | None:
 
 def _state_at(schedule: Schedule, kept: list[Activity], t: float) -> PlanState:
     roll, source = schedule.state_in.roll_deg, schedule.state_in.source
+    # At the Sun when the last move kept is a turn out to it (a charge under way at ``t``,
+    # or the one carried in when nothing moved since).
+    charging = schedule.state_in.charging
     for a in sorted(kept, key=lambda x: x.start_s):
         if a.kind == "scan" or (a.kind == "slew" and a.roll_deg is not None):
             roll, source = a.roll_deg, a.source or source
+        if a.kind in ("scan", "slew"):
+            charging = a.kind == "slew" and a.label == "to sun-pointing"
     desats = [a.start_s for a in kept if a.kind == "desaturation"]
     since = t - max(desats) if desats else schedule.state_in.since_desat_s + t
     link = next((a.station for a in kept if a.kind == "link" and abs(a.end_s - t) < 1e-3), None)
@@ -170,6 +175,7 @@ def _state_at(schedule: Schedule, kept: list[Activity], t: float) -> PlanState:
         soc_wh=soc,
         since_earth_exit_s=_since_earth_exit(schedule, t),
         since_calibrator_s=since_cal,
+        charging=charging and roll is not None,
     )
 
 
@@ -375,6 +381,23 @@ def _from_scratch(
         for a in part.activities
         if a.kind != "blackout"
     ]
+    # A charge under way at the replan instant is carried on: the old one up to it, joined
+    # to the rest's opening charge (or ended by the rest's opening turn back).
+    if state.charging:
+        under_way = [
+            a for a in schedule.of_kind("charge") if a.start_s < t_replan - 1e-3 <= a.end_s
+        ]
+        if under_way:
+            old = under_way[0]
+            opening = [
+                i
+                for i, a in enumerate(shifted)
+                if a.kind == "charge" and abs(a.start_s - t_replan) < 1e-3
+            ]
+            if opening:
+                shifted[opening[0]] = replace(shifted[opening[0]], start_s=old.start_s)
+            else:
+                shifted.append(replace(old, end_s=t_replan))
     merged = kept + shifted + _blackouts(schedule, scenario, h)
     merged.sort(key=lambda a: (a.start_s, KINDS.index(a.kind)))
     new = Schedule(
