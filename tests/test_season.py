@@ -503,3 +503,28 @@ def test_the_calibrator_clock_is_carried_from_day_to_day(bhex, tmp_path: Path) -
     assert day2.state_out.since_calibrator_s == 2 * 86400.0
     cold = replace(day1, state_in=replace(day1.state_in, since_calibrator_s=None))
     assert {v.rule for v in validate(cold)} == {"sources"}
+
+
+def test_a_charge_is_carried_from_day_to_day(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """M87 on 1 and 2 July: the battery needs the array at the Sun all day. Day 1 turns
+    to it and ends there, with no turn back; day 2 carries the charge in and holds it, with
+    no turn out. Both days are valid at 1 s, the battery full at the boundary."""
+    from datetime import UTC, datetime
+
+    from vlbisched.schedules.schedule import load_plan
+
+    d0, d1 = datetime(2025, 7, 1, tzinfo=UTC), datetime(2025, 7, 2, tzinfo=UTC)
+    table = run_season(bhex, bhex.source("M87"), d0, d1, tmp_path, SHORT_LIMIT_S, progress=False)
+    assert table.valid.all()
+    (day1,) = load_plan(tmp_path / "days" / "2025-07-01")[1]
+    (day2,) = load_plan(tmp_path / "days" / "2025-07-02")[1]
+    h = day1.horizon()
+    turns1 = [(a.label, a.end_s) for a in day1.of_kind("slew")]
+    assert ("to sun-pointing", day1.of_kind("charge")[0].start_s) in turns1
+    assert not [a for a in day1.of_kind("slew") if a.label == "from sun-pointing"]
+    assert day1.of_kind("charge")[-1].end_s == h.duration_s
+    assert day1.state_out.charging and day1.state_out.roll_deg is not None
+    assert day2.state_in == day1.state_out
+    assert not [a for a in day2.of_kind("slew") if a.label == "to sun-pointing"]
+    assert day2.of_kind("charge")[0].start_s == 0.0
+    assert day2.state_out.charging
