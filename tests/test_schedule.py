@@ -183,3 +183,4 @@ def test_an_unfinished_phase_gives_its_own_gap() -> None:
     # desaturations only) has no meaningful share: the distance itself.
     empty = {"status": "FEASIBLE", "value": -3.0, "bound": 0.0, "gap": 3.0}
     assert _phase_state(empty) == "FEASIBLE (unfinished, 3 below its bound of 0)"
+    assert _phase_state({**empty, "bound": -0.0}) == _phase_state(empty)  # not "-0"

@@ -123,7 +123,7 @@ def _phase_state(ph: dict[str, Any]) -> str:
         return "OPTIMAL"
     value, bound = ph.get("value"), ph.get("bound")
     if value is not None and bound is not None and abs(bound) < 1:
-        return f"{status} (unfinished, {bound - value:g} below its bound of {bound:g})"
+        return f"{status} (unfinished, {bound - value:g} below its bound of {bound + 0.0:g})"
     if ph.get("gap") is not None:
         pct = 100 * ph["gap"]
         # A gap under 0.01 % is still a gap: not rounded to 0.00.
