@@ -1,5 +1,4 @@
-"""Dask for the long runs (sweeps, seasons in blocks): the cluster, and the data a task
-carries.
+"""Dask for sweeps: the cluster, and the data a task carries.
 
 Tasks carry data, not paths: a scenario goes as its validated JSON data with the text of
 any OEM file it names (:func:`scenario_data`, :func:`rebuild_scenario`), and a worker sends

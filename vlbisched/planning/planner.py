@@ -1042,12 +1042,7 @@ def _fill_hint(
     for mod, plan in zip(models, filled, strict=True):
         _hint(mod, plan)
     pairs.hint(m, filled)
-    values = hint_values(m)
-    sub = m.clone()
-    _fix_bins(sub, [_bin_variables(mod) for mod in models], values, range(models[0].p.n_bins))
-    sub.maximize(expr)
-    check = _solver(settings, 1.0)
-    status = check.status_name(check.solve(sub))
+    check, status = _solve_fixed(m, models, settings, expr)
     m.clear_hints()
     if status not in ("OPTIMAL", "FEASIBLE") or check.objective_value <= current:
         _write_hint(m, list(kept), list(kept.values()))
@@ -1128,9 +1123,7 @@ class _HintWriter:
             self.add(v, x)
 
     def write(self, m: cp_model.CpModel) -> None:
-        hint = m.proto.solution_hint
-        hint.vars.extend(self.vars)
-        hint.values.extend(self.values)
+        _write_hint(m, self.vars, self.values)
 
 
 def _hint(model: _Model, plan: Decisions) -> None:
@@ -1384,13 +1377,23 @@ def _write_hint(m: cp_model.CpModel, indices: Iterable[int], values: Iterable[in
     hint.values.extend([int(x) for x in values])
 
 
-def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> bool:
-    """Whether the model's hint, every per-bin decision fixed to it, satisfies the model."""
+def _solve_fixed(
+    m: cp_model.CpModel, models: list[_Model], settings: Any, expr: Any = None
+) -> tuple[cp_model.CpSolver, str]:
+    """A copy of the model with every per-bin decision fixed to its hint, solved (on
+    ``expr`` when given): whether the hint satisfies the model, and what it scores."""
     sub = m.clone()
     bins = range(models[0].p.n_bins)
     _fix_bins(sub, [_bin_variables(mod) for mod in models], hint_values(m), bins)
+    if expr is not None:
+        sub.maximize(expr)
     check = _solver(settings, 1.0)
-    return check.status_name(check.solve(sub)) in ("OPTIMAL", "FEASIBLE")
+    return check, check.status_name(check.solve(sub))
+
+
+def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> bool:
+    """Whether the model's hint, every per-bin decision fixed to it, satisfies the model."""
+    return _solve_fixed(m, models, settings)[1] in ("OPTIMAL", "FEASIBLE")
 
 
 def _within_data_bound(
