@@ -17,11 +17,11 @@ restarts the folder.
 
 No day is independent of the one before (each starts from the state it left), and a guessed
 state does not do: the desaturation clock carries a phase from day to day, so days planned
-from a guess differ for good. What does not feed the next day runs beside it: with
-``workers`` > 1, each written day is validated at 1 s (from its files, as ``vlbisched
-validate`` would) in other processes while this one plans the next, and only then gets its
-verdict and its ``row.json``; the days are those of one process. Seasons of several designs
-go to a cluster as a sweep.
+from a guess differ for good. Each written day is validated at 1 s from its files (as
+``vlbisched validate`` would) and only then gets its verdict and its ``row.json``; that does
+not feed the next day, so with ``workers`` > 1 it runs in other processes while this one
+plans the next, and the days are those of one process. Seasons of several designs go to a
+cluster as a sweep.
 """
 
 from __future__ import annotations
@@ -361,15 +361,16 @@ def run_season(
                     events,
                     spacecraft,
                     planner,
-                    validate=checks is None,
+                    validate=False,
                 )
                 plan.write(folder)
                 write_atomic(folder / "uv.npz", _npz_writer(samples))
-                if checks is None:
-                    write_json(row_file, row.model_dump(mode="json"))  # last: day complete
-                    rows.append(row)
-                else:
-                    rows.append(checks.submit(check_day, folder, row))
+                # Validated from its files, here or beside the next day's planning.
+                rows.append(
+                    check_day(folder, row)
+                    if checks is None
+                    else checks.submit(check_day, folder, row)
+                )
                 schedules = plan.schedules
             current = {s.spacecraft: s.state_out for s in schedules}
             finish(pending=2 * (workers - 1))
