@@ -153,10 +153,10 @@ def test_a_start_the_model_rejects_is_searched_from_not_kept() -> None:
     assert "branches" in r.phases[1]
 
 
-def test_the_data_bound_holds_above_the_optimum() -> None:
-    # Budget 4 bins over data of weights 100 and 300 in two windows a roll change apart:
-    # the bound takes the 4 heaviest bins wherever they are; the optimum pays a slew and
-    # the minimum scan, so it stays below the bound and the phase is searched to its proof.
+def test_the_data_bound_leaves_out_what_no_legal_run_reaches() -> None:
+    # Budget 4 bins, minimum scan 3: the heavy bins 14-16 (300 each) fill one run, and the
+    # light data at 2-6 needs a second run of 3 bins the budget no longer has. The bound is
+    # the heavy run alone, 900, not the 4 heaviest bins (1000), and the optimum reaches it.
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import _Model
@@ -169,11 +169,31 @@ def test_the_data_bound_holds_above_the_optimum() -> None:
     p = tiny(a, budget_bins=4, min_scan_bins=3)
     mod = _Model(p, model=cp_model.CpModel())
     mod.build()
-    r = solve(p)
-    tie = r.phases[1]
+    assert mod.data_bound() == 3 * 300
+    tie = solve(p).phases[1]
+    assert tie["status"] == "OPTIMAL"
+    assert tie["value"] == tidy_scale([p]) * 3 * 300  # a free start roll: no slew
+
+
+def test_the_data_bound_holds_above_the_optimum() -> None:
+    # Two runs of 300-weight data at rolls 0 and 1, two bins apart: the bound leaves out
+    # slews, so it counts both (1800); a 3-bin slew between them does not fit, so the
+    # optimum takes one, and the phase is searched to its proof.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _Model
+
+    a = arrays(n_rolls=2, n_tel=2)
+    a.scan_ok[0, 2:5] = a.link_ok[0, 0, 2:5] = True
+    a.scan_ok[1, 7:10] = a.link_ok[1, 0, 7:10] = True
+    put_cells(a, 1, [2, 3, 4, 7, 8, 9], [0, 1, 2, 3, 4, 5])
+    p = tiny(a, min_scan_bins=3)
+    mod = _Model(p, model=cp_model.CpModel())
+    mod.build()
+    assert mod.data_bound() == 6 * 300
+    tie = solve(p).phases[1]
     assert tie["status"] == "OPTIMAL" and "branches" in tie  # a search proved it
-    assert tie["value"] <= tidy_scale([p]) * mod.data_bound()
-    assert mod.data_bound() == 3 * 300 + 100  # the three heavy bins and one light one
+    assert tie["value"] == tidy_scale([p]) * 3 * 300
 
 
 def test_the_data_bound_reads_the_plan_the_day_windows_found() -> None:
@@ -415,3 +435,4 @@ def test_fixed_bins_keep_the_hint_and_a_hint_that_breaks_a_rule_is_not_trusted()
     assert broken.feasible and broken.objective == 1.0
     with pytest.raises(ValueError, match="give hints"):
         solve(p, fixed=10)
+

@@ -48,8 +48,10 @@ from vlbisched.planning.problem import (
     WEIGHT_SCALE,
     Coupling,
     PlanProblem,
+    cell_runs_bound,
     legal_scan_bins,
     rest_mask,
+    scan_runs_bound,
     score,
 )
 from vlbisched.planning.result import (
@@ -638,20 +640,40 @@ class _Model:
     def tidy_expr(self) -> Any:
         return sum(c * v for c, v in self.tidy_terms())
 
-    def data_bound(self) -> int:
-        """An upper bound on :meth:`time_expr`: on each UTC day, its budget's worth of the
-        bins of most weight that any data literal holds (at most one a bin carries data,
-        and only scan bins do)."""
+    def fewest_desats(self) -> int:
+        """The fewest desaturations a plan makes: each as late as the clock allows (the
+        one carried in first), forced ones where they are; scans, slews and blackouts
+        left out, so no plan makes fewer."""
         p = self.p
-        best = np.zeros(p.n_bins, np.int64)
-        for w, by_bin in zip(self._source_weights(), self.source_data, strict=True):
+        nb, gap = p.n_bins, p.desat_max_bins
+        forced = sorted(set(p.forced_desat_bins))
+        # The start carried in, at bin -since; the next is due within ``gap`` of each.
+        last = -math.ceil(p.state.since_desat_s / p.resolution_s - 1e-9)
+        lo, free = 0, 0
+        while last + gap < nb:
+            hi = last + gap
+            inside = [b for b in forced if lo <= b <= hi]
+            last = inside[-1] if inside else min(hi, nb - p.desat_bins)
+            if last < lo:
+                break  # no room: the model is infeasible, and any count is a bound
+            free += not inside
+            lo = last + 1
+        return len(forced) + free
+
+    def data_bound(self) -> int:
+        """An upper bound on :meth:`time_expr`: the best runs of scan bins within each
+        day's budget (:func:`scan_runs_bound`), each bin worth the most weight that a data
+        literal holds there and a legal scan can reach (:func:`legal_scan_bins`; at most
+        one source a bin carries data, and only scan bins do)."""
+        p = self.p
+        legal = legal_scan_bins(p)
+        state_source = np.asarray(p.state_source)
+        best = np.zeros((len(self.source_data), p.n_bins), np.int64)
+        for s, (w, by_bin) in enumerate(zip(self._source_weights(), self.source_data, strict=True)):
             held = np.array([bool(by_bin[b]) for b in range(p.n_bins)], bool)
-            best = np.maximum(best, np.where(held, w.astype(np.int64), 0))
-        total = 0
-        for day in np.unique(p.day).tolist():
-            on_day = np.sort(best[p.day == day])[::-1]
-            total += int(on_day[: max(0, p.budget_for(int(day)))].sum())
-        return total
+            held &= legal[state_source == s].any(axis=0)
+            best[s] = np.where(held, w.astype(np.int64), 0)
+        return scan_runs_bound(p, best)
 
 
 # Only the deterministic limit should end a search, so that a plan does not depend on the
@@ -792,10 +814,13 @@ def solve(
     cap = 0  # hundredths of a weighted cell
     if cells_phase:
         ground = []
-        for mod, p in zip(models, problems, strict=True):
+        for i, (mod, p) in enumerate(zip(models, problems, strict=True)):
             terms = [w * y for w, y in mod.cell_terms()]
-            # Every reachable cell at its best weight: a valid bound the relaxation can miss.
-            cap_p = cell_upper_bound(p)
+            # A valid bound the relaxation can miss, tightened until it meets the hint.
+            reach = None
+            if hints is not None:
+                reach = round(evaluate([p], [hints[i]])[0] * WEIGHT_SCALE)
+            cap_p = cell_upper_bound(p, reach)
             if terms:
                 m.add(sum(terms) <= cap_p)
             ground += terms
@@ -875,7 +900,10 @@ def solve(
                         "value": float(start_value),
                         "bound": float(data_bound),
                         "solve_time_s": 0.0,
-                        "proof": "each day's budget of its bins of most weighted data",
+                        "proof": (
+                            "each day's best scan runs of weighted data, and the fewest "
+                            "desaturations and slews the clock and the battery allow"
+                        ),
                     }
                 )
                 if start_value < data_bound:
@@ -1064,9 +1092,11 @@ def tidy_scale(problems: Sequence[PlanProblem]) -> int:
     return 3 * sum(p.n_bins for p in problems) + 1
 
 
-def cell_upper_bound(p: PlanProblem) -> int:
+def cell_upper_bound(p: PlanProblem, target: int | None = None) -> int:
     """Sum over cells of the best weight (hundredths) of a telescope that some bin a legal
-    scan can take data in gives it (:func:`legal_scan_bins`)."""
+    scan can take data in gives it (:func:`legal_scan_bins`), or less where the budget and
+    the minimum scan bind (:func:`cell_runs_bound`, tightened until it meets ``target``, a
+    plan's cells, when given; not needed where that plan reaches the sum already)."""
     legal = legal_scan_bins(p)
     state_source = np.asarray(p.state_source)
     best: dict[int, int] = {}
@@ -1074,7 +1104,10 @@ def cell_upper_bound(p: PlanProblem) -> int:
         linkable = legal[state_source == np.asarray(p.row_source)[k]].any(axis=0)
         for c in np.unique(p.cell[k][p.long[k] & linkable]).tolist():
             best[c] = max(best.get(c, 0), int(p.weights[k]))
-    return sum(best.values())
+    every = sum(best.values())
+    if target is not None and target >= every:
+        return every
+    return min(every, cell_runs_bound(p, legal, target))
 
 
 class Values(Protocol):
@@ -1400,8 +1433,11 @@ def _within_data_bound(
     m: cp_model.CpModel, models: list[_Model], gap: float
 ) -> tuple[int, int] | None:
     """The model's hint's value on the second phase and a bound of that phase, when the
-    hint is within ``gap`` of it: weighted data at most each day's budget of its best bins,
-    the tie-break at most 0. None when it is not, or the hint is not complete."""
+    hint is within ``gap`` of it: weighted data at most each day's best runs
+    (:meth:`_Model.data_bound`), the tie-break at most minus the fewest desaturations
+    the clock allows (:meth:`_Model.fewest_desats`), and one slew less where the battery
+    forces one (:func:`_slew_needed`, checked only where that closes the gap).
+    None when it is not within ``gap``, or the hint is not complete."""
     values = hint_values(m)
     scale = tidy_scale([mod.p for mod in models])
 
@@ -1416,10 +1452,34 @@ def _within_data_bound(
         value = sum(scale * total(mod.time_terms()) + total(mod.tidy_terms()) for mod in models)
     except KeyError:
         return None
-    bound = scale * sum(mod.data_bound() for mod in models)
-    if bound <= 0 or value < (1 - gap) * bound:
+    data = sum(mod.data_bound() for mod in models)
+    bound = scale * data - sum(mod.fewest_desats() for mod in models)
+    if value == bound - 1 and _slew_needed(models):
+        bound -= 1
+    # Relative to the bound, or absolute under 1 (CP-SAT's convention).
+    if value > bound or bound - value > gap * max(abs(bound), 1):
         return None
     return value, bound
+
+
+def _slew_needed(models: list[_Model]) -> bool:
+    """Whether every plan slews: some spacecraft's battery falls below its minimum even
+    holding, all day with only the bus load, any attitude it can hold without a slew (the
+    one carried in, or any roll state that is not a charge). The battery recursion
+    (:meth:`EnergyUnits.simulate`) is the most charge the model's inequalities allow, and
+    more load never leaves more, so no plan without a slew holds it."""
+    for mod in models:
+        p, e = mod.p, mod.p.energy
+        if e is None or e.eff_in > e.eff_out:
+            continue
+        r0 = p.initial_state()
+        held = (
+            [r0] if r0 is not None else [r for r in range(len(p.roll_states)) if not p.is_charge(r)]
+        )
+        off = np.zeros(p.n_bins, bool)
+        if all(e.simulate(np.full(p.n_bins, r), off, off, off, off).min() < e.floor for r in held):
+            return True
+    return False
 
 
 def hint_values(m: cp_model.CpModel) -> dict[int, int]:

@@ -1020,6 +1020,220 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
     return out
 
 
+def _pointable(p: PlanProblem, n_sources: int) -> BoolArray:
+    """(sources, bins): where a scan on each source may point (scan window, a link or a
+    recording gap, no blackout)."""
+    state_source = np.asarray(p.state_source)
+    out = np.zeros((n_sources, p.n_bins), bool)
+    for s in range(n_sources):
+        rolls = state_source == s
+        ok = p.scan_ok[rolls].any(axis=0) & ~p.blocked
+        if not p.record_block_bins:
+            ok &= p.link_ok[rolls].any(axis=(0, 1))
+        out[s] = ok
+    return out
+
+
+def scan_runs_bound(
+    p: PlanProblem, start: IntArray, more: IntArray | None = None, runs_out: list[Any] | None = None
+) -> int:
+    """An upper bound on what a plan's scans are worth, by dynamic programming over the
+    bins: the best choice of runs of pointable bins (:func:`_pointable`), each on one
+    source and at least ``min_scan_bins`` long, within each UTC day's budget, a bin of
+    source ``s`` worth ``start[s, b]`` where a run starts and ``more[s, b]`` where it goes
+    on (``more`` defaults to ``start``). Every plan's scans are such runs (the horizon cuts
+    none short; two sources are a slew apart), so no plan scores more where its worth is
+    at most this; rolls, slews, handovers, desaturations and the battery are left out.
+    State: each source's run length up to the minimum, or none, and the budget used that
+    day. ``runs_out``: given, it receives the best runs' bins, (sources, bins) bool."""
+    nb, lo = p.n_bins, max(1, p.min_scan_bins)
+    start = np.atleast_2d(np.asarray(start, np.int64))
+    more = start if more is None else np.atleast_2d(np.asarray(more, np.int64))
+    ns = start.shape[0]
+    possible = _pointable(p, ns)
+    caps = {int(d): max(0, p.budget_for(int(d))) for d in np.unique(p.day).tolist()}
+    top = max(caps.values(), default=0)
+    if nb == 0 or top == 0:
+        if runs_out is not None:
+            runs_out.append(np.zeros((ns, nb), bool))
+        return 0
+    neg = np.int64(-(1 << 60))
+    # After bin b: off[u], bin b not scanned; run[s, l - 1, u], bin b the l-th bin of a run
+    # on source s (l capped at lo); u bins of the day's budget used
+    off = np.full(top + 1, neg, np.int64)
+    off[0] = 0
+    run = np.full((ns, lo, top + 1), neg, np.int64)
+    trace = runs_out is not None
+    ended: list[Any] = []  # per bin: the source whose run ended (-1: none), per u
+    kept: list[Any] = []  # per bin: whether a full run went on (else it just got full)
+    reset: dict[int, tuple[Any, Any]] = {}  # at a day's first bin: the u each state had
+    day = p.day[0]
+    for b in range(nb):
+        if p.day[b] != day:
+            day = p.day[b]
+            if trace:
+                reset[b] = (int(off.argmax()), run.argmax(axis=2))
+            off[0], off[1:] = off.max(), neg
+            run[:, :, 0], run[:, :, 1:] = run.max(axis=2), neg
+        cap = caps[int(day)]
+        nxt = np.full_like(run, neg)
+        went_on = np.zeros((ns, top + 1), bool)
+        if cap > 0:
+            w0, w1 = start[:, b, None], more[:, b, None]
+            if lo > 1:
+                nxt[:, 0, 1:] = off[None, :-1] + w0
+                nxt[:, 1:, 1:] = run[:, :-1, :-1] + w1[:, :, None]
+                on_full = run[:, lo - 1, :-1] + w1
+            else:
+                nxt[:, 0, 1:] = off[None, :-1] + w0
+                on_full = run[:, 0, :-1] + w1
+            went_on[:, 1:] = on_full > nxt[:, lo - 1, 1:]
+            nxt[:, lo - 1, 1:] = np.maximum(nxt[:, lo - 1, 1:], on_full)
+            nxt[~possible[:, b]] = neg
+            nxt[:, :, cap + 1 :] = neg
+        full = run[:, lo - 1]
+        if trace:
+            best_src = full.argmax(axis=0)
+            ended.append(np.where(full.max(axis=0) > off, best_src, -1))
+            kept.append(went_on)
+        off = np.maximum(off, full.max(axis=0))  # a run may end once long enough
+        run = nxt
+    value = int(max(off.max(), run[:, lo - 1].max(), 0))
+    if trace:
+        assert runs_out is not None
+        runs_out.append(_trace_runs(off, run, ended, kept, reset, lo, nb, ns))
+    return value
+
+
+def _trace_runs(
+    off: Any,
+    run: Any,
+    ended: list[Any],
+    kept: list[Any],
+    reset: dict[int, Any],
+    lo: int,
+    nb: int,
+    ns: int,
+) -> BoolArray:
+    """The bins of the best runs :func:`scan_runs_bound` found, walked back from the end."""
+    on = np.zeros((ns, nb), bool)
+    full = run[:, lo - 1]
+    if off.max() >= full.max():
+        src, length, u = -1, 0, int(off.argmax())
+    else:
+        src, u = (int(x) for x in np.unravel_index(full.argmax(), full.shape))
+        length = lo
+    for b in range(nb - 1, -1, -1):
+        # the state after bin b is (src, length, u); find the one after bin b - 1
+        if src < 0:
+            prev = int(ended[b][u])
+            if prev >= 0:
+                src, length = prev, lo
+        else:
+            on[src, b] = True
+            u -= 1
+            if length == lo and kept[b][src, u + 1]:
+                pass  # the run was full already
+            elif length == 1:
+                src, length = -1, 0
+            else:
+                length -= 1
+        if b in reset and b > 0:
+            u_off, u_run = reset[b]
+            u = u_off if src < 0 else int(u_run[src, length - 1])
+    return on
+
+
+#: subgradient rounds of :func:`cell_runs_bound`'s Lagrangian, at most
+LAGRANGE_ROUNDS = 20
+
+
+def cell_runs_bound(
+    p: PlanProblem, legal: BoolArray, target: int | None = None, rounds: int = LAGRANGE_ROUNDS
+) -> int:
+    """An upper bound on a plan's weighted cells (hundredths) that counts the budget and
+    the minimum scan. Each cell, at its best weight ``w``, is a set of bins where some
+    telescope row of its source sees it and a legal scan (``legal``,
+    :func:`legal_scan_bins`) could take data; a plan fills it only by entering one of that
+    set's runs. A credit ``lam <= w`` for each run a scan enters, plus ``w - lam`` for
+    every cell, is a bound for any ``lam`` in [0, w] (Lagrangian relaxation of "each cell
+    counts once"), and :func:`scan_runs_bound` finds the best runs for it. ``lam`` starts
+    at ``w`` (or at 0, where that bound is less) and moves by subgradient steps (Polyak's,
+    towards ``target``, a plan's value when known) where the best runs enter a cell twice
+    or more, or never; the least bound is kept, and the rounds stop once it reaches
+    ``target``."""
+    ns, nb = len(p.sources), p.n_bins
+    state_source = np.asarray(p.state_source)
+    row_source = np.asarray(p.row_source)
+    weights = np.asarray(p.weights, np.int64)
+    src, first, last, key, w_cell = [], [], [], [], []
+    n_keys = 0
+    for s in range(ns):
+        rows = np.flatnonzero(row_source == s)
+        ok = legal[state_source == s].any(axis=0)
+        kk, bb = np.nonzero((p.cell[rows] >= 0) & p.long[rows] & ok[None, :])
+        if not bb.size:
+            continue
+        cc = p.cell[rows][kk, bb]
+        best = np.zeros(int(cc.max()) + 1, np.int64)
+        np.maximum.at(best, cc, weights[rows][kk])
+        pairs = np.unique(np.stack([cc, bb], axis=1), axis=0)  # sorted by cell, then bin
+        c, b = pairs[:, 0], pairs[:, 1]
+        opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] != b[:-1] + 1)]
+        closes = np.r_[opens[1:], True]
+        used, index = np.unique(c, return_inverse=True)
+        src.append(np.full(int(opens.sum()), s))
+        first.append(b[opens])
+        last.append(b[closes])
+        key.append(n_keys + index[opens])
+        w_cell.append(best[used])
+        n_keys += used.size
+    if not n_keys:
+        return 0
+    src_r, first_r, last_r, key_r = (np.concatenate(x) for x in (src, first, last, key))
+    w = np.concatenate(w_cell)
+    lam = w.copy()
+    best_bound: int | None = None
+    theta, stale = 1.0, 0
+    for _ in range(max(1, rounds)):
+        start = np.zeros((ns, nb + 1), np.int64)
+        more = np.zeros((ns, nb), np.int64)
+        credit = lam[key_r]
+        np.add.at(start, (src_r, first_r), credit)
+        np.add.at(start, (src_r, last_r + 1), -credit)
+        np.add.at(more, (src_r, first_r), credit)
+        found: list[Any] = []
+        value = scan_runs_bound(p, np.cumsum(start, axis=1)[:, :nb], more, found)
+        bound = int((w - lam).sum()) + value
+        if best_bound is None and int(w.sum()) < bound:
+            # Every cell once (no credit) is the better start: where the runs reach most
+            # cells again and again, as when the budget binds.
+            lam = np.zeros_like(w)
+            bound, found = int(w.sum()), [np.zeros((ns, nb), bool)]
+        if best_bound is None or bound < best_bound:
+            best_bound, stale = bound, 0
+        else:
+            stale += 1
+            if stale >= 3:
+                theta, stale = theta / 2, 0
+        if target is None or best_bound <= target or theta < 1e-3:
+            break
+        on = found[0]
+        entry = on & ~np.concatenate([np.zeros((ns, 1), bool), on[:, :-1]], axis=1)
+        seen = np.concatenate([np.zeros((ns, 1), np.int64), np.cumsum(entry, axis=1)], axis=1)
+        # A run is entered where a scan holds its first bin or starts inside it.
+        entered = on[src_r, first_r] | (seen[src_r, last_r + 1] > seen[src_r, first_r + 1])
+        g = np.bincount(key_r, weights=entered, minlength=n_keys) - 1.0
+        g[(g < 0) & (lam >= w)] = 0.0  # a credit already at its cell's weight stays there
+        norm = float((g * g).sum())
+        if norm == 0.0:
+            break
+        step = theta * (bound - target) / norm
+        lam = np.clip(np.round(lam - step * g), 0, w).astype(np.int64)
+    assert best_bound is not None
+    return best_bound
+
+
 def score(problem: PlanProblem, plan: Any) -> dict[str, Any]:
     """Objective figures of a plan's data bins (a :class:`Decisions`), whatever the planner."""
     seen = problem.taken(plan)

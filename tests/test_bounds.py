@@ -1,0 +1,173 @@
+"""The planner's bounds against exhaustive search: every way to point a few bins."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from tests.test_planner import NB, arrays, tiny, units
+from vlbisched.planning.problem import (
+    PlanProblem,
+    cell_runs_bound,
+    legal_scan_bins,
+    scan_runs_bound,
+)
+
+N = 8  # bins that may point; the rest of the tiny horizon may not
+DAY = np.r_[np.zeros(4, np.int64), np.ones(NB - 4, np.int64)]
+
+
+def random_problem(rng: np.random.Generator, n_sources: int) -> PlanProblem:
+    """``n_sources`` sources, a roll state and a telescope row each; the first N bins may
+    point where a random mask allows; random cells (several bins share some)."""
+    a = arrays(n_rolls=n_sources, n_tel=n_sources)
+    for s in range(n_sources):
+        ok = rng.random(N) < 0.8
+        a.scan_ok[s, :N] = a.link_ok[s, 0, :N] = ok
+        seen = ok & (rng.random(N) < 0.7)
+        a.visible[s, :N] = a.long[s, :N] = seen
+        a.cell[s, :N] = np.where(seen, rng.integers(0, 3, N), -1)
+    return tiny(
+        a,
+        roll_states=[0.0] * n_sources,
+        telescopes=["T"] * n_sources,
+        weights=rng.integers(1, 4, n_sources) * 100,
+        sources=tuple("AB"[:n_sources]),
+        state_source=tuple(range(n_sources)),
+        row_source=np.arange(n_sources),
+        slew_matrix=np.ones((n_sources, n_sources), np.int64) - np.eye(n_sources, dtype=np.int64),
+        source=",".join("AB"[:n_sources]),
+        min_scan_bins=int(rng.integers(1, 4)),
+        budget_bins=int(rng.integers(2, 7)),
+        day=DAY,
+        n_cells=3,
+    )
+
+
+def pointings(p: PlanProblem, n_sources: int):  # type: ignore[no-untyped-def]
+    """Every legal way to point the first N bins: -1 (not) or a source per bin, runs of
+    one source at least the minimum scan, two sources never back to back, each day
+    within its budget."""
+    ok = p.scan_ok[:, :N] & p.link_ok[:, 0, :N]
+    for choice in itertools.product(range(-1, n_sources), repeat=N):
+        c = np.array(choice)
+        if any(x >= 0 and not ok[x, b] for b, x in enumerate(choice)):
+            continue
+        if any(x >= 0 and y >= 0 and x != y for x, y in itertools.pairwise(choice)):
+            continue
+        edges = np.flatnonzero(np.diff(np.r_[-1, c, -1]) != 0)
+        lengths = [(hi - lo, c[lo]) for lo, hi in itertools.pairwise(edges)]
+        if any(n < p.min_scan_bins for n, x in lengths if x >= 0):
+            continue
+        if any(((c >= 0) & (DAY[:N] == d)).sum() > p.budget_bins for d in (0, 1)):
+            continue
+        yield c
+
+
+def test_the_scan_runs_bound_is_the_best_pointing_and_traces_it() -> None:
+    rng = np.random.default_rng(7)
+    for n_sources in (1, 2):
+        for _ in range(25):
+            p = random_problem(rng, n_sources)
+            start = np.zeros((n_sources, NB), np.int64)
+            more = np.zeros((n_sources, NB), np.int64)
+            start[:, :N] = rng.integers(0, 50, (n_sources, N))
+            more[:, :N] = rng.integers(0, 50, (n_sources, N))
+
+            def worth(c: np.ndarray) -> int:
+                return sum(
+                    int(start[x, b] if b == 0 or c[b - 1] != x else more[x, b])
+                    for b, x in enumerate(c.tolist())
+                    if x >= 0
+                )
+
+            best = max(worth(c) for c in pointings(p, n_sources))
+            found: list[np.ndarray] = []
+            assert scan_runs_bound(p, start, more, found) == best
+            on = found[0]
+            assert not on[:, N:].any() and (on.sum(axis=0) <= 1).all()
+            traced = np.where(on[:, :N].any(axis=0), on[:, :N].argmax(axis=0), -1)
+            assert any(np.array_equal(traced, c) for c in pointings(p, n_sources))
+            assert worth(traced) == best
+
+
+def test_the_cell_bound_is_never_below_the_best_coverage() -> None:
+    # Each cell counts once, at the best weight of a row that fills it; the bound, with
+    # its Lagrangian rounds run towards the optimum itself, stays at or above it.
+    rng = np.random.default_rng(11)
+    tighter = 0
+    for n_sources in (1, 2):
+        for _ in range(25):
+            p = random_problem(rng, n_sources)
+            legal = legal_scan_bins(p)
+            best = 0
+            for c in pointings(p, n_sources):
+                filled: dict[int, int] = {}
+                for b, x in enumerate(c.tolist()):
+                    if x >= 0 and legal[x, b] and p.cell[x, b] >= 0:
+                        key = 100 * x + int(p.cell[x, b])  # cells of each source are its own
+                        filled[key] = max(filled.get(key, 0), int(p.weights[x]))
+                best = max(best, sum(filled.values()))
+            assert cell_runs_bound(p, legal) >= best
+            assert cell_runs_bound(p, legal, target=best) >= best
+            every = sum(
+                int(p.weights[x]) * np.unique(p.cell[x][legal[x] & (p.cell[x] >= 0)]).size
+                for x in range(n_sources)
+            )
+            tighter += cell_runs_bound(p, legal, target=best) < every
+    assert tighter > 0  # the budget and the minimum scan do bind on some of them
+
+
+def _tie_break_optimum(p: PlanProblem) -> float:
+    """The second phase's optimum, searched and proven by CP-SAT on the whole model."""
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _Model, tidy_scale
+
+    mod = _Model(p, model=cp_model.CpModel())
+    mod.build()
+    mod.m.maximize(tidy_scale([p]) * mod.time_expr() + mod.tidy_expr())
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1
+    assert solver.solve(mod.m) == cp_model.OPTIMAL
+    return solver.objective_value
+
+
+def test_the_fewest_desaturations_are_what_a_search_finds() -> None:
+    # Nothing to observe: the tie-break is minus the desaturations alone, and the count
+    # the clock allows (carried in, forced, every 7 bins) is the proven optimum.
+    from dataclasses import replace
+
+    from vlbisched.planning.greedy import greedy_result
+    from vlbisched.planning.planner import _Model, solve
+    from vlbisched.planning.problem import PlanState
+
+    base = tiny(arrays(), desat_max_bins=7, desat_bins=2)
+    for since_bins, forced in [(0, ()), (6, ()), (7, ()), (3, (4,)), (0, (9, 20))]:
+        p = replace(
+            base, state=PlanState(since_desat_s=60.0 * since_bins), forced_desat_bins=forced
+        )
+        fewest = _Model(p).fewest_desats()
+        assert -fewest == _tie_break_optimum(p)
+        tie = solve(p, hints=greedy_result([p]).plans).phases[1]
+        assert tie["status"] == "OPTIMAL" and tie["value"] == -fewest and "proof" in tie
+
+
+def test_a_slew_the_battery_forces_is_proven_with_no_search() -> None:
+    # Pointing at the source drains the battery below its floor within the horizon; the
+    # one turn to the Sun that greedy makes is the fewest, as a search confirms.
+    from vlbisched.planning.greedy import add_charges, greedy_plan
+    from vlbisched.planning.planner import solve
+    from vlbisched.planning.problem import add_charge_states
+    from vlbisched.planning.result import power_ok
+
+    e = units(bus=10, floor=50, soc0=100)
+    p = add_charge_states(
+        tiny(arrays(), energy=e, soc0_wh=1.0), np.array([2]), np.full(NB, 30, dtype=np.int64)
+    )
+    hint = add_charges(p, greedy_plan(p))
+    assert power_ok(p, hint) and hint.slew.any()
+    tie = solve(p, hints=[hint]).phases[1]
+    assert tie["status"] == "OPTIMAL" and "proof" in tie and "branches" not in tie
+    assert tie["value"] == _tie_break_optimum(p) == -1
