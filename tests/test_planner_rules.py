@@ -236,11 +236,12 @@ def test_greedy_charges_in_idle_stretches() -> None:
     from vlbisched.planning.problem import add_charge_states
     from vlbisched.planning.result import power_ok
 
+    assert not power_ok(_drained(), greedy_plan(_drained()))
     charged = add_charge_states(_drained(), np.array([2]), np.full(NB, 30, dtype=np.int64))
-    idle = greedy_plan(charged)
-    assert not power_ok(charged, idle)
-    plan = add_charges(charged, idle)
+    plan = greedy_plan(charged)
     assert power_ok(charged, plan)
+    again = add_charges(charged, plan)  # a charge already made is kept as it is
+    assert np.array_equal(again.roll, plan.roll) and np.array_equal(again.slew, plan.slew)
     # Out after the first bin (which names the attitude), and at the Sun to the end: the
     # state carried on is the charge.
     assert runs(plan.slew) == [(1, 3)]
@@ -302,3 +303,29 @@ def test_a_half_day_ends_on_its_desaturation_deadline(bhex) -> None:  # type: ig
     # A minute carried in puts the deadline a bin inside the horizon: one is due.
     late = validate(replace(s, state_in=PlanState(since_desat_s=60.0)))
     assert [v.rule for v in late] == ["desat"]
+
+
+def test_greedy_charges_between_scans_where_the_battery_binds() -> None:
+    # Windows 2-9 and 16-23, a cell per bin. A scan bin costs 30 units and an idle one 10,
+    # from 400 to a floor of 50: pointing at the source all day, the battery carries the
+    # first scan and not the second. Turned to the Sun in 10-15 (2 bins each way, 200 a
+    # bin there) it carries both, and the pipeline sees that the battery binds.
+    from vlbisched.pipeline import _battery_binds
+    from vlbisched.planning.greedy import greedy_plan
+    from vlbisched.planning.problem import add_charge_states
+    from vlbisched.planning.result import power_ok
+
+    a = arrays()
+    for lo, hi in ((2, 10), (16, NB)):
+        a.scan_ok[0, lo:hi] = a.link_ok[0, 0, lo:hi] = True
+    put_cells(a, 0, list(range(2, 10)) + list(range(16, NB)), list(range(16)))
+    e = units(bus=10, observing=20, floor=50, soc0=400)
+    p = tiny(a, energy=e, soc0_wh=4.0)
+    assert _battery_binds(p)
+    pointing = greedy_plan(p)
+    assert power_ok(p, pointing) and not pointing.scan[16:].any()
+    charged = add_charge_states(p, np.array([2]), np.full(NB, 200, dtype=np.int64))
+    plan = greedy_plan(charged)
+    assert power_ok(charged, plan)
+    assert plan.scan[2:10].all() and plan.scan[16:].all()
+    assert (plan.roll == 1).any()  # at the Sun in between

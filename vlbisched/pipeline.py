@@ -27,7 +27,7 @@ from vlbisched.core.times import TimeLike, utc_datetime
 from vlbisched.core.uv import loss_percent, uv_points
 from vlbisched.errors import ScenarioError
 from vlbisched.planning.events import applies_to, apply_events, with_blackouts, with_events
-from vlbisched.planning.greedy import add_charges, greedy_result
+from vlbisched.planning.greedy import add_charges, greedy_plan, greedy_result
 from vlbisched.planning.planner import power_cost, solve
 from vlbisched.planning.problem import (
     Coupling,
@@ -221,16 +221,19 @@ def _plan(
     if request.planner == "greedy":
         result = greedy
     else:
-        # Where pointing at the sources cannot keep the battery up, CP-SAT may also turn
-        # the array to the Sun between scans.
-        problems = [
+        # Where the battery binds (pointing at the sources, it cannot carry the plan that
+        # ignores it), CP-SAT and greedy may also turn the array to the Sun between scans.
+        charged = [
             with_charge_states(p, tls)
             if c.power is not None
             and c.power.charge_attitude == "when_needed"
-            and not power_ok(p, g)
+            and (not power_ok(p, g) or _battery_binds(p))
             else p
             for p, tls, c, g in zip(problems, by_source, crafts, greedy.plans, strict=True)
         ]
+        if any(a is not b for a, b in zip(charged, problems, strict=True)):
+            problems = charged
+            greedy = greedy_result(problems, couplings)
         bar.note("CP-SAT")
         fixed = 0
         if request.hints:
@@ -300,6 +303,12 @@ def _end_pinned_scans(p: PlanProblem, hint: Decisions, fixed: int) -> PlanProble
     scan_ok[:, fixed] = False
     link_ok[:, :, fixed] = False
     return replace(p, scan_ok=scan_ok, link_ok=link_ok)
+
+
+def _battery_binds(p: PlanProblem) -> bool:
+    """Whether the battery cuts the greedy plan: the plan made with no battery at all
+    falls below its minimum."""
+    return not power_ok(p, greedy_plan(replace(p, energy=None)))
 
 
 def _budget_left(p: PlanProblem, h: Horizon, used: Mapping[date, float]) -> dict[int, int]:

@@ -82,7 +82,7 @@ def _in_turn(
         start = pointed(free)
         plan = chooser(start)
         if start is not free:
-            plan = _charged_start(free, plan)
+            plan = add_charges(free, _charged_start(free, _without_charges(free, plan)))
         plans.append(plan)
         for s in range(len(p.stations)):
             held[s] += plan.station == s
@@ -342,7 +342,8 @@ def _complete(p: PlanProblem, scan_roll: np.ndarray) -> Decisions:
         station[scan_roll < 0] = -1
         slew = _data_only(p, scan_roll, station, desat, fixed_roll)
     roll = _roll_track(p, scan_roll, slew, fixed_roll)
-    return Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
+    plan = Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
+    return add_charges(p, plan)
 
 
 def _obey_roles(p: PlanProblem, scan_roll: np.ndarray) -> bool:
@@ -582,14 +583,19 @@ def _fit_battery(
     station: np.ndarray,
     fixed_roll: int | None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Shorten (or drop) the scan before each point where the battery would fall too low;
-    when the bus alone drains it, the plan stays as it is (and fails the power check)."""
+    """Shorten (or drop) the scan before each point where the battery would fall too low,
+    with the array turned to the Sun in every idle stretch that holds a charge
+    (:func:`add_charges`, where the problem has charge states); when the bus alone drains
+    it, the plan stays as it is (and fails the power check)."""
     e = p.energy
     assert e is not None
     saving = max(1, (e.observing + e.link) * e.eff_out // 1000)
     while True:
         roll = _roll_track(p, scan_roll, slew, fixed_roll)
-        soc = e.simulate(roll, scan_roll >= 0, station >= 0, slew, desat)
+        held = add_charges(
+            p, Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
+        )
+        soc = e.simulate(held.roll, scan_roll >= 0, station >= 0, held.slew, desat)
         low = np.flatnonzero(soc < e.floor)
         if not low.size:
             return slew, station
@@ -670,6 +676,25 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
         slew[hi - back : hi] = True
         roll[hi - back : hi] = -1
     return Decisions(roll=roll, scan=plan.scan, station=plan.station, desat=plan.desat, slew=slew)
+
+
+def _without_charges(p: PlanProblem, plan: Decisions) -> Decisions:
+    """``plan`` holding the pointing attitude where it charges, its turns out and back
+    removed (undoes :func:`add_charges`)."""
+    if not p.charge_home:
+        return plan
+    roll, slew = plan.roll.copy(), plan.slew.copy()
+    at_sun = np.array([r >= 0 and p.is_charge(int(r)) for r in roll.tolist()], bool)
+    for a, b in runs(at_sun):
+        home = p.charge_home[int(roll[a])]
+        lo, hi = a, b
+        while lo > 0 and slew[lo - 1]:
+            lo -= 1
+        while hi < p.n_bins and slew[hi]:
+            hi += 1
+        roll[lo:hi] = home
+        slew[lo:hi] = False
+    return replace(plan, roll=roll, slew=slew)
 
 
 def _charged_start(p: PlanProblem, plan: Decisions) -> Decisions:
