@@ -65,6 +65,15 @@ def pointings(p: PlanProblem, n_sources: int):  # type: ignore[no-untyped-def]
         yield c
 
 
+def _worth(c: np.ndarray, start: np.ndarray, more: np.ndarray) -> int:
+    """A pointing's worth: ``start`` where a run of a source begins, ``more`` after."""
+    return sum(
+        int(start[x, b] if b == 0 or c[b - 1] != x else more[x, b])
+        for b, x in enumerate(c.tolist())
+        if x >= 0
+    )
+
+
 def test_the_scan_runs_bound_is_the_best_pointing_and_traces_it() -> None:
     rng = np.random.default_rng(7)
     for n_sources in (1, 2):
@@ -75,21 +84,14 @@ def test_the_scan_runs_bound_is_the_best_pointing_and_traces_it() -> None:
             start[:, :N] = rng.integers(0, 50, (n_sources, N))
             more[:, :N] = rng.integers(0, 50, (n_sources, N))
 
-            def worth(c: np.ndarray) -> int:
-                return sum(
-                    int(start[x, b] if b == 0 or c[b - 1] != x else more[x, b])
-                    for b, x in enumerate(c.tolist())
-                    if x >= 0
-                )
-
-            best = max(worth(c) for c in pointings(p, n_sources))
+            best = max(_worth(c, start, more) for c in pointings(p, n_sources))
             found: list[np.ndarray] = []
             assert scan_runs_bound(p, start, more, found) == best
             on = found[0]
             assert not on[:, N:].any() and (on.sum(axis=0) <= 1).all()
             traced = np.where(on[:, :N].any(axis=0), on[:, :N].argmax(axis=0), -1)
             assert any(np.array_equal(traced, c) for c in pointings(p, n_sources))
-            assert worth(traced) == best
+            assert _worth(traced, start, more) == best
 
 
 def test_the_cell_bound_is_never_below_the_best_coverage() -> None:

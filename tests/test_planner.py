@@ -435,4 +435,3 @@ def test_fixed_bins_keep_the_hint_and_a_hint_that_breaks_a_rule_is_not_trusted()
     assert broken.feasible and broken.objective == 1.0
     with pytest.raises(ValueError, match="give hints"):
         solve(p, fixed=10)
-
