@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 
-from tests.test_planner import NB, arrays, tiny, units
+from tests.test_planner import NB, arrays, put_cells, tiny, units
 from vlbisched.planning.problem import (
     PlanProblem,
     cell_runs_bound,
@@ -121,14 +121,16 @@ def test_the_cell_bound_is_never_below_the_best_coverage() -> None:
     assert tighter > 0  # the budget and the minimum scan do bind on some of them
 
 
-def _tie_break_optimum(p: PlanProblem) -> float:
-    """The second phase's optimum, searched and proven by CP-SAT on the whole model."""
+def _tie_break_optimum(p: PlanProblem, cells: float = 0.0) -> float:
+    """The second phase's optimum, searched and proven by CP-SAT on the whole model with
+    at least ``cells`` weighted cells (the first phase's value)."""
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import _Model, tidy_scale
 
     mod = _Model(p, model=cp_model.CpModel())
     mod.build()
+    mod.m.add(sum(w * y for w, y in mod.cell_terms()) >= round(100 * cells))
     mod.m.maximize(tidy_scale([p]) * mod.time_expr() + mod.tidy_expr())
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = 1
@@ -173,3 +175,60 @@ def test_a_slew_the_battery_forces_is_proven_with_no_search() -> None:
     tie = solve(p, hints=[hint]).phases[1]
     assert tie["status"] == "OPTIMAL" and "proof" in tie and "branches" not in tie
     assert tie["value"] == _tie_break_optimum(p) == -1
+
+
+def test_the_forced_scan_bins_are_those_every_best_pointing_scans() -> None:
+    from vlbisched.planning.problem import forced_scan_bins
+
+    rng = np.random.default_rng(5)
+    for n_sources in (1, 2):
+        for _ in range(25):
+            p = random_problem(rng, n_sources)
+            weight = np.zeros((n_sources, NB), np.int64)
+            weight[:, :N] = rng.integers(0, 4, (n_sources, N))  # ties, so several optima
+            worths = [(_worth(c, weight, weight), c) for c in pointings(p, n_sources)]
+            best = max(w for w, _ in worths)
+            every = np.ones(NB, bool)
+            for w, c in worths:
+                if w == best:
+                    every[:N] &= c >= 0
+            every[N:] = False
+            value, forced = forced_scan_bins(p, weight)
+            assert value == best
+            assert forced.tolist() == every.tolist()
+
+
+def test_a_tie_break_proven_with_no_search_is_the_searched_optimum() -> None:
+    # Two roll states with windows apart, cells, a budget and a desaturation clock: where
+    # the start's data reaches its bound, the bins every best plan scans and the fewest
+    # slews and desaturations off them prove the tie-break; a full search must agree.
+    from vlbisched.planning.greedy import greedy_result
+    from vlbisched.planning.planner import solve
+
+    rng = np.random.default_rng(3)
+    proven = 0
+    for _ in range(30):
+        a = arrays(n_rolls=2, n_tel=2)
+        for r in range(2):
+            lo = int(rng.integers(0, NB - 8))
+            hi = lo + int(rng.integers(4, 9))
+            a.scan_ok[r, lo:hi] = a.link_ok[r, 0, lo:hi] = True
+            bins = list(range(lo, hi))
+            put_cells(a, r, bins, rng.integers(0, 4, len(bins)).tolist())
+        p = tiny(
+            a,
+            budget_bins=int(rng.integers(4, 12)),
+            min_scan_bins=int(rng.integers(1, 4)),
+            desat_max_bins=int(rng.integers(6, 14)),
+            desat_bins=1,
+        )
+        hint = greedy_result([p])
+        if not hint.feasible:
+            continue
+        cells, tie = solve(p, hints=hint.plans).phases
+        optimum = _tie_break_optimum(p, cells["value"])
+        assert tie["value"] <= optimum <= tie["bound"]
+        if "proof" in tie and tie["status"] == "OPTIMAL":
+            assert tie["value"] == optimum
+            proven += 1
+    assert proven >= 5

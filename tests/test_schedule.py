@@ -40,12 +40,12 @@ def test_reference_day_is_reproduced(planned: Path) -> None:
     for key in ("status", "objective", "bound", "gap"):
         assert sv[key] == ref_sv[key], key
     assert sv["objective"] <= sv["bound"]
-    # The cell phase is proven; the tie-break stopped within its gap and says so, never as
-    # OPTIMAL beside a bound it did not reach.
+    # Both phases are proven with no search: the start reaches the cell bound, and its
+    # data, slews and desaturations reach the tie-break's bound.
     cells, tie = sv["phases"]
     assert cells["status"] == "OPTIMAL" and cells["value"] == cells["bound"]
-    assert tie["status"] == "FEASIBLE" and tie["value"] < tie["bound"]
-    assert 0 < tie["gap"] <= 0.005 and "tie_break_gap" in tie["note"]
+    assert tie["status"] == "OPTIMAL" and tie["value"] == tie["bound"] and tie["gap"] == 0
+    assert "proof" in tie and "branches" not in tie
     kinds = {a["kind"] for a in new["activities"]}
     assert {"scan", "link", "desaturation"} <= kinds
     for a in new["activities"]:

@@ -307,7 +307,16 @@ def _end_pinned_scans(p: PlanProblem, hint: Decisions, fixed: int) -> PlanProble
 
 def _battery_binds(p: PlanProblem) -> bool:
     """Whether the battery cuts the greedy plan: the plan made with no battery at all
-    falls below its minimum."""
+    falls below its minimum. Not looked for where the battery carries a scan with a link
+    in every bin a scan could hold, at each bin's best attitude (most days)."""
+    e = p.energy
+    if e is None:
+        return False
+    window = p.scan_ok.any(axis=0) & ~p.blocked
+    best = np.asarray(e.gen)[: len(p.roll_states)].argmax(axis=0)
+    off = np.zeros(p.n_bins, bool)
+    if e.simulate(best, window, window, off, off).min() >= e.floor:
+        return False
     return not power_ok(p, greedy_plan(replace(p, energy=None)))
 
 

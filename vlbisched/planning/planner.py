@@ -49,6 +49,7 @@ from vlbisched.planning.problem import (
     Coupling,
     PlanProblem,
     cell_runs_bound,
+    forced_scan_bins,
     legal_scan_bins,
     rest_mask,
     scan_runs_bound,
@@ -640,31 +641,52 @@ class _Model:
     def tidy_expr(self) -> Any:
         return sum(c * v for c, v in self.tidy_terms())
 
-    def fewest_desats(self) -> int:
+    def fewest_desats(self, scanned: np.ndarray | None = None) -> int:
         """The fewest desaturations a plan makes: each as late as the clock allows (the
-        one carried in first), forced ones where they are; scans, slews and blackouts
-        left out, so no plan makes fewer."""
+        one carried in first) and, where given, off the bins ``scanned`` (a plan's scans
+        hold them), forced ones where they are; slews and other scans left out, so no such
+        plan makes fewer."""
         p = self.p
-        nb, gap = p.n_bins, p.desat_max_bins
+        nb, gap, d = p.n_bins, p.desat_max_bins, p.desat_bins
+        busy = p.blocked if scanned is None else p.blocked | scanned
+        held = np.concatenate(([0], np.cumsum(busy)))
+        free = [x for x in range(nb - d + 1) if held[x + d] == held[x]]
         forced = sorted(set(p.forced_desat_bins))
         # The start carried in, at bin -since; the next is due within ``gap`` of each.
         last = -math.ceil(p.state.since_desat_s / p.resolution_s - 1e-9)
-        lo, free = 0, 0
+        lo, placed = 0, 0
         while last + gap < nb:
             hi = last + gap
             inside = [b for b in forced if lo <= b <= hi]
-            last = inside[-1] if inside else min(hi, nb - p.desat_bins)
-            if last < lo:
-                break  # no room: the model is infeasible, and any count is a bound
-            free += not inside
+            room = [x for x in free if lo <= x <= hi]
+            if inside:
+                last = inside[-1]
+            elif room:
+                last, placed = room[-1], placed + 1
+            else:
+                break  # no room: no such plan, and any count is a bound
             lo = last + 1
-        return len(forced) + free
+        return len(forced) + placed
 
-    def data_bound(self) -> int:
-        """An upper bound on :meth:`time_expr`: the best runs of scan bins within each
-        day's budget (:func:`scan_runs_bound`), each bin worth the most weight that a data
-        literal holds there and a legal scan can reach (:func:`legal_scan_bins`; at most
-        one source a bin carries data, and only scan bins do)."""
+    def fewest_slews(self, scanned: np.ndarray) -> int:
+        """The fewest changes of attitude state along the bins ``scanned`` (each held at a
+        state whose scan window has it), from the one carried in: a slew each, at least."""
+        p = self.p
+        r0 = p.initial_state()
+        current: set[int] | None = None if r0 is None else {r0}
+        changes = 0
+        for b in np.flatnonzero(scanned).tolist():
+            here = set(np.flatnonzero(p.scan_ok[:, b]).tolist())
+            both = here if current is None else current & here
+            if not both:
+                changes += 1
+                both = here
+            current = both
+        return changes
+
+    def data_weights(self) -> np.ndarray:
+        """(sources, bins): what a scan bin on each source can be worth in weighted data:
+        the most a data literal holds there, where a legal scan can reach it."""
         p = self.p
         legal = legal_scan_bins(p)
         state_source = np.asarray(p.state_source)
@@ -673,7 +695,13 @@ class _Model:
             held = np.array([bool(by_bin[b]) for b in range(p.n_bins)], bool)
             held &= legal[state_source == s].any(axis=0)
             best[s] = np.where(held, w.astype(np.int64), 0)
-        return scan_runs_bound(p, best)
+        return best
+
+    def data_bound(self) -> int:
+        """An upper bound on :meth:`time_expr`: the best runs of scan bins within each
+        day's budget (:func:`scan_runs_bound`) at :meth:`data_weights` (at most one source
+        a bin carries data, and only scan bins do)."""
+        return scan_runs_bound(self.p, self.data_weights())
 
 
 # Only the deterministic limit should end a search, so that a plan does not depend on the
@@ -1434,9 +1462,12 @@ def _within_data_bound(
 ) -> tuple[int, int] | None:
     """The model's hint's value on the second phase and a bound of that phase, when the
     hint is within ``gap`` of it: weighted data at most each day's best runs
-    (:meth:`_Model.data_bound`), the tie-break at most minus the fewest desaturations
-    the clock allows (:meth:`_Model.fewest_desats`), and one slew less where the battery
-    forces one (:func:`_slew_needed`, checked only where that closes the gap).
+    (:meth:`_Model.data_bound`); the tie-break at most minus the fewest desaturations the
+    clock allows (:meth:`_Model.fewest_desats`) and, where the hint's data reaches its
+    bound (so a better plan's does too, and scans every bin that any plan reaching it
+    scans, :func:`forced_scan_bins`), off those bins, with the fewest slews between their
+    attitudes (:meth:`_Model.fewest_slews`); one slew less where the battery forces one
+    (:func:`_slew_needed`, checked only where that closes the gap).
     None when it is not within ``gap``, or the hint is not complete."""
     values = hint_values(m)
     scale = tidy_scale([mod.p for mod in models])
@@ -1449,12 +1480,22 @@ def _within_data_bound(
         return out
 
     try:
-        value = sum(scale * total(mod.time_terms()) + total(mod.tidy_terms()) for mod in models)
+        data_value = sum(total(mod.time_terms()) for mod in models)
+        value = scale * data_value + sum(total(mod.tidy_terms()) for mod in models)
     except KeyError:
         return None
-    data = sum(mod.data_bound() for mod in models)
-    bound = scale * data - sum(mod.fewest_desats() for mod in models)
-    if value == bound - 1 and _slew_needed(models):
+    data, slews, desats = 0, 0, 0
+    for mod in models:
+        most, scanned = forced_scan_bins(mod.p, mod.data_weights())
+        data += most
+        if data_value < most:
+            scanned = np.zeros(mod.p.n_bins, bool)
+        slews += mod.fewest_slews(scanned)
+        desats += mod.fewest_desats(scanned)
+    if data_value < data:
+        slews, desats = 0, sum(mod.fewest_desats() for mod in models)
+    bound = scale * data - slews - desats
+    if value == bound - 1 and slews == 0 and _slew_needed(models):
         bound -= 1
     # Relative to the bound, or absolute under 1 (CP-SAT's convention).
     if value > bound or bound - value > gap * max(abs(bound), 1):

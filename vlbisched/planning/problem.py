@@ -1035,7 +1035,11 @@ def _pointable(p: PlanProblem, n_sources: int) -> BoolArray:
 
 
 def scan_runs_bound(
-    p: PlanProblem, start: IntArray, more: IntArray | None = None, runs_out: list[Any] | None = None
+    p: PlanProblem,
+    start: IntArray,
+    more: IntArray | None = None,
+    runs_out: list[Any] | None = None,
+    idle_out: list[Any] | None = None,
 ) -> int:
     """An upper bound on what a plan's scans are worth, by dynamic programming over the
     bins: the best choice of runs of pointable bins (:func:`_pointable`), each on one
@@ -1045,7 +1049,9 @@ def scan_runs_bound(
     none short; two sources are a slew apart), so no plan scores more where its worth is
     at most this; rolls, slews, handovers, desaturations and the battery are left out.
     State: each source's run length up to the minimum, or none, and the budget used that
-    day. ``runs_out``: given, it receives the best runs' bins, (sources, bins) bool."""
+    day. ``runs_out``: given, it receives the best runs' bins, (sources, bins) bool;
+    ``idle_out``: the best value up to each bin with that bin not scanned, per budget
+    used (:func:`forced_scan_bins` reads it)."""
     nb, lo = p.n_bins, max(1, p.min_scan_bins)
     start = np.atleast_2d(np.asarray(start, np.int64))
     more = start if more is None else np.atleast_2d(np.asarray(more, np.int64))
@@ -1080,13 +1086,9 @@ def scan_runs_bound(
         went_on = np.zeros((ns, top + 1), bool)
         if cap > 0:
             w0, w1 = start[:, b, None], more[:, b, None]
-            if lo > 1:
-                nxt[:, 0, 1:] = off[None, :-1] + w0
-                nxt[:, 1:, 1:] = run[:, :-1, :-1] + w1[:, :, None]
-                on_full = run[:, lo - 1, :-1] + w1
-            else:
-                nxt[:, 0, 1:] = off[None, :-1] + w0
-                on_full = run[:, 0, :-1] + w1
+            nxt[:, 0, 1:] = off[None, :-1] + w0
+            nxt[:, 1:, 1:] = run[:, :-1, :-1] + w1[:, :, None]
+            on_full = run[:, lo - 1, :-1] + w1
             went_on[:, 1:] = on_full > nxt[:, lo - 1, 1:]
             nxt[:, lo - 1, 1:] = np.maximum(nxt[:, lo - 1, 1:], on_full)
             nxt[~possible[:, b]] = neg
@@ -1098,11 +1100,60 @@ def scan_runs_bound(
             kept.append(went_on)
         off = np.maximum(off, full.max(axis=0))  # a run may end once long enough
         run = nxt
+        if idle_out is not None:
+            idle_out.append(off.copy())
     value = int(max(off.max(), run[:, lo - 1].max(), 0))
     if trace:
         assert runs_out is not None
         runs_out.append(_trace_runs(off, run, ended, kept, reset, lo, nb, ns))
     return value
+
+
+def forced_scan_bins(p: PlanProblem, weight: IntArray) -> tuple[int, BoolArray]:
+    """The best value of :func:`scan_runs_bound` (one worth per bin and source, ``weight``)
+    and the bins that every choice of runs reaching it scans: the best value with a bin
+    not scanned, forward to it and backward from it, falls short there. A plan whose
+    scans reach the bound scans these bins."""
+    nb, lo = p.n_bins, max(1, p.min_scan_bins)
+    weight = np.atleast_2d(np.asarray(weight, np.int64))
+    ns = weight.shape[0]
+    idle: list[Any] = []
+    value = scan_runs_bound(p, weight, idle_out=idle)
+    if len(idle) != nb:
+        return value, np.zeros(nb, bool)
+    possible = _pointable(p, ns)
+    caps = {int(d): max(0, p.budget_for(int(d))) for d in np.unique(p.day).tolist()}
+    top = idle[0].size - 1
+    neg = np.int64(-(1 << 60))
+    # After bin b, the best value of the bins after it: back_off[u] from no scan,
+    # back_run[s, l - 1, u] from the l-th bin of a run on s (the horizon end needs l = lo)
+    back_off = np.zeros(top + 1, np.int64)
+    back_run = np.full((ns, lo, top + 1), neg, np.int64)
+    back_run[:, lo - 1] = 0
+    forced = np.zeros(nb, bool)
+    forced[nb - 1] = int((idle[nb - 1] + back_off).max()) < value
+    for b in range(nb - 2, -1, -1):
+        c = b + 1  # the bin the transitions go into
+        cap = caps[int(p.day[c])]
+        ahead_run = back_run.copy()
+        ahead_run[~possible[:, c]] = neg
+        ahead_run[:, :, cap + 1 :] = neg
+        ahead_run[:, :, 0] = neg
+        w = weight[:, c, None]
+        on_off = np.full(top + 1, neg, np.int64)
+        on_off[:-1] = (ahead_run[:, 0, 1:] + w).max(axis=0)
+        new_off = np.maximum(back_off, on_off)
+        new_run = np.full_like(back_run, neg)
+        grown = np.r_[np.arange(1, lo), lo - 1]  # the run's next length, capped
+        new_run[:, :, :-1] = ahead_run[:, grown, 1:] + w[:, :, None]
+        new_run[:, lo - 1] = np.maximum(new_run[:, lo - 1], back_off[None, :])
+        if p.day[c] != p.day[b]:
+            # the budget starts again at bin c: every state after b goes on from u = 0
+            new_off[:] = new_off[0]
+            new_run[:, :, :] = new_run[:, :, :1]
+        back_off, back_run = new_off, new_run
+        forced[b] = int((idle[b] + back_off).max()) < value
+    return value, forced
 
 
 def _trace_runs(
