@@ -1484,16 +1484,16 @@ def _within_data_bound(
         value = scale * data_value + sum(total(mod.tidy_terms()) for mod in models)
     except KeyError:
         return None
-    data, slews, desats = 0, 0, 0
-    for mod in models:
-        most, scanned = forced_scan_bins(mod.p, mod.data_weights())
-        data += most
-        if data_value < most:
-            scanned = np.zeros(mod.p.n_bins, bool)
-        slews += mod.fewest_slews(scanned)
-        desats += mod.fewest_desats(scanned)
+    weights = [mod.data_weights() for mod in models]
+    data = sum(scan_runs_bound(mod.p, w) for mod, w in zip(models, weights, strict=True))
     if data_value < data:
         slews, desats = 0, sum(mod.fewest_desats() for mod in models)
+    else:
+        slews, desats = 0, 0
+        for mod, w in zip(models, weights, strict=True):
+            scanned = forced_scan_bins(mod.p, w)[1]
+            slews += mod.fewest_slews(scanned)
+            desats += mod.fewest_desats(scanned)
     bound = scale * data - slews - desats
     if value == bound - 1 and slews == 0 and _slew_needed(models):
         bound -= 1

@@ -1074,6 +1074,8 @@ def scan_runs_bound(
     kept: list[Any] = []  # per bin: whether a full run went on (else it just got full)
     reset: dict[int, tuple[Any, Any]] = {}  # at a day's first bin: the u each state had
     day = p.day[0]
+    pointable = possible.any(axis=0)
+    empty = False  # no run under way after the bin before
     for b in range(nb):
         if p.day[b] != day:
             day = p.day[b]
@@ -1081,6 +1083,14 @@ def scan_runs_bound(
                 reset[b] = (int(off.argmax()), run.argmax(axis=2))
             off[0], off[1:] = off.max(), neg
             run[:, :, 0], run[:, :, 1:] = run.max(axis=2), neg
+        elif empty and not pointable[b]:
+            # Nothing to scan and no run to end: the state stays as it is.
+            if trace:
+                ended.append(np.full(top + 1, -1))
+                kept.append(np.zeros((ns, top + 1), bool))
+            if idle_out is not None:
+                idle_out.append(off.copy())
+            continue
         cap = caps[int(day)]
         nxt = np.full_like(run, neg)
         went_on = np.zeros((ns, top + 1), bool)
@@ -1100,6 +1110,7 @@ def scan_runs_bound(
             kept.append(went_on)
         off = np.maximum(off, full.max(axis=0))  # a run may end once long enough
         run = nxt
+        empty = not pointable[b]
         if idle_out is not None:
             idle_out.append(off.copy())
     value = int(max(off.max(), run[:, lo - 1].max(), 0))
