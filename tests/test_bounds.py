@@ -232,3 +232,88 @@ def test_a_tie_break_proven_with_no_search_is_the_searched_optimum() -> None:
             assert tie["value"] == optimum
             proven += 1
     assert proven >= 5
+
+
+def _model_optimum(p: PlanProblem, objective: str) -> float:
+    """The whole model's optimum of ``cells`` (weighted, hundredths) or ``data`` (weighted
+    data), with no bound added: what the bounds must never fall below."""
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _Model
+
+    mod = _Model(p, model=cp_model.CpModel())
+    mod.build()
+    if objective == "cells":
+        mod.m.maximize(sum(w * y for w, y in mod.cell_terms()))
+    else:
+        mod.m.maximize(mod.time_expr())
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1
+    status = solver.solve(mod.m)
+    assert status in (cp_model.OPTIMAL, cp_model.INFEASIBLE)
+    return solver.objective_value if status == cp_model.OPTIMAL else 0.0
+
+
+def test_a_handover_gap_may_lean_on_another_sources_link() -> None:
+    # Source A's roll has links at bins 4 and 6 only; at bin 5 only source B's roll does.
+    # A scan of A over 4-6 takes both cells with bin 5 a handover gap (the model needs a
+    # data literal of any source there), so the bounds must count it despite the minimum
+    # scan of 3 bins.
+    from vlbisched.planning.planner import _Model, cell_upper_bound, solve
+
+    a = arrays(n_rolls=2, n_tel=2)
+    a.scan_ok[0, 2:11] = True
+    a.link_ok[0, 0, [4, 6]] = True
+    a.scan_ok[1, 5] = a.link_ok[1, 0, 5] = True
+    put_cells(a, 0, [4, 6], [0, 1])
+    p = tiny(
+        a,
+        min_scan_bins=3,
+        handover_bins=1,
+        sources=("A", "B"),
+        state_source=(0, 1),
+        row_source=np.array([0, 1]),
+        slew_matrix=np.array([[0, 1], [1, 0]]),
+        source="A,B",
+    )
+    assert _model_optimum(p, "cells") == 200
+    assert cell_upper_bound(p) >= 200 and _Model(p).data_bound() >= _model_optimum(p, "data")
+    assert solve(p).objective == 2.0
+
+
+def test_the_bounds_hold_over_the_whole_model() -> None:
+    # Random two-source days with handover gaps, links by station, blackouts and a budget:
+    # the cell and data bounds never fall below the model's own optimum, and the plan
+    # solve() returns reaches the cell optimum.
+    from vlbisched.planning.planner import _Model, cell_upper_bound, solve
+
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        a = arrays(n_rolls=3, n_stations=2, n_tel=2)
+        for r in range(3):
+            lo = int(rng.integers(0, NB - 10))
+            a.scan_ok[r, lo : lo + int(rng.integers(5, 11))] = True
+            a.link_ok[r] = a.scan_ok[r][None, :] & (rng.random((2, NB)) < 0.6)
+        a.blocked[int(rng.integers(0, NB))] = True
+        for k, rows in ((0, [0, 1]), (1, [2])):
+            seen = a.link_ok[rows].any(axis=(0, 1)) & (rng.random(NB) < 0.7)
+            a.visible[k] = a.long[k] = seen
+            a.cell[k] = np.where(seen, rng.integers(0, 4, NB) + 10 * k, -1)
+        p = tiny(
+            a,
+            roll_states=[0.0, 180.0, 0.0],
+            weights=np.array([100, 300]),
+            sources=("A", "B"),
+            state_source=(0, 0, 1),
+            row_source=np.array([0, 1]),
+            slew_matrix=np.array([[0, 2, 1], [2, 0, 2], [1, 2, 0]]),
+            source="A,B",
+            n_cells=20,
+            min_scan_bins=int(rng.integers(1, 4)),
+            handover_bins=1,
+            budget_bins=int(rng.integers(4, 14)),
+        )
+        cells = _model_optimum(p, "cells")
+        assert cell_upper_bound(p) >= cells
+        assert _Model(p).data_bound() >= _model_optimum(p, "data")
+        assert round(100 * solve(p).objective) == cells

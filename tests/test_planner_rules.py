@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from ortools.sat.python import cp_model
 
@@ -329,3 +331,48 @@ def test_greedy_charges_between_scans_where_the_battery_binds() -> None:
     assert power_ok(charged, plan)
     assert plan.scan[2:10].all() and plan.scan[16:].all()
     assert (plan.roll == 1).any()  # at the Sun in between
+
+
+def test_greedy_keeps_a_plan_its_charges_would_spoil() -> None:
+    # The turn to the Sun costs 60 a bin at the least generation: charging after the first
+    # scan would sink the battery below its floor. Greedy on the problem with charge states
+    # keeps the plan without them (13 cells, the battery carried), not a charged, worse one.
+    from vlbisched.planning.greedy import greedy_plan
+    from vlbisched.planning.problem import add_charge_states, score
+    from vlbisched.planning.result import power_ok
+
+    a = arrays()
+    for lo, hi in ((2, 10), (16, NB)):
+        a.scan_ok[0, lo:hi] = a.link_ok[0, 0, lo:hi] = True
+    put_cells(a, 0, list(range(2, 10)) + list(range(16, NB)), list(range(16)))
+    e = units(gen=np.full((1, NB), 25, dtype=np.int64), bus=10, observing=30, slew=60, soc0=100)
+    e = replace(e, floor=50)
+    p = tiny(a, energy=e, soc0_wh=1.0)
+    charged = add_charge_states(p, np.array([2]), np.full(NB, 40, dtype=np.int64))
+    plan = greedy_plan(charged)
+    assert power_ok(charged, plan)
+    assert score(charged, plan)["weighted_cells"] >= score(p, greedy_plan(p))["weighted_cells"]
+
+
+def test_a_charge_is_not_put_between_two_slews_across_a_blackout() -> None:
+    # Rolls 0 and 1 observe apart, a blackout at 14-15 and the roll slew at 16-17: a charge
+    # in the idle stretch before the blackout would turn back just before it, two slews
+    # with no scan or charge between; greedy's plan must be one the model accepts.
+    from vlbisched.planning.greedy import greedy_plan
+    from vlbisched.planning.planner import _hint, _hint_feasible
+    from vlbisched.planning.problem import add_charge_states
+
+    a = arrays(n_rolls=2, n_tel=2)
+    a.scan_ok[0, 1:6] = a.link_ok[0, 0, 1:6] = True
+    a.scan_ok[1, 18:24] = a.link_ok[1, 0, 18:24] = True
+    a.blocked[14:16] = True
+    put_cells(a, 0, list(range(1, 6)), list(range(5)))
+    put_cells(a, 1, list(range(18, 24)), list(range(5, 11)))
+    e = units(gen=np.zeros((2, NB), dtype=np.int64), bus=1, floor=0, soc0=1000)
+    p = tiny(a, energy=e, soc0_wh=10.0, slew_matrix=np.array([[0, 2], [2, 0]]))
+    charged = add_charge_states(p, np.array([2, 2]), np.full(NB, 30, dtype=np.int64))
+    plan = greedy_plan(charged)
+    mod = _Model(charged, model=cp_model.CpModel())
+    mod.build()
+    _hint(mod, plan)
+    assert _hint_feasible(mod.m, [mod], charged.settings)

@@ -27,7 +27,7 @@ from vlbisched.core.times import TimeLike, utc_datetime
 from vlbisched.core.uv import loss_percent, uv_points
 from vlbisched.errors import ScenarioError
 from vlbisched.planning.events import applies_to, apply_events, with_blackouts, with_events
-from vlbisched.planning.greedy import add_charges, greedy_plan, greedy_result
+from vlbisched.planning.greedy import greedy_plan, greedy_result
 from vlbisched.planning.planner import power_cost, solve
 from vlbisched.planning.problem import (
     Coupling,
@@ -243,9 +243,8 @@ def _plan(
                 _end_pinned_scans(p, h, fixed) for p, h in zip(problems, hints, strict=True)
             ]
         else:
-            # The greedy plan with a charge in each idle stretch: a start the battery may
-            # carry (a request's own hints replace it, so it is made only without them).
-            hints = [add_charges(p, g) for p, g in zip(problems, greedy.plans, strict=True)]
+            # Greedy's plans, their charges included (a request's own hints replace them).
+            hints = list(greedy.plans)
         result = solve(problems, couplings, request.time_limit_s, hints=hints, fixed=fixed)
         bar.step(f"CP-SAT {result.status} {result.objective:g} {result.objective_unit}")
     schedules = []

@@ -318,8 +318,10 @@ def _joined(scan_roll: np.ndarray, r: int, a: int, b: int) -> tuple[int, int]:
 
 def _complete(p: PlanProblem, scan_roll: np.ndarray) -> Decisions:
     """The plan around chosen scans: roles, slews, desaturations, links, recording blocks
-    and the battery, each trimming the scans where it must."""
-    nb = p.n_bins
+    and the battery, each trimming the scans where it must. With charge states, the best
+    (:func:`_rank`) of the scans fitted to the battery as they are, the same with a charge
+    in each idle stretch that holds one (:func:`add_charges`), and the scans fitted with
+    those charges counted."""
     fixed_roll = p.initial_state()
     _obey_roles(p, scan_roll)
 
@@ -329,9 +331,28 @@ def _complete(p: PlanProblem, scan_roll: np.ndarray) -> Decisions:
     station = _links(p, scan_roll)
     _record_blocks(p, station)
     slew = _data_only(p, scan_roll, station, desat, fixed_roll)
+    plain = _fitted(p, scan_roll.copy(), slew, desat, station.copy(), fixed_roll, False)
+    if p.energy is None or not p.charge_home:
+        return plain
+    charged = _fitted(p, scan_roll, slew, desat, station, fixed_roll, True)
+    options = [plain, add_charges(p, plain), add_charges(p, charged)]
+    return max(options, key=lambda d: _rank(p, d))
+
+
+def _fitted(
+    p: PlanProblem,
+    scan_roll: np.ndarray,
+    slew: np.ndarray,
+    desat: np.ndarray,
+    station: np.ndarray,
+    fixed_roll: int | None,
+    charges: bool,
+) -> Decisions:
+    """The scans trimmed to the battery (counting a charge in each idle stretch where
+    ``charges``) and to the roles again; ``scan_roll`` and ``station`` change in place."""
     if p.energy is not None:
-        for _ in range(nb):
-            slew, station = _fit_battery(p, scan_roll, slew, desat, station, fixed_roll)
+        for _ in range(p.n_bins):
+            slew, station = _fit_battery(p, scan_roll, slew, desat, station, fixed_roll, charges)
             settled = _data_only(p, scan_roll, station, desat, fixed_roll)
             if np.array_equal(settled, slew):
                 break
@@ -342,8 +363,7 @@ def _complete(p: PlanProblem, scan_roll: np.ndarray) -> Decisions:
         station[scan_roll < 0] = -1
         slew = _data_only(p, scan_roll, station, desat, fixed_roll)
     roll = _roll_track(p, scan_roll, slew, fixed_roll)
-    plan = Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
-    return add_charges(p, plan)
+    return Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
 
 
 def _obey_roles(p: PlanProblem, scan_roll: np.ndarray) -> bool:
@@ -582,19 +602,20 @@ def _fit_battery(
     desat: np.ndarray,
     station: np.ndarray,
     fixed_roll: int | None,
+    charges: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Shorten (or drop) the scan before each point where the battery would fall too low,
-    with the array turned to the Sun in every idle stretch that holds a charge
-    (:func:`add_charges`, where the problem has charge states); when the bus alone drains
-    it, the plan stays as it is (and fails the power check)."""
+    where ``charges``, with the array turned to the Sun in every idle stretch that holds a
+    charge (:func:`add_charges`); when the bus alone drains it, the plan stays as it is (and
+    fails the power check)."""
     e = p.energy
     assert e is not None
     saving = max(1, (e.observing + e.link) * e.eff_out // 1000)
     while True:
         roll = _roll_track(p, scan_roll, slew, fixed_roll)
-        held = add_charges(
-            p, Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
-        )
+        held = Decisions(roll=roll, scan=scan_roll >= 0, station=station, desat=desat, slew=slew)
+        if charges:
+            held = add_charges(p, held)
         soc = e.simulate(held.roll, scan_roll >= 0, station >= 0, held.slew, desat)
         low = np.flatnonzero(soc < e.floor)
         if not low.size:
@@ -669,6 +690,11 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
         while back and hi - t >= lo and plan.desat[hi - t : hi].any():
             hi -= 1
         if hi - lo < t + back + 1:
+            continue
+        # Two slews need a scan or a charge between: not across a blackout to another slew.
+        before = np.flatnonzero(plan.scan[:lo] | slew[:lo])
+        after = np.flatnonzero(plan.scan[hi:] | slew[hi:])
+        if (before.size and slew[before[-1]]) or (back and after.size and slew[hi + after[0]]):
             continue
         slew[lo : lo + t] = True
         roll[lo : lo + t] = -1

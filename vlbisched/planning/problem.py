@@ -1021,16 +1021,14 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
 
 
 def _pointable(p: PlanProblem, n_sources: int) -> BoolArray:
-    """(sources, bins): where a scan on each source may point (scan window, a link or a
-    recording gap, no blackout)."""
+    """(sources, bins): where a scan on each source may point: its scan window, no
+    blackout, and a link of any attitude state or a recording gap (a handover gap bin of a
+    scan needs only that some data literal exists there, whatever its source)."""
     state_source = np.asarray(p.state_source)
     out = np.zeros((n_sources, p.n_bins), bool)
+    linked = p.link_ok.any(axis=(0, 1)) | bool(p.record_block_bins)
     for s in range(n_sources):
-        rolls = state_source == s
-        ok = p.scan_ok[rolls].any(axis=0) & ~p.blocked
-        if not p.record_block_bins:
-            ok &= p.link_ok[rolls].any(axis=(0, 1))
-        out[s] = ok
+        out[s] = p.scan_ok[state_source == s].any(axis=0) & ~p.blocked & linked
     return out
 
 
@@ -1074,7 +1072,7 @@ def scan_runs_bound(
     kept: list[Any] = []  # per bin: whether a full run went on (else it just got full)
     reset: dict[int, tuple[Any, Any]] = {}  # at a day's first bin: the u each state had
     day = p.day[0]
-    pointable = possible.any(axis=0)
+    pointable = np.asarray(possible.any(axis=0), dtype=bool).tolist()
     empty = False  # no run under way after the bin before
     for b in range(nb):
         if p.day[b] != day:
