@@ -1485,13 +1485,18 @@ def _within_data_bound(
     except KeyError:
         return None
     weights = [mod.data_weights() for mod in models]
-    data = sum(scan_runs_bound(mod.p, w) for mod, w in zip(models, weights, strict=True))
+    idles: list[list[Any]] = [[] for _ in models]
+    most = [
+        scan_runs_bound(mod.p, w, idle_out=idle)
+        for mod, w, idle in zip(models, weights, idles, strict=True)
+    ]
+    data = sum(most)
     if data_value < data:
         slews, desats = 0, sum(mod.fewest_desats() for mod in models)
     else:
         slews, desats = 0, 0
-        for mod, w in zip(models, weights, strict=True):
-            scanned = forced_scan_bins(mod.p, w)[1]
+        for mod, w, v, idle in zip(models, weights, most, idles, strict=True):
+            scanned = forced_scan_bins(mod.p, w, (v, idle))[1]
             slews += mod.fewest_slews(scanned)
             desats += mod.fewest_desats(scanned)
     bound = scale * data - slews - desats

@@ -1118,19 +1118,25 @@ def scan_runs_bound(
     return value
 
 
-def forced_scan_bins(p: PlanProblem, weight: IntArray) -> tuple[int, BoolArray]:
+def forced_scan_bins(
+    p: PlanProblem, weight: IntArray, known: tuple[int, list[Any]] | None = None
+) -> tuple[int, BoolArray]:
     """The best value of :func:`scan_runs_bound` (one worth per bin and source, ``weight``)
     and the bins that every choice of runs reaching it scans: the best value with a bin
     not scanned, forward to it and backward from it, falls short there. A plan whose
-    scans reach the bound scans these bins."""
+    scans reach the bound scans these bins. ``known``: the forward pass's value and
+    ``idle_out``, when it has run already."""
     nb, lo = p.n_bins, max(1, p.min_scan_bins)
     weight = np.atleast_2d(np.asarray(weight, np.int64))
     ns = weight.shape[0]
-    idle: list[Any] = []
-    value = scan_runs_bound(p, weight, idle_out=idle)
+    if known is None:
+        idle: list[Any] = []
+        known = scan_runs_bound(p, weight, idle_out=idle), idle
+    value, idle = known
     if len(idle) != nb:
         return value, np.zeros(nb, bool)
     possible = _pointable(p, ns)
+    pointable = np.asarray(possible.any(axis=0), dtype=bool).tolist()
     caps = {int(d): max(0, p.budget_for(int(d))) for d in np.unique(p.day).tolist()}
     top = idle[0].size - 1
     neg = np.int64(-(1 << 60))
@@ -1143,6 +1149,12 @@ def forced_scan_bins(p: PlanProblem, weight: IntArray) -> tuple[int, BoolArray]:
     forced[nb - 1] = int((idle[nb - 1] + back_off).max()) < value
     for b in range(nb - 2, -1, -1):
         c = b + 1  # the bin the transitions go into
+        if not pointable[c] and p.day[c] == p.day[b]:
+            # Nothing to scan at c: after b, only no scan or a full run goes on.
+            back_run = np.full_like(back_run, neg)
+            back_run[:, lo - 1] = back_off[None, :]
+            forced[b] = int((idle[b] + back_off).max()) < value
+            continue
         cap = caps[int(p.day[c])]
         ahead_run = back_run.copy()
         ahead_run[~possible[:, c]] = neg
