@@ -1032,6 +1032,15 @@ def _pointable(p: PlanProblem, n_sources: int) -> BoolArray:
     return out
 
 
+def _day_caps(p: PlanProblem) -> dict[int, int]:
+    """Scan bins each UTC day of the horizon may hold (its budget, at least 0)."""
+    return {int(d): max(0, p.budget_for(int(d))) for d in np.unique(p.day).tolist()}
+
+
+#: the programme's "no such state" value: far below any worth, with room to add to it
+_NEG = np.int64(-(1 << 60))
+
+
 def scan_runs_bound(
     p: PlanProblem,
     start: IntArray,
@@ -1055,13 +1064,13 @@ def scan_runs_bound(
     more = start if more is None else np.atleast_2d(np.asarray(more, np.int64))
     ns = start.shape[0]
     possible = _pointable(p, ns)
-    caps = {int(d): max(0, p.budget_for(int(d))) for d in np.unique(p.day).tolist()}
+    caps = _day_caps(p)
     top = max(caps.values(), default=0)
     if nb == 0 or top == 0:
         if runs_out is not None:
             runs_out.append(np.zeros((ns, nb), bool))
         return 0
-    neg = np.int64(-(1 << 60))
+    neg = _NEG
     # After bin b: off[u], bin b not scanned; run[s, l - 1, u], bin b the l-th bin of a run
     # on source s (l capped at lo); u bins of the day's budget used
     off = np.full(top + 1, neg, np.int64)
@@ -1137,9 +1146,9 @@ def forced_scan_bins(
         return value, np.zeros(nb, bool)
     possible = _pointable(p, ns)
     pointable = np.asarray(possible.any(axis=0), dtype=bool).tolist()
-    caps = {int(d): max(0, p.budget_for(int(d))) for d in np.unique(p.day).tolist()}
+    caps = _day_caps(p)
     top = idle[0].size - 1
-    neg = np.int64(-(1 << 60))
+    neg = _NEG
     # After bin b, the best value of the bins after it: back_off[u] from no scan,
     # back_run[s, l - 1, u] from the l-th bin of a run on s (the horizon end needs l = lo)
     back_off = np.zeros(top + 1, np.int64)
