@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from vlbisched.operations.placement import (
     mount_candidates,
     place,
 )
-from vlbisched.operations.season import run_season
+from vlbisched.operations.season import ONE_THREAD, _pool, run_season
 from vlbisched.operations.sweep import expand_overrides, point_tasks, run_sweep
 from vlbisched.scenario import load_scenario
 from vlbisched.schedules.files import SweepFile, SweepPointFile, read_model
@@ -115,6 +116,18 @@ def test_days_validated_beside_planning_are_the_days_of_one_process(  # type: ig
             for f in (season, tmp_path)
         )
         assert a["activities"] == b["activities"] and a["state_out"] == b["state_out"]
+
+
+def test_checking_processes_leave_the_planner_its_core() -> None:
+    # Each checking process runs one BLAS thread; the planner's own environment is untouched.
+    before = {k: os.environ.get(k) for k in ONE_THREAD}
+    pool = _pool(2)
+    try:
+        seen = [pool.submit(os.getenv, k).result() for k in ONE_THREAD for _ in range(4)]
+    finally:
+        pool.shutdown()
+    assert seen == ["1"] * len(seen)
+    assert {k: os.environ.get(k) for k in ONE_THREAD} == before
 
 
 def test_a_day_is_checked_from_its_files(m87_season, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

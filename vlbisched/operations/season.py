@@ -27,6 +27,7 @@ cluster as a sweep.
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import asdict
@@ -384,9 +385,28 @@ def run_season(
     return pd.read_csv(out / "season.csv")  # the table as written, types and all
 
 
+# The numerical libraries size their thread pools once, from these, when first imported.
+ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
 def _pool(n: int) -> ProcessPoolExecutor:
+    """``n`` checking processes with one BLAS thread each. Their default pools (one thread
+    a core) spin against the planner on the same cores: the 120-day season took 20 % longer."""
     # Spawned, not forked: the planner's process holds solver and BLAS threads.
-    return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+    kept = {k: os.environ.get(k) for k in ONE_THREAD}
+    try:
+        os.environ.update(ONE_THREAD)
+        # Processes start on demand and inherit the environment then: start them all now.
+        for started in [pool.submit(os.getpid) for _ in range(n)]:
+            started.result()
+    finally:
+        for k, v in kept.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return pool
 
 
 def check_day(folder: Path, row: SeasonRow) -> SeasonRow:
