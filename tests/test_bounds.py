@@ -9,7 +9,9 @@ import numpy as np
 from tests.test_planner import NB, arrays, put_cells, tiny, units
 from vlbisched.planning.problem import (
     PlanProblem,
+    PlanState,
     cell_runs_bound,
+    holdable,
     legal_scan_bins,
     scan_runs_bound,
 )
@@ -282,13 +284,15 @@ def test_a_handover_gap_may_lean_on_another_sources_link() -> None:
 
 
 def test_the_bounds_hold_over_the_whole_model() -> None:
-    # Random two-source days with handover gaps, links by station, blackouts and a budget:
+    # Random two-source days with handover gaps, links by station, blackouts, a budget and
+    # an attitude carried in or not:
     # the cell and data bounds never fall below the model's own optimum, and the plan
     # solve() returns reaches the cell optimum.
     from vlbisched.planning.planner import _Model, cell_upper_bound, solve
 
     rng = np.random.default_rng(13)
-    for _ in range(20):
+    carried = [PlanState(), PlanState(0.0, "A"), PlanState(180.0, "A"), PlanState(0.0, "B")]
+    for i in range(20):
         a = arrays(n_rolls=3, n_stations=2, n_tel=2)
         for r in range(3):
             lo = int(rng.integers(0, NB - 10))
@@ -312,8 +316,24 @@ def test_the_bounds_hold_over_the_whole_model() -> None:
             min_scan_bins=int(rng.integers(1, 4)),
             handover_bins=1,
             budget_bins=int(rng.integers(4, 14)),
+            state=carried[i % len(carried)],
         )
         cells = _model_optimum(p, "cells")
         assert cell_upper_bound(p) >= cells
         assert _Model(p).data_bound() >= _model_optimum(p, "data")
         assert round(100 * solve(p).objective) == cells
+
+
+def test_a_carried_attitude_delays_what_the_bounds_count() -> None:
+    # The day starts at roll 180 and the scan window is roll 0's from bin 0: no plan takes
+    # data before the 3-bin slew ends, and both bounds know it (they had counted bins 0-2).
+    from vlbisched.planning.planner import _Model, cell_upper_bound
+
+    a = arrays(n_rolls=2, n_tel=1)
+    a.scan_ok[0, :8] = a.link_ok[0, 0, :8] = True
+    put_cells(a, 0, list(range(8)), list(range(8)))
+    p = tiny(a, state=PlanState(180.0), min_scan_bins=2)
+    assert holdable(p)[0].tolist() == [False] * 3 + [True] * (NB - 3)
+    assert holdable(p)[1].all()
+    assert _Model(p).data_bound() == _model_optimum(p, "data") == 5 * 100
+    assert cell_upper_bound(p) == _model_optimum(p, "cells") == 5 * 100

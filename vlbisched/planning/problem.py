@@ -984,10 +984,11 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def legal_scan_bins(p: PlanProblem) -> BoolArray:
     """(rolls, bins): the bins that a scan obeying the scan rules can take data in.
 
-    A scan holds one roll; it lies in the scan window less blackouts, on days with budget
-    left; it starts and ends with data and its bins without a link are handover gaps of at
-    most ``handover_bins`` (with recording blocks, calibration gaps of any length too); it
-    lasts at least ``min_scan_bins`` and, within one day, fits that day's budget. Any
+    A scan holds one roll, from the first bin a plan can hold it (:func:`holdable`); it lies
+    in the scan window less blackouts, on days with budget left; it starts and ends with
+    data and its bins without a link are handover gaps of at most ``handover_bins`` (with
+    recording blocks, calibration gaps of any length too); it lasts at least
+    ``min_scan_bins`` and, within one day, fits that day's budget. Any
     plan's data bins are a subset, so cells outside these bins cannot be reached, and the
     cell bound counts only the rest.
     """
@@ -997,8 +998,9 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
         g = nb
     has_budget = np.array([p.budget_for(int(d)) > 0 for d in p.day], bool)
     out = np.zeros((nr, nb), bool)
+    held = holdable(p)
     for r in range(nr):
-        window = p.scan_ok[r] & ~p.blocked & has_budget
+        window = p.scan_ok[r] & ~p.blocked & has_budget & held[r]
         linkable = window & p.link_ok[r].any(axis=0)
         for a, b in runs(window):
             data = np.flatnonzero(linkable[a:b]) + a
@@ -1021,14 +1023,35 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
 
 
 def _pointable(p: PlanProblem, n_sources: int) -> BoolArray:
-    """(sources, bins): where a scan on each source may point: its scan window, no
-    blackout, and a link of any attitude state or a recording gap (a handover gap bin of a
-    scan needs only that some data literal exists there, whatever its source)."""
+    """(sources, bins): where a scan on each source may point: its scan window in a state
+    a plan can hold there (:func:`holdable`), no blackout, and a link of any attitude
+    state or a recording gap (a handover gap bin of a scan needs only that some data
+    literal exists there, whatever its source)."""
     state_source = np.asarray(p.state_source)
     out = np.zeros((n_sources, p.n_bins), bool)
     linked = p.link_ok.any(axis=(0, 1)) | bool(p.record_block_bins)
+    window = p.scan_ok & holdable(p)
     for s in range(n_sources):
-        out[s] = p.scan_ok[state_source == s].any(axis=0) & ~p.blocked & linked
+        out[s] = window[state_source == s].any(axis=0) & ~p.blocked & linked
+    return out
+
+
+def holdable(p: PlanProblem) -> BoolArray:
+    """(states, bins): where a plan can hold each attitude state. With a state carried in,
+    another state is reached no sooner than the quickest chain of slews to it, the first
+    starting at bin 0 (``slew_matrix``, -1 where no slew goes); without one, anywhere."""
+    n, nb = len(p.roll_states), p.n_bins
+    r0 = p.initial_state()
+    out = np.ones((n, nb), bool)
+    if r0 is None or p.slew_matrix is None:
+        return out
+    far = np.int64(nb + 1)
+    d = np.where(np.asarray(p.slew_matrix) >= 0, p.slew_matrix, far).astype(np.int64)
+    np.fill_diagonal(d, 0)
+    for k in range(n):  # Floyd-Warshall: n is a handful of states
+        d = np.minimum(d, d[:, [k]] + d[[k], :])
+    first = np.minimum(d[r0], far)
+    out &= np.arange(nb)[None, :] >= first[:, None]
     return out
 
 
