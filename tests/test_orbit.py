@@ -198,3 +198,14 @@ def test_osculating_elements_of_a_tle_orbit_match_its_mean_elements() -> None:
     assert math.degrees(i) == pytest.approx(float(ISS[1][8:16]), abs=0.1)
     assert math.degrees(raan) == pytest.approx(float(ISS[1][17:25]), abs=0.3)
     assert e < 0.01
+
+
+def test_mean_elements_are_fitted_once_per_orbit() -> None:
+    # The fit depends on the elements alone: every day of a season shares it, and another
+    # orbit gets its own.
+    spec = load_scenario(BHEX).spacecraft[0].orbit
+    day1 = Horizon(datetime(2025, 1, 1, tzinfo=UTC), 86400.0)
+    day2 = Horizon(datetime(2025, 3, 1, tzinfo=UTC), 86400.0)
+    assert make_orbit(spec, day1) is make_orbit(spec, day2)
+    other = spec.model_copy(update={"semi_major_axis_km": spec.semi_major_axis_km + 1.0})
+    assert make_orbit(other, day1).a_km != make_orbit(spec, day1).a_km

@@ -14,6 +14,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
+from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
@@ -461,13 +462,19 @@ def make_orbit(spec: KeplerOrbit | TleOrbit | OemOrbit, horizon: Horizon) -> Kep
     end = start + horizon.duration_s
     pad = 3600.0
     if spec.kind == "kepler":
-        kep = KeplerJ2.from_spec(spec)
         if spec.propagator == "j2_secular":
-            return kep.fit_mean_elements()
-        return Cowell.from_kepler(kep).propagate(start - pad, end + pad)
+            return _mean_elements(KeplerJ2.from_spec(spec))
+        return Cowell.from_kepler(KeplerJ2.from_spec(spec)).propagate(start - pad, end + pad)
     if spec.kind == "tle":
         return tle_orbit(spec, start - pad, end + pad)
     return oem_orbit(spec.path)
+
+
+@lru_cache(maxsize=16)
+def _mean_elements(osculating: KeplerJ2) -> KeplerJ2:
+    """Fitted mean elements: they depend on the elements alone, not on the horizon, so a
+    season fits them once, not once a day (0.1 s each)."""
+    return osculating.fit_mean_elements()
 
 
 def oem_orbit(path: str | Path) -> Tabulated:
