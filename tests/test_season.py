@@ -124,9 +124,10 @@ def test_checking_processes_leave_the_planner_its_core() -> None:
     pool = _pool(2)
     try:
         seen = [pool.submit(os.getenv, k).result() for k in ONE_THREAD for _ in range(4)]
+        started = len(pool._processes)  # every process started while the environment held
     finally:
         pool.shutdown()
-    assert seen == ["1"] * len(seen)
+    assert seen == ["1"] * len(seen) and started == 2
     assert {k: os.environ.get(k) for k in ONE_THREAD} == before
 
 

@@ -552,6 +552,18 @@ def test_a_minimum_asks_as_far_as_the_budget_and_the_legal_scans_reach(
     assert validate(replace(short, solver=later)) == []
 
 
+def test_a_minimum_reaches_only_after_the_slew_from_the_attitude_carried_in(
+    base: Schedule,
+) -> None:
+    # Carried in at roll 0, roll 180's legal scans from 00:00 start after the 11 min slew:
+    # 12.00 h less that. A charge carried in leaves its first day's reach unknown: unjudged.
+    ask = with_sources(with_ops(base, daily_budget_h=24.0), "M87", M87={"min_hours_per_day": 24.0})
+    (v,) = [v for v in validate(replace(ask, state_in=PlanState(0.0))) if v.rule == "sources"]
+    assert "legal scans reach 11.82 h" in v.message
+    charging = replace(ask, state_in=PlanState(180.0, charging=True))
+    assert "sources" not in families(charging)
+
+
 def test_the_calibrator_clock_carried_in_counts(base: Schedule) -> None:
     # 3C279 a calibrator never scanned: M87's data needs the calibrator scan carried in,
     # which ended at the start (within 24 h of every link), but not within 2 h of the last.

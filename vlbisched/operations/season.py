@@ -400,6 +400,9 @@ def _pool(n: int) -> ProcessPoolExecutor:
         # Processes start on demand and inherit the environment then: start them all now.
         for started in [pool.submit(os.getpid) for _ in range(n)]:
             started.result()
+    except BaseException:
+        pool.shutdown(cancel_futures=True)
+        raise
     finally:
         for k, v in kept.items():
             if v is None:

@@ -1043,8 +1043,9 @@ def holdable(p: PlanProblem) -> BoolArray:
     n, nb = len(p.roll_states), p.n_bins
     r0 = p.initial_state()
     out = np.ones((n, nb), bool)
-    if r0 is None or p.slew_matrix is None:
+    if r0 is None:
         return out
+    assert p.slew_matrix is not None  # filled in by __post_init__
     far = np.int64(nb + 1)
     d = np.where(np.asarray(p.slew_matrix) >= 0, p.slew_matrix, far).astype(np.int64)
     np.fill_diagonal(d, 0)

@@ -1040,7 +1040,8 @@ def _check_minimum(
     far as the day's budget and the source's legal scan time reach: planning bins in which
     every second (and :data:`REACH_EDGE_S` either side) holds the combined window at one
     of its rolls, one downlink station, no thermal guard, no blackout and (at the bin's
-    middle) enough ground telescopes, in runs of at least ``min_scan_min``.
+    middle) enough ground telescopes, after the slew from the attitude carried in, in runs
+    of at least ``min_scan_min``.
 
     Only what the embedded scenario says is known here. Days before ``since`` (geometry of
     an old orbit) and, in a replanned schedule, days not wholly before the replan instant
@@ -1071,6 +1072,10 @@ def _check_minimum(
             b0, b1 = math.ceil(d0 / res - 1e-9), math.floor(d1 / res + 1e-9)
             if b1 > b0:
                 days.append((k, b0, b1))
+    if schedule.state_in.charging:
+        # The turn back from a charge carried in lasts what the Sun's place makes it: the
+        # first day's reach is not known here.
+        days = [d for d in days if d[1] > 0]
     if not days:
         return
     # One stretch of bins from the first checked day to the last (runs do not cross out).
@@ -1119,6 +1124,10 @@ def _check_minimum(
                 for x in tel.available
             ]
     rules = window_rules(sc, craft.name)
+    st_in = schedule.state_in
+    carried = (
+        None if st_in.roll_deg is None else (st_in.source or schedule.sources[0], st_in.roll_deg)
+    )
     counted: dict[int, float] = {}  # scan seconds of the source per day
     for name in schedule.sources:
         source = sc.source(name)
@@ -1146,6 +1155,17 @@ def _check_minimum(
             for st in stations:
                 linkable |= whole_bins(window & ok[f"downlink:{st}"])
             linkable &= ground
+            if carried is not None and not (carried[0] == name and _same_roll(carried[1], roll)):
+                # Held from the start in the attitude carried in: this one only after the
+                # slew to it (the shortest way: rotation angles obey the triangle inequality).
+                turn = _eigen_angle_deg(
+                    sc.source(carried[0]),
+                    carried[1],
+                    source,
+                    float(roll),
+                    craft.attitude.reference_axis,
+                )
+                linkable &= edges[:-1] >= turn / ops.slew_rate_deg_s + ops.slew_settle_s - EPS_S
             for r0, r1 in _runs(linkable):
                 if r1 - r0 >= min_scan_bins:
                     reach[r0:r1] = True
