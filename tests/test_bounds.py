@@ -11,6 +11,7 @@ from vlbisched.planning.problem import (
     PlanProblem,
     PlanState,
     cell_runs_bound,
+    covered_data_bound,
     holdable,
     legal_scan_bins,
     scan_runs_bound,
@@ -121,6 +122,39 @@ def test_the_cell_bound_is_never_below_the_best_coverage() -> None:
             )
             tighter += cell_runs_bound(p, legal, target=best) < every
     assert tighter > 0  # the budget and the minimum scan do bind on some of them
+
+
+def test_the_covered_data_bound_holds_over_every_plan_that_fills_each_cell() -> None:
+    # Among the pointings that fill every cell a legal scan reaches, none takes more data
+    # than the bound, with its rounds run towards that best; it is tighter on some.
+    rng = np.random.default_rng(17)
+    tighter = 0
+    for n_sources in (1, 2):
+        for _ in range(25):
+            p = random_problem(rng, n_sources)
+            legal = legal_scan_bins(p)
+            worth = np.zeros((n_sources, NB), np.int64)
+            worth[:, :N] = rng.integers(0, 50, (n_sources, N))
+            every = {
+                (x, int(c))
+                for x in range(n_sources)
+                for c in p.cell[x][legal[x] & (p.cell[x] >= 0)]
+            }
+            best = None
+            for c in pointings(p, n_sources):
+                filled = {
+                    (x, int(p.cell[x, b]))
+                    for b, x in enumerate(c.tolist())
+                    if x >= 0 and legal[x, b] and p.cell[x, b] >= 0
+                }
+                if filled == every:
+                    best = max(best or 0, _worth(c, worth, worth))
+            if best is None:
+                continue
+            bound = covered_data_bound(p, legal, worth, target=best)
+            assert bound >= best
+            tighter += bound < scan_runs_bound(p, worth)
+    assert tighter > 0
 
 
 def _tie_break_optimum(p: PlanProblem, cells: float = 0.0) -> float:
@@ -236,9 +270,10 @@ def test_a_tie_break_proven_with_no_search_is_the_searched_optimum() -> None:
     assert proven >= 5
 
 
-def _model_optimum(p: PlanProblem, objective: str) -> float:
+def _model_optimum(p: PlanProblem, objective: str, min_cells: int = 0) -> float:
     """The whole model's optimum of ``cells`` (weighted, hundredths) or ``data`` (weighted
-    data), with no bound added: what the bounds must never fall below."""
+    data, with at least ``min_cells``), with no bound added: what the bounds must never
+    fall below."""
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import _Model
@@ -248,6 +283,7 @@ def _model_optimum(p: PlanProblem, objective: str) -> float:
     if objective == "cells":
         mod.m.maximize(sum(w * y for w, y in mod.cell_terms()))
     else:
+        mod.m.add(sum(w * y for w, y in mod.cell_terms()) >= min_cells)
         mod.m.maximize(mod.time_expr())
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = 1
@@ -288,9 +324,10 @@ def test_the_bounds_hold_over_the_whole_model() -> None:
     # an attitude carried in or not:
     # the cell and data bounds never fall below the model's own optimum, and the plan
     # solve() returns reaches the cell optimum.
-    from vlbisched.planning.planner import _Model, cell_upper_bound, solve
+    from vlbisched.planning.planner import _Model, cell_upper_bound, reachable_cells, solve
 
     rng = np.random.default_rng(13)
+    covered = 0
     carried = [PlanState(), PlanState(0.0, "A"), PlanState(180.0, "A"), PlanState(0.0, "B")]
     for i in range(20):
         a = arrays(n_rolls=3, n_stations=2, n_tel=2)
@@ -321,7 +358,14 @@ def test_the_bounds_hold_over_the_whole_model() -> None:
         cells = _model_optimum(p, "cells")
         assert cell_upper_bound(p) >= cells
         assert _Model(p).data_bound() >= _model_optimum(p, "data")
+        if cells == reachable_cells(p) > 0:
+            # Every reachable cell kept: the data that costs stays within its bound.
+            kept = _model_optimum(p, "data", min_cells=round(cells))
+            w = _Model(p).data_weights()
+            assert covered_data_bound(p, legal_scan_bins(p), w, target=round(kept)) >= kept
+            covered += 1
         assert round(100 * solve(p).objective) == cells
+    assert covered > 0
 
 
 def test_a_carried_attitude_delays_what_the_bounds_count() -> None:

@@ -435,3 +435,24 @@ def test_fixed_bins_keep_the_hint_and_a_hint_that_breaks_a_rule_is_not_trusted()
     assert broken.feasible and broken.objective == 1.0
     with pytest.raises(ValueError, match="give hints"):
         solve(p, fixed=10)
+
+
+def test_data_the_cells_cost_is_proven_with_no_search() -> None:
+    # A 4-bin budget: cell 0 is only at bins 0-1, worth 100 a bin; bins 4-11 are worth 300
+    # and hold cell 1 (bins 2-3 cannot point). Every plan keeping both cells takes 800 of
+    # data, against 1200 for the best runs alone: that proves the tie-break, no search.
+    from vlbisched.planning.planner import _Model
+    from vlbisched.planning.problem import covered_data_bound, legal_scan_bins, scan_runs_bound
+
+    a = arrays(n_rolls=1, n_tel=2)
+    a.scan_ok[0, [0, 1, *range(4, 12)]] = a.link_ok[0, 0, [0, 1, *range(4, 12)]] = True
+    put_cells(a, 0, [0, 1], [0, 0])
+    put_cells(a, 1, list(range(4, 12)), [1] * 8)
+    p = tiny(a, budget_bins=4, min_scan_bins=2)
+    w = _Model(p).data_weights()
+    assert scan_runs_bound(p, w) == 1200
+    assert covered_data_bound(p, legal_scan_bins(p), w, target=800) == 800
+    result = solve(p, hints=greedy_result([p]).plans)
+    assert result.objective == 4.0
+    tie_break = result.phases[1]
+    assert "entering every cell" in tie_break["proof"] and tie_break["solve_time_s"] == 0.0

@@ -49,6 +49,7 @@ from vlbisched.planning.problem import (
     Coupling,
     PlanProblem,
     cell_runs_bound,
+    covered_data_bound,
     forced_scan_bins,
     legal_scan_bins,
     rest_mask,
@@ -840,6 +841,8 @@ def solve(
     gap = settings.tie_break_gap if cells_phase else 0.0
     objectives: list[tuple[str, Any]] = []
     cap = 0  # hundredths of a weighted cell
+    every = 0  # every cell a legal scan reaches, at its best weight
+    floor: int | None = None  # the cells the second phase keeps
     if cells_phase:
         ground = []
         for i, (mod, p) in enumerate(zip(models, problems, strict=True)):
@@ -849,6 +852,7 @@ def solve(
             if hints is not None:
                 reach = round(evaluate([p], [hints[i]])[0] * WEIGHT_SCALE)
             cap_p = cell_upper_bound(p, reach)
+            every += reachable_cells(p)
             if terms:
                 m.add(sum(terms) <= cap_p)
             ground += terms
@@ -909,17 +913,19 @@ def solve(
                 }
             )
             m.add(expr >= cap)
+            floor = cap
             best = list(hints)
             checked = False  # the hints obey greedy's rules; the model has not seen them
             continue
         if not is_cells and not couplings and best is not None:
             # Where the start is already within the gap of a bound known without a search
             # (on most days: greedy takes each day's best data bins), none is needed.
-            known = _within_data_bound(m, models, gap)
+            cover = floor is not None and floor >= every + SPACE_SPACE_WEIGHT * len(pairs.cells)
+            known = _within_data_bound(m, models, gap, cover)
             if known is not None and not checked and not _hint_feasible(m, models, settings):
                 known = None  # a start no CP-SAT run has checked, and it fails: search
             if known is not None:
-                start_value, data_bound = known
+                start_value, data_bound, cover = known
                 best = filled if filled is not None else best
                 phases.append(
                     {
@@ -929,8 +935,10 @@ def solve(
                         "bound": float(data_bound),
                         "solve_time_s": 0.0,
                         "proof": (
-                            "each day's best scan runs of weighted data, and the fewest "
-                            "desaturations and slews the clock and the battery allow"
+                            "each day's best scan runs of weighted data"
+                            + (", entering every cell the first phase keeps" if cover else "")
+                            + ", and the fewest desaturations and slews the clock and the "
+                            "battery allow"
                         ),
                     }
                 )
@@ -966,6 +974,7 @@ def solve(
             best = [_extract(mod, found) for mod in models]
             if k + 1 < len(objectives):
                 m.add(expr >= round(value))
+                floor = round(value) if is_cells else floor
                 # The next phase's start is this plan: the bound check reads the model's
                 # hint, which must describe ``best``, not the plan the windows began from.
                 m.clear_hints()
@@ -1009,6 +1018,7 @@ def solve(
         if k + 1 < len(objectives):
             # Keep this phase's value and start the next from the complete solution.
             m.add(expr >= round(solver.objective_value))
+            floor = round(solver.objective_value) if is_cells else floor
             values = list(solver.response_proto.solution)
             m.clear_hints()
             _write_hint(m, range(len(values)), values)
@@ -1126,16 +1136,23 @@ def cell_upper_bound(p: PlanProblem, target: int | None = None) -> int:
     the minimum scan bind (:func:`cell_runs_bound`, tightened until it meets ``target``, a
     plan's cells, when given; not needed where that plan reaches the sum already)."""
     legal = legal_scan_bins(p)
+    every = reachable_cells(p, legal)
+    if target is not None and target >= every:
+        return every
+    return min(every, cell_runs_bound(p, legal, target))
+
+
+def reachable_cells(p: PlanProblem, legal: np.ndarray | None = None) -> int:
+    """Sum over cells of the best weight (hundredths) of a telescope that some bin a legal
+    scan can take data in (``legal``, default :func:`legal_scan_bins`) gives it."""
+    legal = legal_scan_bins(p) if legal is None else legal
     state_source = np.asarray(p.state_source)
     best: dict[int, int] = {}
     for k in range(len(p.telescopes)):
         linkable = legal[state_source == np.asarray(p.row_source)[k]].any(axis=0)
         for c in np.unique(p.cell[k][p.long[k] & linkable]).tolist():
             best[c] = max(best.get(c, 0), int(p.weights[k]))
-    every = sum(best.values())
-    if target is not None and target >= every:
-        return every
-    return min(every, cell_runs_bound(p, legal, target))
+    return sum(best.values())
 
 
 class Values(Protocol):
@@ -1458,8 +1475,8 @@ def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> 
 
 
 def _within_data_bound(
-    m: cp_model.CpModel, models: list[_Model], gap: float
-) -> tuple[int, int] | None:
+    m: cp_model.CpModel, models: list[_Model], gap: float, cover: bool = False
+) -> tuple[int, int, bool] | None:
     """The model's hint's value on the second phase and a bound of that phase, when the
     hint is within ``gap`` of it: weighted data at most each day's best runs
     (:meth:`_Model.data_bound`); the tie-break at most minus the fewest desaturations the
@@ -1467,8 +1484,11 @@ def _within_data_bound(
     bound (so a better plan's does too, and scans every bin that any plan reaching it
     scans, :func:`forced_scan_bins`), off those bins, with the fewest slews between their
     attitudes (:meth:`_Model.fewest_slews`); one slew less where the battery forces one
-    (:func:`_slew_needed`, checked only where that closes the gap).
-    None when it is not within ``gap``, or the hint is not complete."""
+    (:func:`_slew_needed`, checked only where that closes the gap). ``cover``: the first
+    phase keeps every cell a legal scan reaches, so the data is also at most what the runs
+    take while entering each of them (:func:`covered_data_bound`); the third value says
+    whether that bound was needed. None when it is not within ``gap``, or the hint is not
+    complete."""
     values = hint_values(m)
     scale = tidy_scale([mod.p for mod in models])
 
@@ -1480,18 +1500,26 @@ def _within_data_bound(
         return out
 
     try:
-        data_value = sum(total(mod.time_terms()) for mod in models)
-        value = scale * data_value + sum(total(mod.tidy_terms()) for mod in models)
+        data_values = [total(mod.time_terms()) for mod in models]
+        value = scale * sum(data_values) + sum(total(mod.tidy_terms()) for mod in models)
     except KeyError:
         return None
+    data_value = sum(data_values)
     weights = [mod.data_weights() for mod in models]
     idles: list[list[Any]] = [[] for _ in models]
     most = [
         scan_runs_bound(mod.p, w, idle_out=idle)
         for mod, w, idle in zip(models, weights, idles, strict=True)
     ]
-    data = sum(most)
-    if data_value < data:
+    data = plain = sum(most)
+    cover = cover and data_value < plain
+    if cover:
+        # What the cells cost: the best runs leave out cells the first phase keeps.
+        data = sum(
+            covered_data_bound(mod.p, legal_scan_bins(mod.p), w, dv) if dv < v else v
+            for mod, w, v, dv in zip(models, weights, most, data_values, strict=True)
+        )
+    if data_value < plain:
         slews, desats = 0, sum(mod.fewest_desats() for mod in models)
     else:
         slews, desats = 0, 0
@@ -1505,7 +1533,7 @@ def _within_data_bound(
     # Relative to the bound, or absolute under 1 (CP-SAT's convention).
     if value > bound or bound - value > gap * max(abs(bound), 1):
         return None
-    return value, bound
+    return value, bound, cover
 
 
 def _slew_needed(models: list[_Model]) -> bool:

@@ -1249,6 +1249,76 @@ def _trace_runs(
     return on
 
 
+def _cell_runs(
+    p: PlanProblem, legal: BoolArray, best_rows: bool = False
+) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray] | None:
+    """Each cell of each source that a legal scan can take, as runs of the bins where a
+    telescope row of its source sees it (``best_rows``: only rows of the cell's best
+    weight): per run its source, first and last bin and its cell's key; and per key the
+    cell's best weight. None when there is no such cell."""
+    ns = len(p.sources)
+    state_source = np.asarray(p.state_source)
+    row_source = np.asarray(p.row_source)
+    weights = np.asarray(p.weights, np.int64)
+    src, first, last, key, w_cell = [], [], [], [], []
+    n_keys = 0
+    for s in range(ns):
+        rows = np.flatnonzero(row_source == s)
+        ok = legal[state_source == s].any(axis=0)
+        kk, bb = np.nonzero((p.cell[rows] >= 0) & p.long[rows] & ok[None, :])
+        if not bb.size:
+            continue
+        cc = p.cell[rows][kk, bb]
+        best = np.zeros(int(cc.max()) + 1, np.int64)
+        np.maximum.at(best, cc, weights[rows][kk])
+        if best_rows:
+            top = weights[rows][kk] == best[cc]
+            kk, bb, cc = kk[top], bb[top], cc[top]
+        pairs = np.unique(np.stack([cc, bb], axis=1), axis=0)  # sorted by cell, then bin
+        c, b = pairs[:, 0], pairs[:, 1]
+        opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] != b[:-1] + 1)]
+        closes = np.r_[opens[1:], True]
+        used, index = np.unique(c, return_inverse=True)
+        src.append(np.full(int(opens.sum()), s))
+        first.append(b[opens])
+        last.append(b[closes])
+        key.append(n_keys + index[opens])
+        w_cell.append(best[used])
+        n_keys += used.size
+    if not n_keys:
+        return None
+    src_r, first_r, last_r, key_r = (np.concatenate(x) for x in (src, first, last, key))
+    return src_r, first_r, last_r, key_r, np.concatenate(w_cell)
+
+
+def _run_credit(
+    p: PlanProblem, runs_of: tuple[IntArray, ...], credit: IntArray
+) -> tuple[IntArray, IntArray]:
+    """Worth arrays (start, more) of :func:`scan_runs_bound` that pay ``credit`` per key
+    for each of its runs a scan enters: by starting inside it or going on into its first
+    bin."""
+    src_r, first_r, last_r, key_r = runs_of[:4]
+    ns, nb = len(p.sources), p.n_bins
+    start = np.zeros((ns, nb + 1), np.int64)
+    more = np.zeros((ns, nb), np.int64)
+    c = credit[key_r]
+    np.add.at(start, (src_r, first_r), c)
+    np.add.at(start, (src_r, last_r + 1), -c)
+    np.add.at(more, (src_r, first_r), c)
+    return np.cumsum(start, axis=1)[:, :nb], more
+
+
+def _entered(runs_of: tuple[IntArray, ...], on: BoolArray, n_keys: int) -> FloatArray:
+    """How many of each key's runs the scans ``on`` (sources, bins) enter."""
+    src_r, first_r, last_r, key_r = runs_of[:4]
+    ns = on.shape[0]
+    entry = on & ~np.concatenate([np.zeros((ns, 1), bool), on[:, :-1]], axis=1)
+    seen = np.concatenate([np.zeros((ns, 1), np.int64), np.cumsum(entry, axis=1)], axis=1)
+    # A run is entered where a scan holds its first bin or starts inside it.
+    hit = on[src_r, first_r] | (seen[src_r, last_r + 1] > seen[src_r, first_r + 1])
+    return np.bincount(key_r, weights=hit.astype(np.float64), minlength=n_keys).astype(np.float64)
+
+
 #: subgradient rounds of :func:`cell_runs_bound`'s Lagrangian, at most
 LAGRANGE_ROUNDS = 20
 
@@ -1268,47 +1338,16 @@ def cell_runs_bound(
     or more, or never; the least bound is kept, and the rounds stop once it reaches
     ``target``."""
     ns, nb = len(p.sources), p.n_bins
-    state_source = np.asarray(p.state_source)
-    row_source = np.asarray(p.row_source)
-    weights = np.asarray(p.weights, np.int64)
-    src, first, last, key, w_cell = [], [], [], [], []
-    n_keys = 0
-    for s in range(ns):
-        rows = np.flatnonzero(row_source == s)
-        ok = legal[state_source == s].any(axis=0)
-        kk, bb = np.nonzero((p.cell[rows] >= 0) & p.long[rows] & ok[None, :])
-        if not bb.size:
-            continue
-        cc = p.cell[rows][kk, bb]
-        best = np.zeros(int(cc.max()) + 1, np.int64)
-        np.maximum.at(best, cc, weights[rows][kk])
-        pairs = np.unique(np.stack([cc, bb], axis=1), axis=0)  # sorted by cell, then bin
-        c, b = pairs[:, 0], pairs[:, 1]
-        opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] != b[:-1] + 1)]
-        closes = np.r_[opens[1:], True]
-        used, index = np.unique(c, return_inverse=True)
-        src.append(np.full(int(opens.sum()), s))
-        first.append(b[opens])
-        last.append(b[closes])
-        key.append(n_keys + index[opens])
-        w_cell.append(best[used])
-        n_keys += used.size
-    if not n_keys:
+    runs_of = _cell_runs(p, legal)
+    if runs_of is None:
         return 0
-    src_r, first_r, last_r, key_r = (np.concatenate(x) for x in (src, first, last, key))
-    w = np.concatenate(w_cell)
+    w = runs_of[4]
     lam = w.copy()
     best_bound: int | None = None
     theta, stale = 1.0, 0
     for _ in range(max(1, rounds)):
-        start = np.zeros((ns, nb + 1), np.int64)
-        more = np.zeros((ns, nb), np.int64)
-        credit = lam[key_r]
-        np.add.at(start, (src_r, first_r), credit)
-        np.add.at(start, (src_r, last_r + 1), -credit)
-        np.add.at(more, (src_r, first_r), credit)
         found: list[Any] = []
-        value = scan_runs_bound(p, np.cumsum(start, axis=1)[:, :nb], more, found)
+        value = scan_runs_bound(p, *_run_credit(p, runs_of, lam), found)
         bound = int((w - lam).sum()) + value
         if best_bound is None and int(w.sum()) < bound:
             # Every cell once (no credit) is the better start: where the runs reach most
@@ -1323,18 +1362,56 @@ def cell_runs_bound(
                 theta, stale = theta / 2, 0
         if target is None or best_bound <= target or theta < 1e-3:
             break
-        on = found[0]
-        entry = on & ~np.concatenate([np.zeros((ns, 1), bool), on[:, :-1]], axis=1)
-        seen = np.concatenate([np.zeros((ns, 1), np.int64), np.cumsum(entry, axis=1)], axis=1)
-        # A run is entered where a scan holds its first bin or starts inside it.
-        entered = on[src_r, first_r] | (seen[src_r, last_r + 1] > seen[src_r, first_r + 1])
-        g = np.bincount(key_r, weights=entered, minlength=n_keys) - 1.0
+        g = _entered(runs_of, found[0], w.size) - 1.0
         g[(g < 0) & (lam >= w)] = 0.0  # a credit already at its cell's weight stays there
         norm = float((g * g).sum())
         if norm == 0.0:
             break
         step = theta * (bound - target) / norm
         lam = np.clip(np.round(lam - step * g), 0, w).astype(np.int64)
+    assert best_bound is not None
+    return best_bound
+
+
+def covered_data_bound(
+    p: PlanProblem, legal: BoolArray, worth: IntArray, target: int, rounds: int = LAGRANGE_ROUNDS
+) -> int:
+    """An upper bound on the weighted data (``worth``, (sources, bins), as for
+    :func:`scan_runs_bound`) of the plans that fill every cell a legal scan can reach at
+    its best weight, as a plan reaching the plain cell bound does: such a plan's scans
+    enter at least one run of each cell's best-weighted bins. A credit ``mu >= 0`` for each
+    run a scan enters, less ``mu`` for every cell, is a bound for any ``mu`` (Lagrangian
+    relaxation of "each cell at least once"); ``mu`` starts at 0 (the plain bound) and
+    moves by Polyak's subgradient steps towards ``target``, a plan's data, rising on cells
+    the best runs miss. The least bound is kept; the rounds stop once it reaches
+    ``target``."""
+    runs_of = _cell_runs(p, legal, best_rows=True)
+    worth = np.atleast_2d(np.asarray(worth, np.int64))
+    if runs_of is None:
+        return scan_runs_bound(p, worth)
+    n_keys = runs_of[4].size
+    mu = np.zeros(n_keys, np.int64)
+    best_bound: int | None = None
+    theta, stale = 1.0, 0
+    for _ in range(max(1, rounds)):
+        start, more = _run_credit(p, runs_of, mu)
+        found: list[Any] = []
+        bound = scan_runs_bound(p, worth + start, worth + more, found) - int(mu.sum())
+        if best_bound is None or bound < best_bound:
+            best_bound, stale = bound, 0
+        else:
+            stale += 1
+            if stale >= 3:
+                theta, stale = theta / 2, 0
+        if best_bound <= target or theta < 1e-3:
+            break
+        g = _entered(runs_of, found[0], n_keys) - 1.0
+        g[(g > 0) & (mu <= 0)] = 0.0  # a credit at 0 stays there
+        norm = float((g * g).sum())
+        if norm == 0.0:
+            break
+        step = theta * (bound - target) / norm
+        mu = np.maximum(np.round(mu - step * g), 0).astype(np.int64)
     assert best_bound is not None
     return best_bound
 
