@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from datetime import UTC, datetime
 
 import numpy as np
 from ortools.sat.python import cp_model
@@ -376,3 +377,30 @@ def test_a_charge_is_not_put_between_two_slews_across_a_blackout() -> None:
     mod.build()
     _hint(mod, plan)
     assert _hint_feasible(mod.m, [mod], charged.settings)
+
+
+def test_a_charge_carried_in_is_not_followed_by_two_slews(bhex) -> None:  # type: ignore[no-untyped-def]
+    # Sgr A* on 22 March, a charge at roll 90 carried in: the best plan from roll 90 slews
+    # first to roll 270, which after the turn back would be two slews with no scan between.
+    # Greedy starts at its first scan at roll 90 instead; the model accepts the plan and the
+    # validator passes it.
+    from vlbisched.pipeline import PlanRequest, plan_horizon
+    from vlbisched.planning.problem import PlanState
+
+    request = PlanRequest(
+        bhex,
+        "SgrA",
+        datetime(2025, 3, 22, tzinfo=UTC),
+        1.0,
+        planner="greedy",
+        states={"BHEX": PlanState(roll_deg=90.0, soc_wh=1500.0, charging=True)},
+        power_cost=False,
+    )
+    plan = plan_horizon(request)
+    assert plan.violations == []
+    s = plan.schedules[0]
+    first = min((a for a in s.activities if a.kind in ("scan", "slew")), key=lambda a: a.start_s)
+    assert first.label == "from sun-pointing" and first.roll_deg == 90.0
+    # The model accepts it: with no time to search, the hint stands.
+    result = solve(plan.problems, hints=plan.greedy.plans, time_limit_s=1e-5)
+    assert result.objective == plan.greedy.objective > 0

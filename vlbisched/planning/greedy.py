@@ -726,12 +726,28 @@ def _without_charges(p: PlanProblem, plan: Decisions) -> Decisions:
 def _charged_start(p: PlanProblem, plan: Decisions) -> Decisions:
     """A plan made from the attitude a carried-in charge turned from (:func:`pointed`)
     starting in that charge: held up to the turn back, which ends where the first slew
-    or scan begins (the whole horizon when there is none)."""
+    or scan begins (the whole horizon when there is none). Where the first is a slew,
+    what comes before the first scan at that attitude is left out."""
     c = p.initial_state()
     assert c is not None and p.is_charge(c)
-    nb, t = p.n_bins, p.slew_between(c, p.charge_home[c])
+    home = p.charge_home[c]
+    nb, t = p.n_bins, p.slew_between(c, home)
     busy = np.flatnonzero(plan.scan | plan.slew)
     k = int(busy[0]) if busy.size else nb
+    if k < nb and plan.slew[k]:
+        # A slew away first would follow the turn back with no scan between: the plan
+        # starts at its first scan at the charge's attitude instead.
+        at_home = np.flatnonzero(plan.scan & (plan.roll == home))
+        k = int(at_home[0]) if at_home.size else nb
+        station = plan.station.copy()
+        station[:k] = -1
+        plan = replace(
+            plan,
+            roll=np.where(np.arange(nb) < k, home, plan.roll),
+            scan=plan.scan & (np.arange(nb) >= k),
+            station=station,
+            slew=plan.slew & (np.arange(nb) >= k),
+        )
     roll, slew = plan.roll.copy(), plan.slew.copy()
     if k == nb:
         roll[:] = c
