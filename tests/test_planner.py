@@ -150,7 +150,7 @@ def test_a_start_the_model_rejects_is_searched_from_not_kept() -> None:
     bad = replace(good, scan=scan, roll=np.where(scan, 0, good.roll))
     r = solve(p, hints=[bad])
     assert not r.plans[0].scan[20:22].any()
-    assert "branches" in r.phases[1]
+    assert "branches" in r.phases[0] and "proof" not in r.phases[0]
 
 
 def test_the_data_bound_leaves_out_what_no_legal_run_reaches() -> None:
@@ -456,3 +456,28 @@ def test_data_the_cells_cost_is_proven_with_no_search() -> None:
     assert result.objective == 4.0
     tie_break = result.phases[1]
     assert "entering every cell" in tie_break["proof"] and tie_break["solve_time_s"] == 0.0
+
+
+def test_a_hint_the_model_rejects_is_never_the_plan() -> None:
+    # Carried in at roll 180, the hint scans at roll 0 from bin 5 with no slew: it reaches
+    # the cell bound but breaks the model. With no time to search, the result is no plan
+    # (UNKNOWN), not the hint with a first phase "proven" by it.
+    from vlbisched.planning.problem import PlanState
+
+    a = arrays(n_rolls=2, n_tel=1)
+    a.scan_ok[0, 5:11] = a.link_ok[0, 0, 5:11] = True
+    put_cells(a, 0, list(range(5, 11)), list(range(6)))
+    p = tiny(a, state=PlanState(180.0))
+    on = np.zeros(NB, bool)
+    on[5:11] = True
+    bad = Decisions(
+        roll=np.zeros(NB, np.int64),
+        scan=on,
+        station=np.where(on, 0, -1),
+        desat=np.zeros(NB, bool),
+        slew=np.zeros(NB, bool),
+    )
+    hurried = solve(p, hints=[bad], time_limit_s=1e-5)
+    assert "proof" not in hurried.phases[0] and not hurried.plans[0].scan.any()
+    searched = solve(p, hints=[bad])
+    assert searched.objective == 6.0 and searched.plans[0].slew[2:5].all()

@@ -192,6 +192,41 @@ def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: igno
     assert turns == []
 
 
+def test_a_repair_ends_a_charge_early_to_turn_back_before_a_blackout(bhex) -> None:  # type: ignore[no-untyped-def]
+    """Sgr A* on 21 March charges between scans: from 02:15 to 04:24, then turns back from
+    the Sun for the 04:32 scan. A blackout from 04:20 to 04:45, known at 03:00: the repair
+    keeps the charge's start, ends it sooner, turns back before the blackout and scans after
+    it, and the day stays valid."""
+    start = datetime(2025, 3, 21, tzinfo=UTC)
+    request = PlanRequest(
+        bhex, "SgrA", start, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
+    )
+    s = plan_horizon(request).schedules[0]
+    t0, t1 = 4 * 3600 + 20 * 60, 4 * 3600 + 45 * 60
+    (old,) = [a for a in s.of_kind("charge") if a.start_s < t0 < a.end_s]
+    (back,) = [
+        a for a in s.of_kind("slew") if a.label == "from sun-pointing" and a.start_s == old.end_s
+    ]
+    assert back.end_s > t0  # the old turn back runs into the blackout
+    h = s.horizon()
+    blackout = parse_event(
+        '{kind="blackout", start_utc=2025-03-21T04:20:00Z, end_utc=2025-03-21T04:45:00Z}',
+        s.scenario,
+        (h.start_utc, h.end_utc),
+    )
+    done = replan(s, [blackout], start.replace(hour=3), 600, time_limit_s=SHORT_LIMIT_S)
+    assert done.method == "repair", done.why
+    assert validate(done.schedule) == []
+    (new,) = [a for a in done.schedule.of_kind("charge") if a.start_s == old.start_s]
+    (turn,) = [
+        a
+        for a in done.schedule.of_kind("slew")
+        if a.label == "from sun-pointing" and a.start_s == new.end_s
+    ]
+    assert 3 * 3600 < new.end_s < old.end_s and turn.end_s <= t0
+    assert not [a for a in done.schedule.of_kind("scan") if a.start_s < t1 and a.end_s > t0]
+
+
 def test_a_replan_from_scratch_keeps_the_charge_under_way(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """M87 on 1 July, the array at the Sun all day; a new orbit from 10:00 forces a replan
     from scratch at the charge's middle. The state at the instant is the charge, so the rest

@@ -882,6 +882,9 @@ def solve(
         if hints is None:
             raise ValueError("fixed bins take their decisions from the hints; give hints")
         hint_ok = hint_ok and _pin(m, models, hint_values(m), fixed, settings)
+    elif hint_ok:
+        # Greedy's rules are not the model's: a hint no CP-SAT run accepts is only a start.
+        hint_ok = _hint_feasible(m, models, settings)
     hint_cells = None
     if cells_phase and hints is not None:
         hint_cells = round(evaluate(problems, hints, couplings)[0] * WEIGHT_SCALE)
@@ -895,7 +898,6 @@ def solve(
     wall_stop = False
     fill: dict[str, Any] = {}
     filled: list[Decisions] | None = None  # the next phase's start, when the fill made it
-    checked = True  # the start of the next phase is a solution CP-SAT has accepted
     for k, (label, expr) in enumerate(objectives):
         is_cells = k == 0 and cells_phase
         if is_cells and hint_ok and hint_cells == cap:
@@ -915,15 +917,12 @@ def solve(
             m.add(expr >= cap)
             floor = cap
             best = list(hints)
-            checked = False  # the hints obey greedy's rules; the model has not seen them
             continue
         if not is_cells and not couplings and best is not None:
             # Where the start is already within the gap of a bound known without a search
             # (on most days: greedy takes each day's best data bins), none is needed.
             cover = floor is not None and floor >= every + SPACE_SPACE_WEIGHT * len(pairs.cells)
             known = _within_data_bound(m, models, gap, cover)
-            if known is not None and not checked and not _hint_feasible(m, models, settings):
-                known = None  # a start no CP-SAT run has checked, and it fails: search
             if known is not None:
                 start_value, data_bound, cover = known
                 best = filled if filled is not None else best
