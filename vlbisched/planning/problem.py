@@ -1323,6 +1323,33 @@ def _entered(runs_of: tuple[IntArray, ...], on: BoolArray, n_keys: int) -> Float
 LAGRANGE_ROUNDS = 20
 
 
+class _Polyak:
+    """Subgradient steps of a Lagrangian bound towards ``target`` (Polyak's step, its scale
+    halved after three rounds without a better bound); keeps the least bound."""
+
+    def __init__(self, target: int | None) -> None:
+        self.target = target
+        self.best: int | None = None
+        self.theta, self.stale = 1.0, 0
+
+    def done(self, bound: int) -> bool:
+        """Keep ``bound``; whether to stop: no target, reached, or the steps too small."""
+        if self.best is None or bound < self.best:
+            self.best, self.stale = bound, 0
+        else:
+            self.stale += 1
+            if self.stale >= 3:
+                self.theta, self.stale = self.theta / 2, 0
+        return self.target is None or self.best <= self.target or self.theta < 1e-3
+
+    def step(self, bound: int, g: FloatArray) -> float | None:
+        """The step along ``-g`` (None when ``g`` is 0: no move left)."""
+        norm = float((g * g).sum())
+        if norm == 0.0 or self.target is None:
+            return None
+        return self.theta * (bound - self.target) / norm
+
+
 def cell_runs_bound(
     p: PlanProblem, legal: BoolArray, target: int | None = None, rounds: int = LAGRANGE_ROUNDS
 ) -> int:
@@ -1343,34 +1370,26 @@ def cell_runs_bound(
         return 0
     w = runs_of[4]
     lam = w.copy()
-    best_bound: int | None = None
-    theta, stale = 1.0, 0
+    steps = _Polyak(target)
     for _ in range(max(1, rounds)):
         found: list[Any] = []
         value = scan_runs_bound(p, *_run_credit(p, runs_of, lam), found)
         bound = int((w - lam).sum()) + value
-        if best_bound is None and int(w.sum()) < bound:
+        if steps.best is None and int(w.sum()) < bound:
             # Every cell once (no credit) is the better start: where the runs reach most
             # cells again and again, as when the budget binds.
             lam = np.zeros_like(w)
             bound, found = int(w.sum()), [np.zeros((ns, nb), bool)]
-        if best_bound is None or bound < best_bound:
-            best_bound, stale = bound, 0
-        else:
-            stale += 1
-            if stale >= 3:
-                theta, stale = theta / 2, 0
-        if target is None or best_bound <= target or theta < 1e-3:
+        if steps.done(bound):
             break
         g = _entered(runs_of, found[0], w.size) - 1.0
         g[(g < 0) & (lam >= w)] = 0.0  # a credit already at its cell's weight stays there
-        norm = float((g * g).sum())
-        if norm == 0.0:
+        step = steps.step(bound, g)
+        if step is None:
             break
-        step = theta * (bound - target) / norm
         lam = np.clip(np.round(lam - step * g), 0, w).astype(np.int64)
-    assert best_bound is not None
-    return best_bound
+    assert steps.best is not None
+    return steps.best
 
 
 def covered_data_bound(
@@ -1391,29 +1410,21 @@ def covered_data_bound(
         return scan_runs_bound(p, worth)
     n_keys = runs_of[4].size
     mu = np.zeros(n_keys, np.int64)
-    best_bound: int | None = None
-    theta, stale = 1.0, 0
+    steps = _Polyak(target)
     for _ in range(max(1, rounds)):
         start, more = _run_credit(p, runs_of, mu)
         found: list[Any] = []
         bound = scan_runs_bound(p, worth + start, worth + more, found) - int(mu.sum())
-        if best_bound is None or bound < best_bound:
-            best_bound, stale = bound, 0
-        else:
-            stale += 1
-            if stale >= 3:
-                theta, stale = theta / 2, 0
-        if best_bound <= target or theta < 1e-3:
+        if steps.done(bound):
             break
         g = _entered(runs_of, found[0], n_keys) - 1.0
         g[(g > 0) & (mu <= 0)] = 0.0  # a credit at 0 stays there
-        norm = float((g * g).sum())
-        if norm == 0.0:
+        step = steps.step(bound, g)
+        if step is None:
             break
-        step = theta * (bound - target) / norm
         mu = np.maximum(np.round(mu - step * g), 0).astype(np.int64)
-    assert best_bound is not None
-    return best_bound
+    assert steps.best is not None
+    return steps.best
 
 
 def score(problem: PlanProblem, plan: Any) -> dict[str, Any]:
