@@ -481,3 +481,30 @@ def test_a_hint_the_model_rejects_is_never_the_plan() -> None:
     assert "proof" not in hurried.phases[0] and not hurried.plans[0].scan.any()
     searched = solve(p, hints=[bad])
     assert searched.objective == 6.0 and searched.plans[0].slew[2:5].all()
+
+
+def test_a_repair_pins_its_flown_bins_even_when_its_hint_breaks_the_battery() -> None:
+    # The old plan scans bins 2-9 and 14-21, more than the battery carries; 0-5 are flown.
+    # Planned freely, the day would scan only the later, heavier cells; the repair keeps
+    # the scan under way at bin 5 (it had dropped the pins with the hint).
+    from vlbisched.planning.result import power_ok
+
+    a = arrays(n_tel=2)
+    for lo, hi in ((2, 10), (14, 22)):
+        a.scan_ok[0, lo:hi] = a.link_ok[0, 0, lo:hi] = True
+    put_cells(a, 0, list(range(2, 10)), list(range(8)))
+    put_cells(a, 1, list(range(14, 22)), list(range(8, 16)))
+    p = tiny(a, energy=units(bus=10, observing=20, floor=50, soc0=400), soc0_wh=4.0)
+    assert not solve(p).plans[0].scan[2:6].any()
+    on = np.zeros(NB, bool)
+    on[2:10] = on[14:22] = True
+    old = Decisions(
+        roll=np.zeros(NB, np.int64),
+        scan=on,
+        station=np.where(on, 0, -1),
+        desat=np.zeros(NB, bool),
+        slew=np.zeros(NB, bool),
+    )
+    assert not power_ok(p, old)
+    repaired = solve(p, hints=[old], fixed=6)
+    assert repaired.feasible and repaired.plans[0].scan[2:6].all()

@@ -727,7 +727,8 @@ def _charged_start(p: PlanProblem, plan: Decisions) -> Decisions:
     """A plan made from the attitude a carried-in charge turned from (:func:`pointed`)
     starting in that charge: held up to the turn back, which ends where the first slew
     or scan begins (the whole horizon when there is none). Where the first is a slew,
-    what comes before the first scan at that attitude is left out."""
+    what comes before the first scan at that attitude is left out (all of it, where that
+    breaks a source rule)."""
     c = p.initial_state()
     assert c is not None and p.is_charge(c)
     home = p.charge_home[c]
@@ -736,7 +737,9 @@ def _charged_start(p: PlanProblem, plan: Decisions) -> Decisions:
     k = int(busy[0]) if busy.size else nb
     if k < nb and plan.slew[k]:
         # A slew away first would follow the turn back with no scan between: the plan
-        # starts at its first scan at the charge's attitude instead.
+        # starts at its first scan at the charge's attitude instead, or, where that leaves
+        # a source rule broken (a fringe finder first, a calibrator before the target),
+        # charges all day.
         at_home = np.flatnonzero(plan.scan & (plan.roll == home))
         k = int(at_home[0]) if at_home.size else nb
         station = plan.station.copy()
@@ -748,6 +751,11 @@ def _charged_start(p: PlanProblem, plan: Decisions) -> Decisions:
             station=station,
             slew=plan.slew & (np.arange(nb) >= k),
         )
+        if not source_rules_ok(p, plan):
+            k = nb
+            plan = replace(
+                plan, scan=np.zeros(nb, bool), station=np.full(nb, -1), slew=np.zeros(nb, bool)
+            )
     roll, slew = plan.roll.copy(), plan.slew.copy()
     if k == nb:
         roll[:] = c

@@ -881,7 +881,9 @@ def solve(
     if fixed > 0:
         if hints is None:
             raise ValueError("fixed bins take their decisions from the hints; give hints")
-        hint_ok = hint_ok and _pin(m, models, hint_values(m), fixed, settings)
+        # Pinned whatever the hint is worth: those bins have been flown.
+        pinned = _pin(m, models, hint_values(m), fixed, settings)
+        hint_ok = hint_ok and pinned
     elif hint_ok:
         # Greedy's rules are not the model's: a hint no CP-SAT run accepts is only a start.
         hint_ok = _hint_feasible(m, models, settings)
@@ -1511,13 +1513,13 @@ def _within_data_bound(
         for mod, w, idle in zip(models, weights, idles, strict=True)
     ]
     data = plain = sum(most)
-    cover = cover and data_value < plain
-    if cover:
+    if cover and data_value < plain:
         # What the cells cost: the best runs leave out cells the first phase keeps.
         data = sum(
             covered_data_bound(mod.p, legal_scan_bins(mod.p), w, dv) if dv < v else v
             for mod, w, v, dv in zip(models, weights, most, data_values, strict=True)
         )
+    cover = data < plain
     if data_value < plain:
         slews, desats = 0, sum(mod.fewest_desats() for mod in models)
     else:
