@@ -404,3 +404,40 @@ def test_a_charge_carried_in_is_not_followed_by_two_slews(bhex) -> None:  # type
     # The model accepts it: with no time to search, the hint stands.
     result = solve(plan.problems, hints=plan.greedy.plans, time_limit_s=1e-5)
     assert result.objective == plan.greedy.objective > 0
+
+
+def test_a_charged_start_that_would_break_the_fringe_finder_rule_charges_on() -> None:
+    # A fringe finder (B) first each day; the charge carried in turned from A. The plan made
+    # from A slews to B first: trimmed to its first scan at A, the day would open on the
+    # target, so greedy's start charges all day instead.
+    from vlbisched.planning.greedy import _charged_start
+    from vlbisched.planning.problem import PlanState, add_charge_states
+    from vlbisched.planning.result import Decisions, source_rules_ok
+
+    a = arrays(n_rolls=2, n_tel=2)
+    p = tiny(
+        a,
+        energy=units(),
+        soc0_wh=10.0,
+        sources=("A", "B"),
+        state_source=(0, 1),
+        row_source=np.array([0, 1]),
+        slew_matrix=np.array([[0, 2], [2, 0]]),
+        source="A,B",
+        source_roles=("target", "fringe_finder"),
+        source_min_bins=(0, 0),
+        source_max_bins=(-1, -1),
+        fringe_first=True,
+        state=PlanState(0.0, "A", charging=True),
+    )
+    p = add_charge_states(p, np.array([2, 2]), np.zeros(NB, np.int64))
+    roll = np.full(NB, -1, np.int64)
+    roll[:3], roll[5:8], roll[10:14] = 0, 1, 0
+    slew = np.zeros(NB, bool)
+    slew[3:5] = slew[8:10] = True
+    scan = np.zeros(NB, bool)
+    scan[5:8] = scan[10:14] = True
+    plan = Decisions(roll, scan, np.where(scan, 0, -1), np.zeros(NB, bool), slew)
+    start = _charged_start(p, plan)
+    assert source_rules_ok(p, start) and not start.scan.any() and not start.slew.any()
+    assert (start.roll == p.initial_state()).all()
