@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -458,6 +459,19 @@ def test_data_the_cells_cost_is_proven_with_no_search() -> None:
     assert "entering every cell" in tie_break["proof"] and tie_break["solve_time_s"] == 0.0
 
 
+def scanning(bins: Iterable[int]) -> Decisions:
+    """A plan at roll 0 scanning ``bins`` with station 0's link, and nothing else."""
+    on = np.zeros(NB, bool)
+    on[list(bins)] = True
+    return Decisions(
+        roll=np.zeros(NB, np.int64),
+        scan=on,
+        station=np.where(on, 0, -1),
+        desat=np.zeros(NB, bool),
+        slew=np.zeros(NB, bool),
+    )
+
+
 def test_a_hint_the_model_rejects_is_never_the_plan() -> None:
     # Carried in at roll 180, the hint scans at roll 0 from bin 5 with no slew: it reaches
     # the cell bound but breaks the model. With no time to search, the result is no plan
@@ -468,15 +482,7 @@ def test_a_hint_the_model_rejects_is_never_the_plan() -> None:
     a.scan_ok[0, 5:11] = a.link_ok[0, 0, 5:11] = True
     put_cells(a, 0, list(range(5, 11)), list(range(6)))
     p = tiny(a, state=PlanState(180.0))
-    on = np.zeros(NB, bool)
-    on[5:11] = True
-    bad = Decisions(
-        roll=np.zeros(NB, np.int64),
-        scan=on,
-        station=np.where(on, 0, -1),
-        desat=np.zeros(NB, bool),
-        slew=np.zeros(NB, bool),
-    )
+    bad = scanning(range(5, 11))
     hurried = solve(p, hints=[bad], time_limit_s=1e-5)
     assert "proof" not in hurried.phases[0] and not hurried.plans[0].scan.any()
     searched = solve(p, hints=[bad])
@@ -496,15 +502,7 @@ def test_a_repair_pins_its_flown_bins_even_when_its_hint_breaks_the_battery() ->
     put_cells(a, 1, list(range(14, 22)), list(range(8, 16)))
     p = tiny(a, energy=units(bus=10, observing=20, floor=50, soc0=400), soc0_wh=4.0)
     assert not solve(p).plans[0].scan[2:6].any()
-    on = np.zeros(NB, bool)
-    on[2:10] = on[14:22] = True
-    old = Decisions(
-        roll=np.zeros(NB, np.int64),
-        scan=on,
-        station=np.where(on, 0, -1),
-        desat=np.zeros(NB, bool),
-        slew=np.zeros(NB, bool),
-    )
+    old = scanning([*range(2, 10), *range(14, 22)])
     assert not power_ok(p, old)
     repaired = solve(p, hints=[old], fixed=6)
     assert repaired.feasible and repaired.plans[0].scan[2:6].all()
