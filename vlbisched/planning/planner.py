@@ -851,8 +851,9 @@ def solve(
             reach = None
             if hints is not None:
                 reach = round(evaluate([p], [hints[i]])[0] * WEIGHT_SCALE)
-            cap_p = cell_upper_bound(p, reach)
-            every += reachable_cells(p)
+            legal = legal_scan_bins(p)
+            cap_p = cell_upper_bound(p, reach, legal)
+            every += reachable_cells(p, legal)
             if terms:
                 m.add(sum(terms) <= cap_p)
             ground += terms
@@ -1131,12 +1132,15 @@ def tidy_scale(problems: Sequence[PlanProblem]) -> int:
     return 3 * sum(p.n_bins for p in problems) + 1
 
 
-def cell_upper_bound(p: PlanProblem, target: int | None = None) -> int:
+def cell_upper_bound(
+    p: PlanProblem, target: int | None = None, legal: np.ndarray | None = None
+) -> int:
     """Sum over cells of the best weight (hundredths) of a telescope that some bin a legal
     scan can take data in gives it (:func:`legal_scan_bins`), or less where the budget and
     the minimum scan bind (:func:`cell_runs_bound`, tightened until it meets ``target``, a
-    plan's cells, when given; not needed where that plan reaches the sum already)."""
-    legal = legal_scan_bins(p)
+    plan's cells, when given; not needed where that plan reaches the sum already).
+    ``legal``: :func:`legal_scan_bins`, when known."""
+    legal = legal_scan_bins(p) if legal is None else legal
     every = reachable_cells(p, legal)
     if target is not None and target >= every:
         return every
