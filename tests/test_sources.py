@@ -11,7 +11,13 @@ import pytest
 from tests.test_planner import NB, arrays, assert_optimal, tiny
 from vlbisched.planning.greedy import greedy_result
 from vlbisched.planning.planner import solve
-from vlbisched.planning.problem import PlanProblem, PlanState, eigen_angle_deg, runs
+from vlbisched.planning.problem import (
+    PlanProblem,
+    PlanState,
+    data_reach,
+    eigen_angle_deg,
+    runs,
+)
 
 # States: (A, roll 0), (A, roll 180), (B, roll 0). A roll flip takes 3 bins, a change of
 # source 2 (a small angle on the sky) or 4 (to the flipped roll).
@@ -56,6 +62,20 @@ def test_the_plan_takes_both_sources_with_a_slew_of_its_pair() -> None:
     assert d.roll[:10].tolist() == [0] * 10 and d.roll[12:].tolist() == [2] * 12
     alone = [solve(two_sources(range(10), range(0))), solve(two_sources(range(0), range(12, NB)))]
     assert [x.objective for x in alone] == [10.0, 12.0]
+
+
+def test_data_reach_is_each_source_own_legal_bins_with_uv_points() -> None:
+    # A's (u,v) points stop at bin 6 though its link goes on to 9; B has a link in 12-23 but
+    # a 1-bin piece at 12, short of the 2-bin minimum scan once bin 13 loses its link.
+    p = two_sources(range(10), range(12, NB))
+    uv = p.uv_weight.copy()
+    uv[0, 6:] = 0
+    link = p.link_ok.copy()
+    link[2, 0, 13] = False
+    p = replace(p, uv_weight=uv, link_ok=link, handover_bins=0)
+    reach = data_reach(p)
+    assert np.flatnonzero(reach[0]).tolist() == list(range(6))
+    assert np.flatnonzero(reach[1]).tolist() == list(range(14, NB))
 
 
 def test_a_source_change_waits_for_its_slew() -> None:

@@ -10,10 +10,14 @@ from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from vlbisched.cli import main
+from vlbisched.pipeline import PlanRequest, plan_horizon
+from vlbisched.planning.problem import data_reach
+from vlbisched.scenario import Scenario
 from vlbisched.schedules.schedule import Schedule, load_plan
 from vlbisched.schedules.validate import validate
 
@@ -207,3 +211,19 @@ def test_a_scan_of_a_source_outside_the_schedule_is_refused(schedule: Schedule) 
     acts = [replace(a, source="SgrA") if a is scan else a for a in schedule.activities]
     found = validate(replace(schedule, activities=acts))
     assert any(v.rule == "source" and "'SgrA'" in v.message for v in found), found
+
+
+def test_several_sources_take_more_data_time_than_any_one_could(bhex: Scenario) -> None:
+    # 2025-04-01: no source alone has more than about 9.4 h of bins a legal scan could fill
+    # with (u,v) points, and together they have 13.7 h, more than the 10 h budget. Greedy's
+    # plan of all four (valid) takes more data time than any plan of one source could.
+    # (On 2025-03-01, M87's such bins are those of all four together: no gain is possible.)
+    four = "M87,SgrA,3C279,3C273"
+    plan = plan_horizon(PlanRequest(bhex, four, "2025-04-01", 1.0, planner="greedy"))
+    assert plan.valid
+    p = plan.problems[0]
+    reach = data_reach(p)
+    hours = p.resolution_s / 3600
+    alone = np.minimum(reach.sum(axis=1), p.budget_for(0)) * hours
+    assert reach.any(axis=0).sum() * hours > 12.0
+    assert plan.schedules[0].metrics["data_hours"] > alone.max() + 0.25

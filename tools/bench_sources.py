@@ -3,8 +3,10 @@
 Plans each source on its own, then all of them in one plan (the planner choosing the source
 bin by bin), and prints per plan the scan hours, the objective, status, bound and gap, the
 wall time and CP-SAT's deterministic time (which does not depend on the machine's load), as
-medians over runs. Target: the several-source plan uses more scan time than any source
-alone (unless one alone fills the daily budget) and is proven optimal in at most 10 s.
+medians over runs, and the most data time worth something that any plan could take: each
+source alone, and all of them (the union of their legal data bins, within the budget). Target:
+the several-source plan uses more scan time than any source alone (unless one alone already
+takes every such bin of them all, as on 2025-03-01) and is proven optimal in at most 10 s.
 
     python tools/bench_sources.py [--sources M87,SgrA,3C279,3C273] [--date 2025-03-01]
                                   [--repeat 3] [--time-limit S]
@@ -18,7 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from vlbisched.pipeline import PlanRequest, plan_horizon
+from vlbisched.planning.problem import data_reach
 from vlbisched.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,6 +49,7 @@ def run(scenario: Any, sources: str, date: str, repeat: int, limit: float | None
         "wall_s": statistics.median(walls),
         "deterministic_s": statistics.median(det),
         "scan_h": s.metrics["scan_hours"],
+        "data_h": s.metrics["data_hours"],
         "slews": s.metrics["slews"],
         "per_source": per_source,
         "valid": plan.valid,
@@ -78,13 +84,28 @@ def main() -> None:
             f"{r['wall_s']:.1f} s wall, {r['deterministic_s']:.2f} s deterministic; "
             f"valid {r['valid']}"
         )
+    p = rows[-1][1]["plan"].problems[0]
+    reach = data_reach(p)
+    hours = p.resolution_s / 3600
+
+    def most(mask: np.ndarray) -> float:
+        days = np.unique(p.day).tolist()
+        return hours * sum(min(int(mask[p.day == d].sum()), p.budget_for(d)) for d in days)
+
+    alone = ", ".join(f"{n} {most(reach[i]):.2f} h" for i, n in enumerate(names))
+    print(
+        f"  most data time worth something (legal scan, some (u,v) point), within the budget: "
+        f"{alone}; all together {most(reach.any(axis=0)):.2f} h"
+    )
     best_alone = max(r["scan_h"] for _, r in rows[:-1])
     best_value = max(r["plan"].result.objective for _, r in rows[:-1])
     joint = rows[-1][1]
     ratio = joint["plan"].result.objective / max(best_value, 1e-9)
     print(
         f"  several sources: {joint['scan_h']:.2f} h of scans against {best_alone:.2f} h for the "
-        f"best single source; objective ratio to the best single source {ratio:.3f}"
+        f"best single source ({joint['data_h']:.2f} h of data against "
+        f"{max(r['data_h'] for _, r in rows[:-1]):.2f} h); objective ratio to the best single "
+        f"source {ratio:.3f}"
     )
 
 

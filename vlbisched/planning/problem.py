@@ -43,6 +43,7 @@ __all__ = [
     "build_coupling",
     "build_problem",
     "calibration_mask",
+    "data_reach",
     "eigen_angle_deg",
     "empty_reasons",
     "ground_rule",
@@ -1019,6 +1020,22 @@ def legal_scan_bins(p: PlanProblem) -> BoolArray:
                 out[r, lo:hi] = linkable[lo:hi]
     if p.record_block_bins:
         out[:, : p.calibration_bins] = False  # each horizon opens with a calibration gap
+    return out
+
+
+def data_reach(p: PlanProblem, legal: BoolArray | None = None) -> BoolArray:
+    """(sources, bins): where a legal scan of each source (``legal``, default
+    :func:`legal_scan_bins`) could take data worth something: a bin in which some telescope
+    row of that source has a (u,v) point with weight. No plan's worthwhile data lies
+    outside, whatever the sources it shares the day with; so the union over sources, within
+    each day's budget, bounds the data time of any plan of those sources."""
+    legal = legal_scan_bins(p) if legal is None else legal
+    state_source = np.asarray(p.state_source)
+    row_source = np.asarray(p.row_source)
+    out = np.zeros((max(len(p.sources), 1), p.n_bins), bool)
+    for s in range(out.shape[0]):
+        seen = (np.asarray(p.uv_weight)[row_source == s] > 0).any(axis=0)
+        out[s] = legal[state_source == s].any(axis=0) & seen
     return out
 
 
