@@ -216,14 +216,17 @@ def test_a_scan_of_a_source_outside_the_schedule_is_refused(schedule: Schedule) 
 def test_several_sources_take_more_data_time_than_any_one_could(bhex: Scenario) -> None:
     # 2025-04-01: no source alone has more than about 9.4 h of bins a legal scan could fill
     # with (u,v) points, and together they have 13.7 h, more than the 10 h budget. Greedy's
-    # plan of all four (valid) takes more data time than any plan of one source could.
+    # plan of all four (valid) takes more such data time than any plan of one source could.
     # (On 2025-03-01, M87's such bins are those of all four together: no gain is possible.)
     four = "M87,SgrA,3C279,3C273"
     plan = plan_horizon(PlanRequest(bhex, four, "2025-04-01", 1.0, planner="greedy"))
     assert plan.valid
-    p = plan.problems[0]
+    p, d = plan.problems[0], plan.result.plans[0]
     reach = data_reach(p)
     hours = p.resolution_s / 3600
     alone = np.minimum(reach.sum(axis=1), p.budget_for(0)) * hours
     assert reach.any(axis=0).sum() * hours > 12.0
-    assert plan.schedules[0].metrics["data_hours"] > alone.max() + 0.25
+    source = np.asarray(p.state_source)[np.maximum(d.roll, 0)]
+    mine = np.asarray(p.row_source)[:, None] == source[None, :]
+    seen = (np.asarray(p.uv_weight) * mine).sum(axis=0) > 0
+    assert (d.data & seen).sum() * hours > alone.max() + 0.25
