@@ -15,6 +15,7 @@ from vlbisched.planning.problem import (
     holdable,
     legal_scan_bins,
     scan_runs_bound,
+    window_cell_bound,
 )
 
 N = 8  # bins that may point; the rest of the tiny horizon may not
@@ -381,3 +382,106 @@ def test_a_carried_attitude_delays_what_the_bounds_count() -> None:
     assert holdable(p)[1].all()
     assert _Model(p).data_bound() == _model_optimum(p, "data") == 5 * 100
     assert cell_upper_bound(p) == _model_optimum(p, "cells") == 5 * 100
+
+
+def _two_source_day(rng: np.random.Generator, state: PlanState) -> PlanProblem:
+    """A random day of two sources (A at two rolls, B at one) with links by station, a
+    blackout, a budget and ``state`` carried in."""
+    a = arrays(n_rolls=3, n_stations=2, n_tel=2)
+    for r in range(3):
+        lo = int(rng.integers(0, NB - 10))
+        a.scan_ok[r, lo : lo + int(rng.integers(5, 11))] = True
+        a.link_ok[r] = a.scan_ok[r][None, :] & (rng.random((2, NB)) < 0.6)
+    a.blocked[int(rng.integers(0, NB))] = True
+    for k, rows in ((0, [0, 1]), (1, [2])):
+        seen = a.link_ok[rows].any(axis=(0, 1)) & (rng.random(NB) < 0.7)
+        a.visible[k] = a.long[k] = seen
+        a.cell[k] = np.where(seen, rng.integers(0, 4, NB) + 10 * k, -1)
+    return tiny(
+        a,
+        roll_states=[0.0, 180.0, 0.0],
+        weights=np.array([100, 300]),
+        sources=("A", "B"),
+        state_source=(0, 0, 1),
+        row_source=np.array([0, 1]),
+        slew_matrix=np.array([[0, 2, 1], [2, 0, 2], [1, 2, 0]]),
+        source="A,B",
+        n_cells=20,
+        min_scan_bins=int(rng.integers(1, 4)),
+        handover_bins=1,
+        budget_bins=int(rng.integers(4, 14)),
+        state=state,
+        day=DAY,
+    )
+
+
+def test_the_window_cell_bound_holds_over_every_plan_the_window_can_change() -> None:
+    # A random feasible plan of a random day, and a window of it: with every decision
+    # outside the window fixed to the plan, the model's best cells never exceed the bound,
+    # which often meets them.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import (
+        _bin_variables,
+        _extract,
+        _fix_bins,
+        _hint,
+        _Model,
+        hint_values,
+    )
+
+    rng = np.random.default_rng(19)
+    carried = [PlanState(), PlanState(0.0, "A"), PlanState(0.0, "B")]
+    met = 0
+    for i in range(30):
+        p = _two_source_day(rng, carried[i % len(carried)])
+        start = _Model(p, model=cp_model.CpModel())
+        start.build()
+        pull = rng.integers(-3, 4, NB).tolist()
+        start.m.maximize(sum(w * v for w, v in zip(pull, start.on, strict=True)))
+        solver = cp_model.CpSolver()
+        solver.parameters.num_workers = 1
+        if solver.solve(start.m) not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            continue
+        plan = _extract(start, solver)
+        lo = int(rng.integers(0, NB - 6))
+        inside = np.zeros(NB, bool)
+        inside[lo : lo + int(rng.integers(4, 13))] = True
+
+        mod = _Model(p, model=cp_model.CpModel())
+        mod.build()
+        terms = mod.cell_terms()
+        mod.m.maximize(sum(w * y for w, y in terms))
+        _hint(mod, plan)
+        _fix_bins(mod.m, [_bin_variables(mod)], hint_values(mod.m), np.flatnonzero(~inside))
+        assert solver.solve(mod.m) == cp_model.OPTIMAL
+        best = round(solver.objective_value)
+        bound = window_cell_bound(p, plan, legal_scan_bins(p), inside)
+        assert bound >= best
+        met += bound == best
+    assert met > 5
+
+
+def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
+    # One source, two telescopes (weights 1 and 3), minimum scan 4, budget 9 bins. The plan
+    # scans 0-5. A window over bins 6-8 can extend that scan by 3 bins, fewer than the
+    # minimum and all the budget left: bins
+    # 6 and 7 add cells 6 and 7 of telescope 1, and bin 8 gives cell 2 (held by telescope
+    # 1 at bin 2) to telescope 2 at weight 3. The best plan with bins 6-8 free is worth
+    # 6 + 2 + (3 - 1) = 10 weighted cells; the bound counts cell 2 at its full weight, 11.
+    from vlbisched.planning.planner import solve
+
+    from .test_planner import scanning
+
+    a = arrays(n_tel=2)
+    a.scan_ok[0, :12] = a.link_ok[0, 0, :12] = True
+    put_cells(a, 0, list(range(8)), list(range(8)))
+    put_cells(a, 1, [8], [2])
+    p = tiny(a, min_scan_bins=4, budget_bins=9)
+    plan = scanning(range(6))
+    inside = np.zeros(NB, bool)
+    inside[6:9] = True
+    assert window_cell_bound(p, plan, legal_scan_bins(p), inside) == 1100
+    # Bin 9 fixed idle (the plan's), the scan 0-8 is the window's best: what solve finds.
+    best = solve(tiny(a, min_scan_bins=4, budget_bins=9, scan_ok=a.scan_ok & (np.arange(NB) < 9)))
+    assert best.objective == 10.0

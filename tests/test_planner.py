@@ -506,3 +506,23 @@ def test_a_repair_pins_its_flown_bins_even_when_its_hint_breaks_the_battery() ->
     assert not power_ok(p, old)
     repaired = solve(p, hints=[old], fixed=6)
     assert repaired.feasible and repaired.plans[0].scan[2:6].all()
+
+
+def test_a_day_window_at_its_own_bound_is_not_searched(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two days of 12 two-hour bins, a cell per bin: greedy scans everything, every cell.
+    # With the horizon's bound made loose, the cell phase searches day windows; each
+    # window's own bound (the cells its plan outside already holds, plus what it can add)
+    # is what the hint has, so no window is searched and the plan is the hint's.
+    import vlbisched.planning.planner as planner
+
+    a = arrays()
+    a.scan_ok[0] = a.link_ok[0, 0] = True
+    put_cells(a, 0, list(range(NB)), list(range(NB)))
+    p = tiny(a, resolution_s=7200.0, day=np.repeat([0, 1], NB // 2), n_cells=NB)
+    loose = planner.cell_upper_bound
+    monkeypatch.setattr(planner, "cell_upper_bound", lambda *x: loose(*x) + 500)
+    r = solve(p, hints=greedy_result([p]).plans)
+    cells = r.phases[0]
+    assert cells["search"] == "3 day windows, 3 at their bound"
+    assert cells["deterministic_time_s"] == 0.0 and cells["branches"] == 0
+    assert r.objective == float(NB) and r.plans[0].scan.all()

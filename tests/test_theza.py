@@ -276,6 +276,6 @@ def test_multi_day_plan_of_one_spacecraft_searches_day_windows_deterministically
     for k in range(2):
         assert main([*args, "--out", str(tmp_path / str(k))]) == 0
         runs.append(json.loads((tmp_path / str(k) / "THEZA-A" / "schedule.json").read_text()))
-    assert all(ph["search"] == "3 day windows" for ph in runs[0]["solver"]["phases"])
+    assert all(ph["search"].startswith("3 day windows") for ph in runs[0]["solver"]["phases"])
     assert runs[0]["activities"] == runs[1]["activities"]
     assert runs[0]["solver"]["objective"] <= runs[0]["solver"]["bound"]

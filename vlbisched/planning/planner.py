@@ -55,6 +55,7 @@ from vlbisched.planning.problem import (
     rest_mask,
     scan_runs_bound,
     score,
+    window_cell_bound,
 )
 from vlbisched.planning.result import (
     Decisions,
@@ -843,15 +844,19 @@ def solve(
     cap = 0  # hundredths of a weighted cell
     every = 0  # every cell a legal scan reaches, at its best weight
     floor: int | None = None  # the cells the second phase keeps
+    window_caps: _WindowCaps | None = None
     if cells_phase:
         ground = []
+        window_caps = _WindowCaps(models, pairs)
         for i, (mod, p) in enumerate(zip(models, problems, strict=True)):
-            terms = [w * y for w, y in mod.cell_terms()]
+            pairs_wy = mod.cell_terms()
+            terms = [w * y for w, y in pairs_wy]
             # A valid bound the relaxation can miss, tightened until it meets the hint.
             reach = None
             if hints is not None:
                 reach = round(evaluate([p], [hints[i]])[0] * WEIGHT_SCALE)
             legal = legal_scan_bins(p)
+            window_caps.add(pairs_wy, legal)
             cap_p = cell_upper_bound(p, reach, legal)
             every += reachable_cells(p, legal)
             if terms:
@@ -957,7 +962,15 @@ def solve(
             start = hint_cells if is_cells else None
             work: dict[str, float] = {}
             value, window_values, n, capped = window_search(
-                m, models, window_values, expr, start, share, work, 0.0 if is_cells else gap
+                m,
+                models,
+                window_values,
+                expr,
+                start,
+                share,
+                work,
+                0.0 if is_cells else gap,
+                window_caps if is_cells else None,
             )
             wall_stop |= capped
             phases.append(
@@ -967,7 +980,8 @@ def solve(
                     "value": value / WEIGHT_SCALE if is_cells else value,
                     "bound": cap / WEIGHT_SCALE if is_cells else None,
                     "solve_time_s": round(time.perf_counter() - t1, 3),
-                    "search": f"{n} day windows",
+                    "search": f"{n} day windows"
+                    + (f", {work['at_bound']:g} at their bound" if work.get("at_bound") else ""),
                     "deterministic_time_s": round(work.get("deterministic_time_s", 0.0), 3),
                     "branches": int(work.get("branches", 0)),
                 }
@@ -1394,6 +1408,56 @@ def _pin(
     return status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
 
 
+class _WindowCaps:
+    """Per window of a window search, bounds on the weighted cells (hundredths) of each
+    spacecraft (:func:`window_cell_bound`) and of the space-space pairs, given the plan
+    outside the window, with the model terms they bound."""
+
+    def __init__(self, models: list[_Model], pairs: _Couplings) -> None:
+        self.models = models
+        self.pairs = pairs
+        self.terms: list[list[tuple[int, Any]]] = []
+        self.legal: list[np.ndarray] = []
+
+    def add(self, terms: list[tuple[int, Any]], legal: np.ndarray) -> None:
+        """The next spacecraft's (weight, literal) cell terms and legal scan bins."""
+        self.terms.append(terms)
+        self.legal.append(legal)
+
+    def limits(
+        self, values: Mapping[int, int], inside: np.ndarray
+    ) -> list[tuple[list[tuple[int, Any]], int]]:
+        found = Solution(dict(values))
+        plans = [_extract(mod, found) for mod in self.models]
+        out = [
+            (terms, window_cell_bound(mod.p, plan, legal, inside))
+            for mod, plan, terms, legal in zip(
+                self.models, plans, self.terms, self.legal, strict=True
+            )
+        ]
+        if self.pairs.cells:
+            # A space-space cell counts where both took data outside, or may in the window.
+            n = 0
+            for c, bins in self.pairs.cell_bins:
+                both = [plans[c.a].station[b] >= 0 and plans[c.b].station[b] >= 0 for b in bins]
+                n += any(inside[b] or x for b, x in zip(bins, both, strict=True))
+            terms = [(SPACE_SPACE_WEIGHT, y) for y in self.pairs.cells]
+            out.append((terms, SPACE_SPACE_WEIGHT * n))
+        return out
+
+
+def _add_at_most(m: cp_model.CpModel, terms: list[tuple[int, Any]], cap: int) -> None:
+    """``sum(w * y) <= cap`` on the literals' proto indices, for a copy of the model that
+    built them."""
+    if not terms:
+        return
+    ct = m.proto.constraints.add().linear
+    for w, y in terms:
+        ct.vars.append(y.index)
+        ct.coeffs.append(int(w))
+    ct.domain.extend([-(2**62), int(cap)])
+
+
 def window_starts(n_bins: int, day: int) -> list[int]:
     """First bins of day-long windows every half day, the last one ending the horizon."""
     last = max(n_bins - day, 0)
@@ -1412,6 +1476,7 @@ def window_search(
     limit_s: float,
     work: dict[str, float] | None = None,
     gap: float = 0.0,
+    caps: _WindowCaps | None = None,
 ) -> tuple[float, dict[int, int], int, bool]:
     """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
     plan (``values`` by proto index, every decision included): a time-window neighbourhood
@@ -1420,7 +1485,9 @@ def window_search(
     ``value`` (any feasible plan when None). Returns the objective, the plan, the number of
     windows and whether a wall-clock cap stopped any of them; ``work`` (if given) gathers
     their deterministic time and branches. ``gap``: a window stops once proven within this
-    share of its own bound."""
+    share of its own bound. ``caps`` (the cells phase): each window's own bound on the
+    cells of each spacecraft and of the space-space pairs, given the plan outside it, added
+    to the window's model; a window whose plan already reaches it is not searched."""
     p = models[0].p
     day = max(1, round(86400.0 / p.resolution_s))
     starts = window_starts(p.n_bins, day)
@@ -1431,6 +1498,16 @@ def window_search(
         sub = m.clone()
         outside = [b for b in range(p.n_bins) if not lo <= b < lo + day]
         _fix_bins(sub, per_bin, values, outside)
+        if caps is not None:
+            inside = np.zeros(p.n_bins, bool)
+            inside[lo : lo + day] = True
+            limits = caps.limits(values, inside)
+            if value is not None and value >= sum(cap for _, cap in limits):
+                if work is not None:
+                    work["at_bound"] = work.get("at_bound", 0) + 1
+                continue
+            for terms, cap in limits:
+                _add_at_most(sub, terms, cap)
         sub.clear_hints()
         _write_hint(sub, list(values), list(values.values()))
         window = _solver(p.settings, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)

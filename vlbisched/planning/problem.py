@@ -54,6 +54,7 @@ __all__ = [
     "slew_matrix_bins",
     "uv_cells",
     "uv_weight_bins",
+    "window_cell_bound",
     "with_charge_states",
 ]
 
@@ -1407,6 +1408,40 @@ def cell_runs_bound(
         lam = np.clip(np.round(lam - step * g), 0, w).astype(np.int64)
     assert steps.best is not None
     return steps.best
+
+
+def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolArray) -> int:
+    """An upper bound on the weighted cells (hundredths) of any plan that is ``plan`` (a
+    :class:`Decisions`) outside the bins ``inside``: the cells its data outside already
+    fills, at their weights there, plus :func:`cell_runs_bound` of the rest on the legal
+    bins inside (``legal``, :func:`legal_scan_bins`), with each day's budget less the scan
+    bins outside. Cells filled outside at their best weight gain nothing inside; the others
+    count at their full weight, and runs inside may be of any length (a scan may go on
+    from a fixed one outside), so the bound stays valid."""
+    nb = p.n_bins
+    outside = replace(plan, station=np.where(inside, -1, np.asarray(plan.station)))
+    seen = p.taken(outside) & p.long & (p.cell >= 0)
+    n_cells = int(p.cell.max(initial=-1)) + 1
+    weights = np.broadcast_to(np.asarray(p.weights, np.int64)[:, None], p.cell.shape)
+    reach = p.long & (p.cell >= 0)
+    best = np.zeros(n_cells, np.int64)
+    np.maximum.at(best, p.cell[reach], weights[reach])
+    got = np.zeros(n_cells, np.int64)
+    np.maximum.at(got, p.cell[seen], weights[seen])
+    done = np.flatnonzero((got > 0) & (got >= best))
+    scanned = np.asarray(plan.scan, bool) & ~inside
+    left = {
+        int(d): max(0, p.budget_for(int(d)) - int(scanned[p.day == d].sum()))
+        for d in np.unique(p.day)
+    }
+    rest = replace(
+        p,
+        cell=np.where(np.isin(p.cell, done), -1, p.cell),
+        min_scan_bins=1,
+        budget_by_day=left,
+    )
+    window = legal & np.asarray(inside, bool)[None, :nb]
+    return int(got.sum()) + cell_runs_bound(rest, window)
 
 
 def covered_data_bound(
