@@ -1436,11 +1436,15 @@ class _WindowCaps:
             )
         ]
         if self.pairs.cells:
-            # A space-space cell counts where both took data outside, or may in the window.
+            # A space-space cell counts where both took data outside, or where both may
+            # take data legally in the window.
             n = 0
+            legal = [x.any(axis=0) & inside for x in self.legal]
             for c, bins in self.pairs.cell_bins:
-                both = [plans[c.a].station[b] >= 0 and plans[c.b].station[b] >= 0 for b in bins]
-                n += any(inside[b] or x for b, x in zip(bins, both, strict=True))
+                a, b = plans[c.a].station, plans[c.b].station
+                n += any(
+                    (legal[c.a][k] and legal[c.b][k]) or (a[k] >= 0 and b[k] >= 0) for k in bins
+                )
             terms = [(SPACE_SPACE_WEIGHT, y) for y in self.pairs.cells]
             out.append((terms, SPACE_SPACE_WEIGHT * n))
         return out

@@ -1417,7 +1417,8 @@ def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolA
     bins inside (``legal``, :func:`legal_scan_bins`), with each day's budget less the scan
     bins outside. Cells filled outside at their best weight gain nothing inside; the others
     count at their full weight, and runs inside may be of any length (a scan may go on
-    from a fixed one outside), so the bound stays valid."""
+    from a fixed one outside), so the bound stays valid. Its Lagrangian rounds aim at what
+    ``plan`` itself adds inside."""
     nb = p.n_bins
     outside = replace(plan, station=np.where(inside, -1, np.asarray(plan.station)))
     seen = p.taken(outside) & p.long & (p.cell >= 0)
@@ -1428,6 +1429,10 @@ def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolA
     np.maximum.at(best, p.cell[reach], weights[reach])
     got = np.zeros(n_cells, np.int64)
     np.maximum.at(got, p.cell[seen], weights[seen])
+    # The plan itself is one of those plans: what it adds is the Lagrangian rounds' target.
+    whole = p.taken(plan) & p.long & (p.cell >= 0)
+    own = np.zeros(n_cells, np.int64)
+    np.maximum.at(own, p.cell[whole], weights[whole])
     done = np.flatnonzero((got > 0) & (got >= best))
     scanned = np.asarray(plan.scan, bool) & ~inside
     left = {
@@ -1441,7 +1446,7 @@ def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolA
         budget_by_day=left,
     )
     window = legal & np.asarray(inside, bool)[None, :nb]
-    return int(got.sum()) + cell_runs_bound(rest, window)
+    return int(got.sum()) + cell_runs_bound(rest, window, target=int((own - got).sum()))
 
 
 def covered_data_bound(
