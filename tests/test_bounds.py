@@ -386,24 +386,26 @@ def test_a_carried_attitude_delays_what_the_bounds_count() -> None:
 
 def _two_source_day(rng: np.random.Generator, state: PlanState) -> PlanProblem:
     """A random day of two sources (A at two rolls, B at one) with links by station, a
-    blackout, a budget and ``state`` carried in."""
-    a = arrays(n_rolls=3, n_stations=2, n_tel=2)
+    blackout, a budget, ``state`` carried in, and two telescopes on A (weights 1 and 3)
+    that share some cells, so a cell may be held at one weight and raised to the other."""
+    a = arrays(n_rolls=3, n_stations=2, n_tel=3)
     for r in range(3):
         lo = int(rng.integers(0, NB - 10))
         a.scan_ok[r, lo : lo + int(rng.integers(5, 11))] = True
         a.link_ok[r] = a.scan_ok[r][None, :] & (rng.random((2, NB)) < 0.6)
     a.blocked[int(rng.integers(0, NB))] = True
-    for k, rows in ((0, [0, 1]), (1, [2])):
-        seen = a.link_ok[rows].any(axis=(0, 1)) & (rng.random(NB) < 0.7)
+    for k, rows, first in ((0, [0, 1], 0), (1, [0, 1], 0), (2, [2], 10)):
+        seen = a.link_ok[rows].any(axis=(0, 1)) & (rng.random(NB) < 0.6)
         a.visible[k] = a.long[k] = seen
-        a.cell[k] = np.where(seen, rng.integers(0, 4, NB) + 10 * k, -1)
+        a.cell[k] = np.where(seen, rng.integers(0, 4, NB) + first, -1)
     return tiny(
         a,
         roll_states=[0.0, 180.0, 0.0],
-        weights=np.array([100, 300]),
+        telescopes=["T1", "T2", "T3"],
+        weights=np.array([100, 300, 200]),
         sources=("A", "B"),
         state_source=(0, 0, 1),
-        row_source=np.array([0, 1]),
+        row_source=np.array([0, 0, 1]),
         slew_matrix=np.array([[0, 2, 1], [2, 0, 2], [1, 2, 0]]),
         source="A,B",
         n_cells=20,
@@ -415,10 +417,89 @@ def _two_source_day(rng: np.random.Generator, state: PlanState) -> PlanProblem:
     )
 
 
+def _pulled_plan(p: PlanProblem, rng: np.random.Generator):  # type: ignore[no-untyped-def]
+    """A feasible plan of ``p``, pulled by random weights on its scan bins (None if none)."""
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _extract, _Model
+
+    start = _Model(p, model=cp_model.CpModel())
+    start.build()
+    pull = rng.integers(-3, 4, NB).tolist()
+    start.m.maximize(sum(w * v for w, v in zip(pull, start.on, strict=True)))
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1
+    if solver.solve(start.m) not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        return None
+    return _extract(start, solver)
+
+
+def _pinned_best(p: PlanProblem, plan, inside: np.ndarray) -> int:  # type: ignore[no-untyped-def]
+    """The model's best weighted cells (hundredths) with every decision outside ``inside``
+    fixed to ``plan``."""
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _bin_variables, _fix_bins, _hint, _Model, hint_values
+
+    mod = _Model(p, model=cp_model.CpModel())
+    mod.build()
+    mod.m.maximize(sum(w * y for w, y in mod.cell_terms()))
+    _hint(mod, plan)
+    _fix_bins(mod.m, [_bin_variables(mod)], hint_values(mod.m), np.flatnonzero(~inside))
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1
+    assert solver.solve(mod.m) == cp_model.OPTIMAL
+    return round(solver.objective_value)
+
+
+def _random_window(rng: np.random.Generator) -> np.ndarray:
+    inside = np.zeros(NB, bool)
+    lo = int(rng.integers(0, NB - 6))
+    inside[lo : lo + int(rng.integers(4, 13))] = True
+    return inside
+
+
 def test_the_window_cell_bound_holds_over_every_plan_the_window_can_change() -> None:
     # A random feasible plan of a random day, and a window of it: with every decision
     # outside the window fixed to the plan, the model's best cells never exceed the bound,
-    # which often meets them.
+    # which often meets them; some of those raise a cell held outside to a better weight.
+    rng = np.random.default_rng(19)
+    carried = [PlanState(), PlanState(0.0, "A"), PlanState(0.0, "B")]
+    met = raised = 0
+    for i in range(40):
+        p = _two_source_day(rng, carried[i % len(carried)])
+        plan = _pulled_plan(p, rng)
+        if plan is None:
+            continue
+        inside = _random_window(rng)
+        best = _pinned_best(p, plan, inside)
+        bound = window_cell_bound(p, plan, legal_scan_bins(p), inside)
+        assert bound >= best
+        met += bound == best
+        held = p.cell[0][(p.taken(plan) & p.long)[0] & ~inside]
+        raised += bool(np.isin(p.cell[1][inside & p.long[1]], held).any())
+    assert met > 5 and raised > 5
+
+
+def _joint(ps: list[PlanProblem], pair):  # type: ignore[no-untyped-def]
+    """The joint model of two spacecraft: each one's, the pair's terms, shared stations."""
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _Couplings, _Model, _share_stations
+
+    m = cp_model.CpModel()
+    models = [_Model(p, model=m) for p in ps]
+    for mod in models:
+        mod.build()
+    pairs = _Couplings(m, models, [pair])
+    _share_stations(m, models)
+    return m, models, pairs
+
+
+def test_the_window_caps_of_a_pair_hold_with_the_outside_pinned() -> None:
+    # Two spacecraft sharing the stations' terminals, coupled by random space-space cells:
+    # each of the window's caps (each spacecraft's cells, the space-space cells) is at
+    # least the model's best of what it caps with the outside fixed to a random plan.
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import (
@@ -426,51 +507,62 @@ def test_the_window_cell_bound_holds_over_every_plan_the_window_can_change() -> 
         _extract,
         _fix_bins,
         _hint,
-        _Model,
+        _WindowCaps,
         hint_values,
     )
+    from vlbisched.planning.problem import Coupling
 
-    rng = np.random.default_rng(19)
-    carried = [PlanState(), PlanState(0.0, "A"), PlanState(0.0, "B")]
-    met = 0
-    for i in range(30):
-        p = _two_source_day(rng, carried[i % len(carried)])
-        start = _Model(p, model=cp_model.CpModel())
-        start.build()
-        pull = rng.integers(-3, 4, NB).tolist()
-        start.m.maximize(sum(w * v for w, v in zip(pull, start.on, strict=True)))
+    rng = np.random.default_rng(23)
+    met = checked = 0
+    for _ in range(15):
+        ps = [_two_source_day(rng, PlanState()) for _ in range(2)]
+        pair = Coupling(
+            0, 1, np.where(rng.random(NB) < 0.7, rng.integers(0, 5, NB), -1), *[np.zeros(NB)] * 2
+        )
+
+        m, models, pairs = _joint(ps, pair)
+        m.maximize(
+            sum(
+                int(w) * v
+                for mod in models
+                for w, v in zip(rng.integers(-3, 4, NB).tolist(), mod.on, strict=True)
+            )
+            + 2 * sum(pairs.both)
+        )
         solver = cp_model.CpSolver()
         solver.parameters.num_workers = 1
-        if solver.solve(start.m) not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        if solver.solve(m) not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             continue
-        plan = _extract(start, solver)
-        lo = int(rng.integers(0, NB - 6))
-        inside = np.zeros(NB, bool)
-        inside[lo : lo + int(rng.integers(4, 13))] = True
-
-        mod = _Model(p, model=cp_model.CpModel())
-        mod.build()
-        terms = mod.cell_terms()
-        mod.m.maximize(sum(w * y for w, y in terms))
-        _hint(mod, plan)
-        _fix_bins(mod.m, [_bin_variables(mod)], hint_values(mod.m), np.flatnonzero(~inside))
-        assert solver.solve(mod.m) == cp_model.OPTIMAL
-        best = round(solver.objective_value)
-        bound = window_cell_bound(p, plan, legal_scan_bins(p), inside)
-        assert bound >= best
-        met += bound == best
-    assert met > 5
+        plans = [_extract(mod, solver) for mod in models]
+        m, models, pairs = _joint(ps, pair)
+        caps = _WindowCaps(models, pairs)
+        for mod, p in zip(models, ps, strict=True):
+            caps.add(mod.cell_terms(), legal_scan_bins(p))
+        for mod, plan in zip(models, plans, strict=True):
+            _hint(mod, plan)
+        pairs.hint(m, plans)
+        values = hint_values(m)
+        inside = _random_window(rng)
+        limits = caps.limits(values, inside)
+        assert len(limits) == 3
+        for terms, cap in limits:
+            sub = m.clone()
+            _fix_bins(sub, [_bin_variables(mod) for mod in models], values, np.flatnonzero(~inside))
+            sub.maximize(sum(w * y for w, y in terms))
+            assert solver.solve(sub) == cp_model.OPTIMAL
+            assert round(solver.objective_value) <= cap
+            met += round(solver.objective_value) == cap
+            checked += 1
+    assert checked > 20 and met > 5
 
 
 def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
     # One source, two telescopes (weights 1 and 3), minimum scan 4, budget 9 bins. The plan
     # scans 0-5. A window over bins 6-8 can extend that scan by 3 bins, fewer than the
-    # minimum and all the budget left: bins
-    # 6 and 7 add cells 6 and 7 of telescope 1, and bin 8 gives cell 2 (held by telescope
-    # 1 at bin 2) to telescope 2 at weight 3. The best plan with bins 6-8 free is worth
-    # 6 + 2 + (3 - 1) = 10 weighted cells; the bound counts cell 2 at its full weight, 11.
-    from vlbisched.planning.planner import solve
-
+    # minimum and all the budget left: bins 6 and 7 add cells 6 and 7 of telescope 1, and
+    # bin 8 gives cell 2 (held by telescope 1 at bin 2) to telescope 2 at weight 3. The
+    # best plan with bins 6-8 free is worth 6 + 2 + (3 - 1) = 10 weighted cells; the bound
+    # counts cell 2 at its full weight, 11.
     from .test_planner import scanning
 
     a = arrays(n_tel=2)
@@ -481,7 +573,5 @@ def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
     plan = scanning(range(6))
     inside = np.zeros(NB, bool)
     inside[6:9] = True
+    assert _pinned_best(p, plan, inside) == 1000
     assert window_cell_bound(p, plan, legal_scan_bins(p), inside) == 1100
-    # Bin 9 fixed idle (the plan's), the scan 0-8 is the window's best: what solve finds.
-    best = solve(tiny(a, min_scan_bins=4, budget_bins=9, scan_ok=a.scan_ok & (np.arange(NB) < 9)))
-    assert best.objective == 10.0

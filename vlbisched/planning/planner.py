@@ -849,14 +849,14 @@ def solve(
         ground = []
         window_caps = _WindowCaps(models, pairs)
         for i, (mod, p) in enumerate(zip(models, problems, strict=True)):
-            pairs_wy = mod.cell_terms()
-            terms = [w * y for w, y in pairs_wy]
+            weighted = mod.cell_terms()
+            terms = [w * y for w, y in weighted]
             # A valid bound the relaxation can miss, tightened until it meets the hint.
             reach = None
             if hints is not None:
                 reach = round(evaluate([p], [hints[i]])[0] * WEIGHT_SCALE)
             legal = legal_scan_bins(p)
-            window_caps.add(pairs_wy, legal)
+            window_caps.add(weighted, legal)
             cap_p = cell_upper_bound(p, reach, legal)
             every += reachable_cells(p, legal)
             if terms:
@@ -1427,6 +1427,8 @@ class _WindowCaps:
     def limits(
         self, values: Mapping[int, int], inside: np.ndarray
     ) -> list[tuple[list[tuple[int, Any]], int]]:
+        """(terms, cap) per spacecraft, then one for the space-space cells (if any), in
+        hundredths, for the plan ``values`` (by proto index) changed only ``inside``."""
         found = Solution(dict(values))
         plans = [_extract(mod, found) for mod in self.models]
         out = [
@@ -1443,7 +1445,8 @@ class _WindowCaps:
             for c, bins in self.pairs.cell_bins:
                 a, b = plans[c.a].station, plans[c.b].station
                 n += any(
-                    (legal[c.a][k] and legal[c.b][k]) or (a[k] >= 0 and b[k] >= 0) for k in bins
+                    (legal[c.a][k] and legal[c.b][k]) or (a[k] >= 0 and b[k] >= 0 and not inside[k])
+                    for k in bins
                 )
             terms = [(SPACE_SPACE_WEIGHT, y) for y in self.pairs.cells]
             out.append((terms, SPACE_SPACE_WEIGHT * n))
@@ -1499,9 +1502,7 @@ def window_search(
     m.maximize(expr)
     capped = False
     for lo in starts:
-        sub = m.clone()
-        outside = [b for b in range(p.n_bins) if not lo <= b < lo + day]
-        _fix_bins(sub, per_bin, values, outside)
+        limits = []
         if caps is not None:
             inside = np.zeros(p.n_bins, bool)
             inside[lo : lo + day] = True
@@ -1510,8 +1511,11 @@ def window_search(
                 if work is not None:
                     work["at_bound"] = work.get("at_bound", 0) + 1
                 continue
-            for terms, cap in limits:
-                _add_at_most(sub, terms, cap)
+        sub = m.clone()
+        outside = [b for b in range(p.n_bins) if not lo <= b < lo + day]
+        _fix_bins(sub, per_bin, values, outside)
+        for terms, cap in limits:
+            _add_at_most(sub, terms, cap)
         sub.clear_hints()
         _write_hint(sub, list(values), list(values.values()))
         window = _solver(p.settings, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)

@@ -1031,13 +1031,18 @@ def data_reach(p: PlanProblem, legal: BoolArray | None = None) -> BoolArray:
     outside, whatever the sources it shares the day with; so the union over sources, within
     each day's budget, bounds the data time of any plan of those sources."""
     legal = legal_scan_bins(p) if legal is None else legal
-    state_source = np.asarray(p.state_source)
     row_source = np.asarray(p.row_source)
-    out = np.zeros((max(len(p.sources), 1), p.n_bins), bool)
-    for s in range(out.shape[0]):
-        seen = (np.asarray(p.uv_weight)[row_source == s] > 0).any(axis=0)
-        out[s] = legal[state_source == s].any(axis=0) & seen
-    return out
+    seen = np.array(
+        [(np.asarray(p.uv_weight)[row_source == s] > 0).any(axis=0) for s in range(len(p.sources))]
+    )
+    return _source_bins(p, legal) & seen
+
+
+def _source_bins(p: PlanProblem, legal: BoolArray) -> BoolArray:
+    """(sources, bins): where some attitude state of each source has a bin of ``legal``
+    (states, bins); indexed by ``row_source``, each telescope row's."""
+    state_source = np.asarray(p.state_source)
+    return np.array([legal[state_source == s].any(axis=0) for s in range(len(p.sources))])
 
 
 def _pointable(p: PlanProblem, n_sources: int) -> BoolArray:
@@ -1420,20 +1425,24 @@ def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolA
     from a fixed one outside), so the bound stays valid. Its Lagrangian rounds aim at what
     ``plan`` itself adds inside."""
     nb = p.n_bins
-    outside = replace(plan, station=np.where(inside, -1, np.asarray(plan.station)))
-    seen = p.taken(outside) & p.long & (p.cell >= 0)
+    inside = np.asarray(inside, bool)
+    window = legal & inside[None, :nb]
     n_cells = int(p.cell.max(initial=-1)) + 1
     weights = np.broadcast_to(np.asarray(p.weights, np.int64)[:, None], p.cell.shape)
-    reach = p.long & (p.cell >= 0)
-    best = np.zeros(n_cells, np.int64)
-    np.maximum.at(best, p.cell[reach], weights[reach])
-    got = np.zeros(n_cells, np.int64)
-    np.maximum.at(got, p.cell[seen], weights[seen])
+
+    def best_of(mask: BoolArray) -> IntArray:
+        """Per cell, the best weight of a row that fills it in ``mask`` (rows, bins)."""
+        mask = mask & p.long & (p.cell >= 0)
+        out = np.zeros(n_cells, np.int64)
+        np.maximum.at(out, p.cell[mask], weights[mask])
+        return out
+
+    outside = replace(plan, station=np.where(inside, -1, np.asarray(plan.station)))
+    got = best_of(p.taken(outside))
     # The plan itself is one of those plans: what it adds is the Lagrangian rounds' target.
-    whole = p.taken(plan) & p.long & (p.cell >= 0)
-    own = np.zeros(n_cells, np.int64)
-    np.maximum.at(own, p.cell[whole], weights[whole])
-    done = np.flatnonzero((got > 0) & (got >= best))
+    own = best_of(p.taken(plan))
+    # Cells held outside at the best weight a legal scan inside could give them gain nothing.
+    done = np.flatnonzero(got >= best_of(_source_bins(p, window)[np.asarray(p.row_source)]))
     scanned = np.asarray(plan.scan, bool) & ~inside
     left = {
         int(d): max(0, p.budget_for(int(d)) - int(scanned[p.day == d].sum()))
@@ -1445,7 +1454,6 @@ def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolA
         min_scan_bins=1,
         budget_by_day=left,
     )
-    window = legal & np.asarray(inside, bool)[None, :nb]
     return int(got.sum()) + cell_runs_bound(rest, window, target=int((own - got).sum()))
 
 
