@@ -526,3 +526,13 @@ def test_a_day_window_at_its_own_bound_is_not_searched(monkeypatch: pytest.Monke
     assert cells["search"] == "3 day windows, 3 at their bound"
     assert cells["deterministic_time_s"] == 0.0 and cells["branches"] == 0
     assert r.objective == float(NB) and r.plans[0].scan.all()
+
+
+def test_a_cell_off_a_long_visible_baseline_is_refused() -> None:
+    # The model would fill such a cell while the bounds and the score never count it.
+    a = arrays()
+    a.scan_ok[0] = a.link_ok[0, 0] = True
+    put_cells(a, 0, [3], [0])
+    a.long[0, 3] = False
+    with pytest.raises(ValueError, match="cell must be -1 where a baseline is not long"):
+        tiny(a)

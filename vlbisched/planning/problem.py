@@ -286,6 +286,12 @@ class PlanProblem:
                 raise ValueError(f"plan data {name} must be at least one bin")
         if self.record_block_bins and self.calibration_bins < 1:
             raise ValueError("plan data calibration_bins must be at least one bin with blocks")
+        # The model fills a cell wherever its bins take data; the bounds and the score
+        # count long, visible baselines: the two agree only when cells lie on those.
+        if (
+            (np.asarray(self.cell) >= 0) & ~(np.asarray(self.long) & np.asarray(self.visible))
+        ).any():
+            raise ValueError("plan data cell must be -1 where a baseline is not long and visible")
         if self.desat_max_bins <= self.desat_bins:
             raise ScenarioError(
                 "operations.desat_max_interval_h must exceed desat_duration_min; "
