@@ -1046,7 +1046,7 @@ def data_reach(p: PlanProblem, legal: BoolArray | None = None) -> BoolArray:
 
 def _source_bins(p: PlanProblem, legal: BoolArray) -> BoolArray:
     """(sources, bins): where some attitude state of each source has a bin of ``legal``
-    (states, bins); indexed by ``row_source``, each telescope row's."""
+    (states, bins). Indexed by ``row_source``, it gives each telescope row's."""
     state_source = np.asarray(p.state_source)
     return np.array([legal[state_source == s].any(axis=0) for s in range(len(p.sources))])
 
