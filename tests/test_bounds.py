@@ -320,6 +320,46 @@ def test_a_handover_gap_may_lean_on_another_sources_link() -> None:
     assert solve(p).objective == 2.0
 
 
+def _two_source_day(
+    rng: np.random.Generator, state: PlanState, shared: bool = False, **kw
+) -> PlanProblem:  # type: ignore[no-untyped-def]
+    """A random day of two sources (A at two rolls, B at one) with links by station, a
+    blackout, a budget and ``state`` carried in; a telescope per source, or (``shared``)
+    two on A (weights 1 and 3) sharing some cells, so a cell held at one weight may be
+    raised to the other. ``kw`` changes any field."""
+    n_tel = 3 if shared else 2
+    a = arrays(n_rolls=3, n_stations=2, n_tel=n_tel)
+    for r in range(3):
+        lo = int(rng.integers(0, NB - 10))
+        a.scan_ok[r, lo : lo + int(rng.integers(5, 11))] = True
+        a.link_ok[r] = a.scan_ok[r][None, :] & (rng.random((2, NB)) < 0.6)
+    a.blocked[int(rng.integers(0, NB))] = True
+    rows_of = (
+        ((0, [0, 1], 0), (1, [0, 1], 0), (2, [2], 10)) if shared else ((0, [0, 1], 0), (1, [2], 10))
+    )
+    for k, rows, first in rows_of:
+        seen = a.link_ok[rows].any(axis=(0, 1)) & (rng.random(NB) < (0.6 if shared else 0.7))
+        a.visible[k] = a.long[k] = seen
+        a.cell[k] = np.where(seen, rng.integers(0, 4, NB) + first, -1)
+    fields = dict(
+        roll_states=[0.0, 180.0, 0.0],
+        telescopes=["T1", "T2", "T3"][:n_tel],
+        weights=np.array([100, 300, 200] if shared else [100, 300]),
+        sources=("A", "B"),
+        state_source=(0, 0, 1),
+        row_source=np.array([0, 0, 1] if shared else [0, 1]),
+        slew_matrix=np.array([[0, 2, 1], [2, 0, 2], [1, 2, 0]]),
+        source="A,B",
+        n_cells=20,
+        min_scan_bins=int(rng.integers(1, 4)),
+        handover_bins=1,
+        budget_bins=int(rng.integers(4, 14)),
+        state=state,
+    )
+    fields.update(kw)
+    return tiny(a, **fields)
+
+
 def test_the_bounds_hold_over_the_whole_model() -> None:
     # Random two-source days with handover gaps, links by station, blackouts, a budget and
     # an attitude carried in or not:
@@ -331,31 +371,7 @@ def test_the_bounds_hold_over_the_whole_model() -> None:
     covered = 0
     carried = [PlanState(), PlanState(0.0, "A"), PlanState(180.0, "A"), PlanState(0.0, "B")]
     for i in range(20):
-        a = arrays(n_rolls=3, n_stations=2, n_tel=2)
-        for r in range(3):
-            lo = int(rng.integers(0, NB - 10))
-            a.scan_ok[r, lo : lo + int(rng.integers(5, 11))] = True
-            a.link_ok[r] = a.scan_ok[r][None, :] & (rng.random((2, NB)) < 0.6)
-        a.blocked[int(rng.integers(0, NB))] = True
-        for k, rows in ((0, [0, 1]), (1, [2])):
-            seen = a.link_ok[rows].any(axis=(0, 1)) & (rng.random(NB) < 0.7)
-            a.visible[k] = a.long[k] = seen
-            a.cell[k] = np.where(seen, rng.integers(0, 4, NB) + 10 * k, -1)
-        p = tiny(
-            a,
-            roll_states=[0.0, 180.0, 0.0],
-            weights=np.array([100, 300]),
-            sources=("A", "B"),
-            state_source=(0, 0, 1),
-            row_source=np.array([0, 1]),
-            slew_matrix=np.array([[0, 2, 1], [2, 0, 2], [1, 2, 0]]),
-            source="A,B",
-            n_cells=20,
-            min_scan_bins=int(rng.integers(1, 4)),
-            handover_bins=1,
-            budget_bins=int(rng.integers(4, 14)),
-            state=carried[i % len(carried)],
-        )
+        p = _two_source_day(rng, carried[i % len(carried)])
         cells = _model_optimum(p, "cells")
         assert cell_upper_bound(p) >= cells
         assert _Model(p).data_bound() >= _model_optimum(p, "data")
@@ -382,39 +398,6 @@ def test_a_carried_attitude_delays_what_the_bounds_count() -> None:
     assert holdable(p)[1].all()
     assert _Model(p).data_bound() == _model_optimum(p, "data") == 5 * 100
     assert cell_upper_bound(p) == _model_optimum(p, "cells") == 5 * 100
-
-
-def _two_source_day(rng: np.random.Generator, state: PlanState) -> PlanProblem:
-    """A random day of two sources (A at two rolls, B at one) with links by station, a
-    blackout, a budget, ``state`` carried in, and two telescopes on A (weights 1 and 3)
-    that share some cells, so a cell may be held at one weight and raised to the other."""
-    a = arrays(n_rolls=3, n_stations=2, n_tel=3)
-    for r in range(3):
-        lo = int(rng.integers(0, NB - 10))
-        a.scan_ok[r, lo : lo + int(rng.integers(5, 11))] = True
-        a.link_ok[r] = a.scan_ok[r][None, :] & (rng.random((2, NB)) < 0.6)
-    a.blocked[int(rng.integers(0, NB))] = True
-    for k, rows, first in ((0, [0, 1], 0), (1, [0, 1], 0), (2, [2], 10)):
-        seen = a.link_ok[rows].any(axis=(0, 1)) & (rng.random(NB) < 0.6)
-        a.visible[k] = a.long[k] = seen
-        a.cell[k] = np.where(seen, rng.integers(0, 4, NB) + first, -1)
-    return tiny(
-        a,
-        roll_states=[0.0, 180.0, 0.0],
-        telescopes=["T1", "T2", "T3"],
-        weights=np.array([100, 300, 200]),
-        sources=("A", "B"),
-        state_source=(0, 0, 1),
-        row_source=np.array([0, 0, 1]),
-        slew_matrix=np.array([[0, 2, 1], [2, 0, 2], [1, 2, 0]]),
-        source="A,B",
-        n_cells=20,
-        min_scan_bins=int(rng.integers(1, 4)),
-        handover_bins=1,
-        budget_bins=int(rng.integers(4, 14)),
-        state=state,
-        day=DAY,
-    )
 
 
 def _pulled_plan(p: PlanProblem, rng: np.random.Generator):  # type: ignore[no-untyped-def]
@@ -467,7 +450,7 @@ def test_the_window_cell_bound_holds_over_every_plan_the_window_can_change() -> 
     carried = [PlanState(), PlanState(0.0, "A"), PlanState(0.0, "B")]
     met = raised = 0
     for i in range(40):
-        p = _two_source_day(rng, carried[i % len(carried)])
+        p = _two_source_day(rng, carried[i % len(carried)], shared=True, day=DAY)
         plan = _pulled_plan(p, rng)
         if plan is None:
             continue
@@ -515,7 +498,7 @@ def test_the_window_caps_of_a_pair_hold_with_the_outside_pinned() -> None:
     rng = np.random.default_rng(23)
     met = checked = 0
     for _ in range(15):
-        ps = [_two_source_day(rng, PlanState()) for _ in range(2)]
+        ps = [_two_source_day(rng, PlanState(), shared=True, day=DAY) for _ in range(2)]
         pair = Coupling(
             0, 1, np.where(rng.random(NB) < 0.7, rng.integers(0, 5, NB), -1), *[np.zeros(NB)] * 2
         )
