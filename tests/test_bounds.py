@@ -544,8 +544,8 @@ def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
     # scans 0-5. A window over bins 6-8 can extend that scan by 3 bins, fewer than the
     # minimum and all the budget left: bins 6 and 7 add cells 6 and 7 of telescope 1, and
     # bin 8 gives cell 2 (held by telescope 1 at bin 2) to telescope 2 at weight 3. The
-    # best plan with bins 6-8 free is worth 6 + 2 + (3 - 1) = 10 weighted cells; the bound
-    # counts cell 2 at its full weight, 11.
+    # best plan with bins 6-8 free is worth 6 + 2 + (3 - 1) = 10 weighted cells, and the
+    # bound, which counts cell 2 for what it adds to the weight held, meets it.
     from .test_planner import scanning
 
     a = arrays(n_tel=2)
@@ -557,4 +557,4 @@ def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
     inside = np.zeros(NB, bool)
     inside[6:9] = True
     assert _pinned_best(p, plan, inside) == 1000
-    assert window_cell_bound(p, plan, legal_scan_bins(p), inside) == 1100
+    assert window_cell_bound(p, plan, legal_scan_bins(p), inside) == 1000

@@ -1279,12 +1279,13 @@ def _trace_runs(
 
 
 def _cell_runs(
-    p: PlanProblem, legal: BoolArray, best_rows: bool = False
+    p: PlanProblem, legal: BoolArray, best_rows: bool = False, held: IntArray | None = None
 ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray] | None:
     """Each cell of each source that a legal scan can take, as runs of the bins where a
     telescope row of its source sees it (``best_rows``: only rows of the cell's best
     weight): per run its source, first and last bin and its cell's key; and per key the
-    cell's best weight. None when there is no such cell."""
+    cell's best weight, less what ``held`` (per cell) already holds; cells that gain
+    nothing are left out. None when there is no such cell."""
     ns = len(p.sources)
     state_source = np.asarray(p.state_source)
     row_source = np.asarray(p.row_source)
@@ -1303,6 +1304,12 @@ def _cell_runs(
         if best_rows:
             top = weights[rows][kk] == best[cc]
             kk, bb, cc = kk[top], bb[top], cc[top]
+        if held is not None:
+            best = np.maximum(best - held[: best.size], 0)
+            gain = best[cc] > 0
+            kk, bb, cc = kk[gain], bb[gain], cc[gain]
+            if not bb.size:
+                continue
         pairs = np.unique(np.stack([cc, bb], axis=1), axis=0)  # sorted by cell, then bin
         c, b = pairs[:, 0], pairs[:, 1]
         opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] != b[:-1] + 1)]
@@ -1380,7 +1387,11 @@ class _Polyak:
 
 
 def cell_runs_bound(
-    p: PlanProblem, legal: BoolArray, target: int | None = None, rounds: int = LAGRANGE_ROUNDS
+    p: PlanProblem,
+    legal: BoolArray,
+    target: int | None = None,
+    rounds: int = LAGRANGE_ROUNDS,
+    held: IntArray | None = None,
 ) -> int:
     """An upper bound on a plan's weighted cells (hundredths) that counts the budget and
     the minimum scan. Each cell, at its best weight ``w``, is a set of bins where some
@@ -1392,9 +1403,10 @@ def cell_runs_bound(
     at ``w`` (or at 0, where that bound is less) and moves by subgradient steps (Polyak's,
     towards ``target``, a plan's value when known) where the best runs enter a cell twice
     or more, or never; the least bound is kept, and the rounds stop once it reaches
-    ``target``."""
+    ``target``. ``held``: weights (per cell) a plan already holds; what a cell adds is the
+    rest."""
     ns, nb = len(p.sources), p.n_bins
-    runs_of = _cell_runs(p, legal)
+    runs_of = _cell_runs(p, legal, held=held)
     if runs_of is None:
         return 0
     w = runs_of[4]
@@ -1424,12 +1436,12 @@ def cell_runs_bound(
 def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolArray) -> int:
     """An upper bound on the weighted cells (hundredths) of any plan that is ``plan`` (a
     :class:`Decisions`) outside the bins ``inside``: the cells its data outside already
-    fills, at their weights there, plus :func:`cell_runs_bound` of the rest on the legal
-    bins inside (``legal``, :func:`legal_scan_bins`), with each day's budget less the scan
-    bins outside. Cells filled outside at their best weight gain nothing inside; the others
-    count at their full weight, and runs inside may be of any length (a scan may go on
-    from a fixed one outside), so the bound stays valid. Its Lagrangian rounds aim at what
-    ``plan`` itself adds inside."""
+    fills, at their weights there, plus :func:`cell_runs_bound` of what the legal bins
+    inside (``legal``, :func:`legal_scan_bins`) can add to them, with each day's budget less
+    the scan bins outside: a cell counts the best weight a row gives it inside less what it
+    holds outside. Runs inside may be of any length (a scan may go on from a fixed one
+    outside), so the bound stays valid. Its Lagrangian rounds aim at what ``plan`` itself
+    adds inside."""
     nb = p.n_bins
     inside = np.asarray(inside, bool)
     window = legal & inside[None, :nb]
@@ -1447,20 +1459,14 @@ def window_cell_bound(p: PlanProblem, plan: Any, legal: BoolArray, inside: BoolA
     got = best_of(p.taken(outside))
     # The plan itself is one of those plans: what it adds is the Lagrangian rounds' target.
     own = best_of(p.taken(plan))
-    # Cells held outside at the best weight a legal scan inside could give them gain nothing.
-    done = np.flatnonzero(got >= best_of(_source_bins(p, window)[np.asarray(p.row_source)]))
     scanned = np.asarray(plan.scan, bool) & ~inside
     left = {
         int(d): max(0, p.budget_for(int(d)) - int(scanned[p.day == d].sum()))
         for d in np.unique(p.day)
     }
-    rest = replace(
-        p,
-        cell=np.where(np.isin(p.cell, done), -1, p.cell),
-        min_scan_bins=1,
-        budget_by_day=left,
-    )
-    return int(got.sum()) + cell_runs_bound(rest, window, target=int((own - got).sum()))
+    rest = replace(p, min_scan_bins=1, budget_by_day=left)
+    gain = cell_runs_bound(rest, window, target=int((own - got).sum()), held=got)
+    return int(got.sum()) + gain
 
 
 def covered_data_bound(
