@@ -519,8 +519,8 @@ def test_the_window_caps_of_a_pair_hold_with_the_outside_pinned() -> None:
         plans = [_extract(mod, solver) for mod in models]
         m, models, pairs = _joint(ps, pair)
         caps = _WindowCaps(models, pairs)
-        for mod, p in zip(models, ps, strict=True):
-            caps.add(mod.cell_terms(), legal_scan_bins(p))
+        for mod in models:
+            caps.add(mod.cell_terms())
         for mod, plan in zip(models, plans, strict=True):
             _hint(mod, plan)
         pairs.hint(m, plans)

@@ -37,6 +37,7 @@ import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
+from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
@@ -103,6 +104,12 @@ class _Model:
         self.families: dict[str, cp_model.IntVar] = {}
         self.cells: dict[tuple[int, int], cp_model.IntVar] = {}
         self._variables()
+
+    @cached_property
+    def legal(self) -> np.ndarray:
+        """The problem's :func:`legal_scan_bins`, read by the rules, the bounds and the
+        window search."""
+        return legal_scan_bins(self.p)
 
     def lits(self, family: str) -> list[cp_model.IntVar]:
         """Enforcement literals of a family: none normally, one assumption when explaining."""
@@ -533,7 +540,7 @@ class _Model:
         nb, nr = p.n_bins, len(p.roll_states)
         of = [[r for r in range(nr) if p.state_source[r] == s] for s in range(len(p.sources))]
         on = [[sum(self.scan[r][b] for r in rs) for b in range(nb)] for rs in of]
-        legal = legal_scan_bins(p)
+        legal = self.legal
         for s, rs in enumerate(of):
             hi, lo = p.max_bins(s), p.min_bins(s)
             for day in np.unique(p.day).tolist():
@@ -690,7 +697,7 @@ class _Model:
         """(sources, bins): what a scan bin on each source can be worth in weighted data:
         the most a data literal holds there, where a legal scan can reach it."""
         p = self.p
-        legal = legal_scan_bins(p)
+        legal = self.legal
         state_source = np.asarray(p.state_source)
         best = np.zeros((len(self.source_data), p.n_bins), np.int64)
         for s, (w, by_bin) in enumerate(zip(self._source_weights(), self.source_data, strict=True)):
@@ -855,10 +862,11 @@ def solve(
             reach = None
             if hints is not None:
                 reach = round(evaluate([p], [hints[i]])[0] * WEIGHT_SCALE)
-            legal = legal_scan_bins(p)
-            window_caps.add(weighted, legal)
-            cap_p = cell_upper_bound(p, reach, legal)
-            every += reachable_cells(p, legal)
+            legal = mod.legal
+            window_caps.add(weighted)
+            every_p = reachable_cells(p, legal)
+            cap_p = cell_upper_bound(p, reach, legal, every_p)
+            every += every_p
             if terms:
                 m.add(sum(terms) <= cap_p)
             ground += terms
@@ -1147,15 +1155,18 @@ def tidy_scale(problems: Sequence[PlanProblem]) -> int:
 
 
 def cell_upper_bound(
-    p: PlanProblem, target: int | None = None, legal: np.ndarray | None = None
+    p: PlanProblem,
+    target: int | None = None,
+    legal: np.ndarray | None = None,
+    every: int | None = None,
 ) -> int:
     """Sum over cells of the best weight (hundredths) of a telescope that some bin a legal
     scan can take data in gives it (:func:`legal_scan_bins`), or less where the budget and
     the minimum scan bind (:func:`cell_runs_bound`, tightened until it meets ``target``, a
     plan's cells, when given; not needed where that plan reaches the sum already).
-    ``legal``: :func:`legal_scan_bins`, when known."""
+    ``legal``: :func:`legal_scan_bins`, and ``every``: that sum, when known."""
     legal = legal_scan_bins(p) if legal is None else legal
-    every = reachable_cells(p, legal)
+    every = reachable_cells(p, legal) if every is None else every
     if target is not None and target >= every:
         return every
     return min(every, cell_runs_bound(p, legal, target))
@@ -1417,12 +1428,10 @@ class _WindowCaps:
         self.models = models
         self.pairs = pairs
         self.terms: list[list[tuple[int, Any]]] = []
-        self.legal: list[np.ndarray] = []
 
-    def add(self, terms: list[tuple[int, Any]], legal: np.ndarray) -> None:
-        """The next spacecraft's (weight, literal) cell terms and legal scan bins."""
+    def add(self, terms: list[tuple[int, Any]]) -> None:
+        """The next spacecraft's (weight, literal) cell terms."""
         self.terms.append(terms)
-        self.legal.append(legal)
 
     def limits(
         self, values: Mapping[int, int], inside: np.ndarray
@@ -1432,16 +1441,14 @@ class _WindowCaps:
         found = Solution(dict(values))
         plans = [_extract(mod, found) for mod in self.models]
         out = [
-            (terms, window_cell_bound(mod.p, plan, legal, inside))
-            for mod, plan, terms, legal in zip(
-                self.models, plans, self.terms, self.legal, strict=True
-            )
+            (terms, window_cell_bound(mod.p, plan, mod.legal, inside))
+            for mod, plan, terms in zip(self.models, plans, self.terms, strict=True)
         ]
         if self.pairs.cells:
             # A space-space cell counts where both took data outside, or where both may
             # take data legally in the window.
             n = 0
-            legal = [x.any(axis=0) & inside for x in self.legal]
+            legal = [mod.legal.any(axis=0) & inside for mod in self.models]
             for c, bins in self.pairs.cell_bins:
                 a, b = plans[c.a].station, plans[c.b].station
                 n += any(
@@ -1577,8 +1584,8 @@ def _within_data_bound(
     (:func:`_slew_needed`, checked only where that closes the gap). ``cover``: the first
     phase keeps every cell a legal scan reaches, so the data is also at most what the runs
     take while entering each of them (:func:`covered_data_bound`); the third value says
-    whether that bound was needed. None when it is not within ``gap``, or the hint is not
-    complete."""
+    whether that bound was needed.
+    None when it is not within ``gap``, or the hint is not complete."""
     values = hint_values(m)
     scale = tidy_scale([mod.p for mod in models])
 
@@ -1605,10 +1612,10 @@ def _within_data_bound(
     if cover and data_value < plain:
         # What the cells cost: the best runs leave out cells the first phase keeps.
         data = sum(
-            covered_data_bound(mod.p, legal_scan_bins(mod.p), w, dv) if dv < v else v
+            covered_data_bound(mod.p, mod.legal, w, dv) if dv < v else v
             for mod, w, v, dv in zip(models, weights, most, data_values, strict=True)
         )
-    cover = data < plain
+    covered = data < plain
     if data_value < plain:
         slews, desats = 0, sum(mod.fewest_desats() for mod in models)
     else:
@@ -1623,7 +1630,7 @@ def _within_data_bound(
     # Relative to the bound, or absolute under 1 (CP-SAT's convention).
     if value > bound or bound - value > gap * max(abs(bound), 1):
         return None
-    return value, bound, cover
+    return value, bound, covered
 
 
 def _slew_needed(models: list[_Model]) -> bool:
