@@ -267,6 +267,18 @@ def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
     assert plan.valid, plan.violations
 
 
+def test_joint_day_windows_find_more_cells_than_greedy() -> None:
+    """Greedy gives each spacecraft its scans in turn, THEZA-A first; where both want the
+    one terminal of a station, the day windows of the cells phase, searched with the
+    relaxation that sees which bins take data, find a better share (279 -> 280 cells)."""
+    from vlbisched.pipeline import PlanRequest, plan_horizon
+
+    sc = load_scenario(THEZA)
+    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=5.0, validate=False))
+    assert plan.result.objective > plan.greedy.objective
+    assert plan.result.objective <= plan.result.bound
+
+
 def test_multi_day_plan_of_one_spacecraft_searches_day_windows_deterministically(
     tmp_path: Path,
 ) -> None:

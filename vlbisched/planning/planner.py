@@ -1525,8 +1525,8 @@ def window_search(
             _add_at_most(sub, terms, cap)
         sub.clear_hints()
         _write_hint(sub, list(values), list(values.values()))
-        window = _solver(p.settings, limit_s / len(starts), wall_factor=WINDOW_WALL_FACTOR)
-        window.parameters.relative_gap_limit = gap
+        joint_cells = caps is not None and len(models) > 1
+        window = _window_solver(p.settings, limit_s / len(starts), gap, joint_cells)
         st = window.status_name(window.solve(sub))
         capped |= _wall_capped(window, st)
         if work is not None:
@@ -1539,6 +1539,22 @@ def window_search(
             values = dict(enumerate(window.response_proto.solution))
             value = window.objective_value
     return (value if value is not None else 0.0), values, len(starts), capped
+
+
+def _window_solver(
+    settings: Any, limit_s: float, gap: float, joint_cells: bool
+) -> cp_model.CpSolver:
+    """The solver of one day window: its share of the limit, stopping within ``gap``;
+    ``joint_cells``: the cells phase of several spacecraft."""
+    window = _solver(settings, limit_s, wall_factor=WINDOW_WALL_FACTOR)
+    window.parameters.relative_gap_limit = gap
+    if joint_cells:
+        # Where spacecraft compete for terminals, a cell's "some bin takes data" clause is
+        # what bounds it, and only the full relaxation holds clauses; with the rest of the
+        # horizon fixed it stays small. THEZA week: 957 -> 996 cells, the cells phase
+        # 142 -> 92 s, most windows proven at their optimum instead of stopping 20 % above.
+        window.parameters.linearization_level = 2
+    return window
 
 
 def _longer_than_a_day(p: PlanProblem) -> bool:
