@@ -270,13 +270,15 @@ def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
 def test_joint_day_windows_find_more_cells_than_greedy() -> None:
     """Greedy gives each spacecraft its scans in turn, THEZA-A first; where both want the
     one terminal of a station, the day windows of the cells phase, searched with the
-    relaxation that sees which bins take data, find a better share (279 -> 280 cells)."""
+    relaxation that sees which bins take data, find a better share (279 -> 280 cells),
+    which validates."""
     from vlbisched.pipeline import PlanRequest, plan_horizon
 
     sc = load_scenario(THEZA)
-    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=5.0, validate=False))
+    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=5.0))
     assert plan.result.objective > plan.greedy.objective
     assert plan.result.objective <= plan.result.bound
+    assert plan.valid, plan.violations
 
 
 def test_multi_day_plan_of_one_spacecraft_searches_day_windows_deterministically(
