@@ -539,6 +539,55 @@ def test_the_window_caps_of_a_pair_hold_with_the_outside_pinned() -> None:
     assert checked > 20 and met > 5
 
 
+def test_the_joint_tie_break_bound_holds_over_the_whole_model() -> None:
+    # Two random spacecraft sharing the stations' terminals, coupled by random space-space
+    # cells: the second phase's bound known without a search (each one's best data runs,
+    # the space-space bins both can take, the fewest desaturations) is at least the joint
+    # model's own optimum of that phase; exact where nothing competes.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import SPACE_SPACE_WEIGHT, _tie_break_bound, tidy_scale
+    from vlbisched.planning.problem import Coupling
+
+    def best(ps: list[PlanProblem], cells: np.ndarray) -> tuple[int | None, int]:
+        """The joint model's optimum of the second phase (None if not proven), the bound."""
+        m, models, pairs = _joint(ps, Coupling(0, 1, cells, *[np.zeros(NB)] * 2))
+        scale = tidy_scale(ps)
+        m.maximize(
+            scale * sum(mod.time_expr() for mod in models)
+            + scale * SPACE_SPACE_WEIGHT * sum(pairs.both)
+            + sum(mod.tidy_expr() for mod in models)
+        )
+        solver = cp_model.CpSolver()
+        solver.parameters.num_workers = 1
+        found = solver.solve(m) == cp_model.OPTIMAL
+        return (round(solver.objective_value) if found else None), _tie_break_bound(models, pairs)
+
+    rng = np.random.default_rng(29)
+    solved = 0
+    for _ in range(15):
+        ps = [
+            _two_source_day(rng, PlanState(), desat_max_bins=int(rng.integers(8, 30)))
+            for _ in range(2)
+        ]
+        optimum, bound = best(ps, np.where(rng.random(NB) < 0.7, rng.integers(0, 5, NB), -1))
+        if optimum is not None:
+            assert bound >= optimum
+            solved += 1
+    assert solved > 10
+    # Each spacecraft with a station of its own, data all day, both always: exact.
+    ps = []
+    for k in range(2):
+        a = arrays(n_stations=2)
+        a.scan_ok[0] = a.link_ok[0, k] = True
+        put_cells(a, 0, list(range(NB)), list(range(NB)))
+        ps.append(tiny(a, n_cells=NB))
+    data = sum(int(p.uv_weight.sum()) for p in ps)
+    assert data > 0
+    expected = tidy_scale(ps) * (data + SPACE_SPACE_WEIGHT * NB)
+    assert best(ps, np.arange(NB)) == (expected, expected)
+
+
 def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
     # One source, two telescopes (weights 1 and 3), minimum scan 4, budget 9 bins. The plan
     # scans 0-5. A window over bins 6-8 can extend that scan by 3 bins, fewer than the

@@ -257,6 +257,8 @@ def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
     plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=SHORT_LIMIT_S))
     result = plan.result
     assert all(ph.get("search") == "3 day windows" for ph in result.phases)
+    # Each phase states a bound: the tie-break's is known without a search.
+    assert all(ph["value"] <= ph["bound"] and ph["gap"] > 0 for ph in result.phases)
     ground = sum(
         score(p, d)["weighted_cells"] for p, d in zip(plan.problems, result.plans, strict=True)
     )

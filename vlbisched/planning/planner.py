@@ -981,12 +981,13 @@ def solve(
                 window_caps if is_cells else None,
             )
             wall_stop |= capped
+            top = cap if is_cells else _tie_break_bound(models, pairs)
             phases.append(
                 {
                     "objective": label,
-                    "status": "OPTIMAL" if is_cells and value >= cap else "FEASIBLE",
+                    "status": "OPTIMAL" if value >= top else "FEASIBLE",
                     "value": value / WEIGHT_SCALE if is_cells else value,
-                    "bound": cap / WEIGHT_SCALE if is_cells else None,
+                    "bound": top / WEIGHT_SCALE if is_cells else float(top),
                     "solve_time_s": round(time.perf_counter() - t1, 3),
                     "search": f"{n} day windows"
                     + (f", {work['at_bound']:g} at their bound" if work.get("at_bound") else ""),
@@ -1647,6 +1648,19 @@ def _within_data_bound(
     if value > bound or bound - value > gap * max(abs(bound), 1):
         return None
     return value, bound, covered
+
+
+def _tie_break_bound(models: list[_Model], pairs: _Couplings) -> int:
+    """A bound on the second phase known without a search: each spacecraft's weighted
+    data at most its best scan runs (:meth:`_Model.data_bound`), each space-space bin
+    counted where both spacecraft have a legal scan bin, and the tie-break at most minus
+    the fewest desaturations the clock allows."""
+    scale = tidy_scale([mod.p for mod in models])
+    data = sum(mod.data_bound() for mod in models)
+    legal = [mod.legal.any(axis=0) for mod in models]
+    both = sum(bool(legal[c.a][b] and legal[c.b][b]) for c, b in pairs.both_at)
+    desats = sum(mod.fewest_desats() for mod in models)
+    return scale * (data + SPACE_SPACE_WEIGHT * both) - desats
 
 
 def _slew_needed(models: list[_Model]) -> bool:
