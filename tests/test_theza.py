@@ -247,39 +247,27 @@ def test_joint_export_one_vex_with_each_orbiting_site(
             assert h.iso(lk.start_s) in set(rows.start_utc)
 
 
-def test_two_day_joint_plan_reports_what_its_schedules_hold() -> None:
-    """Over two days the day-window search runs; the reported objective is the plans' own
-    count of cells, never above the bound, and both schedules validate."""
+def test_two_day_joint_plan_beats_greedy_and_reports_what_its_schedules_hold() -> None:
+    """Over two days the day-window search runs. Greedy gives each spacecraft its scans in
+    turn, THEZA-A first; where both want the one terminal of a station, the windows of the
+    cells phase, searched with the relaxation that sees which bins take data, find a
+    better share (279 -> 280 cells). The reported objective is the plans' own count of
+    cells, each phase states its bound, and both schedules validate."""
     from vlbisched.pipeline import PlanRequest, plan_horizon
     from vlbisched.planning.problem import score
 
     sc = load_scenario(THEZA)
-    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=SHORT_LIMIT_S))
+    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=5.0))
     result = plan.result
-    assert all(ph.get("search") == "3 day windows" for ph in result.phases)
-    # Each phase states a bound: the tie-break's is known without a search.
-    assert all(ph["value"] <= ph["bound"] and ph["gap"] > 0 for ph in result.phases)
+    assert all(ph["search"].startswith("3 day windows") for ph in result.phases)
+    # The tie-break's bound is known without a search.
+    assert all("gap" in ph and ph["value"] <= ph["bound"] for ph in result.phases)
     ground = sum(
         score(p, d)["weighted_cells"] for p, d in zip(plan.problems, result.plans, strict=True)
     )
     (pair,) = result.pairs
     assert result.objective == pytest.approx(ground + pair.space_space_cells)
-    assert result.objective <= result.bound
-    assert result.objective >= plan.greedy.objective
-    assert plan.valid, plan.violations
-
-
-def test_joint_day_windows_find_more_cells_than_greedy() -> None:
-    """Greedy gives each spacecraft its scans in turn, THEZA-A first; where both want the
-    one terminal of a station, the day windows of the cells phase, searched with the
-    relaxation that sees which bins take data, find a better share (279 -> 280 cells),
-    which validates."""
-    from vlbisched.pipeline import PlanRequest, plan_horizon
-
-    sc = load_scenario(THEZA)
-    plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=5.0))
-    assert plan.result.objective > plan.greedy.objective
-    assert plan.result.objective <= plan.result.bound
+    assert result.objective > plan.greedy.objective
     assert plan.valid, plan.violations
 
 

@@ -52,10 +52,10 @@ def main() -> None:
         f"bound {result.bound:g}, gap {100 * result.gap:.2f} %; greedy {plan.greedy.objective:g}"
     )
     for ph in result.phases:
-        print(
-            f"    phase {ph['objective']}: {ph['status']} {ph['value']:.6g} "
-            f"(bound {ph['bound']:.6g}, gap {100 * ph['gap']:.2f} %) {ph.get('search', '')}"
-        )
+        figures = ""
+        if "gap" in ph:
+            figures = f" {ph['value']:.6g} (bound {ph['bound']:.6g}, gap {100 * ph['gap']:.2f} %)"
+        print(f"    phase {ph['objective']}: {ph['status']}{figures} {ph.get('search', '')}")
     for pair in result.pairs:
         print(
             f"  {pair.a}-{pair.b}: {pair.space_space_cells} space-space cells, "

@@ -1552,8 +1552,8 @@ def _window_solver(
     if joint_cells:
         # Where spacecraft compete for terminals, a cell's "some bin takes data" clause is
         # what bounds it, and only the full relaxation holds clauses; with the rest of the
-        # horizon fixed it stays small. THEZA week: 957 -> 996 cells, the cells phase
-        # 142 -> 92 s, most windows proven at their optimum instead of stopping 20 % above.
+        # horizon fixed it stays small. THEZA week: 957 -> 996 cells, 6 of 10 windows
+        # proven at their optimum (none before: each stopped about 20 % above its plan).
         window.parameters.linearization_level = 2
     return window
 
