@@ -1657,7 +1657,7 @@ def _tie_break_bound(models: list[_Model], pairs: _Couplings) -> int:
     the fewest desaturations the clock allows."""
     scale = tidy_scale([mod.p for mod in models])
     data = sum(mod.data_bound() for mod in models)
-    legal = [mod.legal.any(axis=0) for mod in models]
+    legal = [np.asarray(mod.legal.any(axis=0), bool) for mod in models]
     both = sum(bool(legal[c.a][b] and legal[c.b][b]) for c, b in pairs.both_at)
     desats = sum(mod.fewest_desats() for mod in models)
     return scale * (data + SPACE_SPACE_WEIGHT * both) - desats
