@@ -219,6 +219,11 @@ def test_the_data_bound_reads_the_plan_the_day_windows_found() -> None:
     assert "windows" in r.phases[0]["search"]
     assert r.phases[1]["value"] == tidy_scale([p]) * 500
     assert np.flatnonzero(r.plans[0].data).tolist() == [9, 10, 11]
+    # The start was not within the gap of the bound known without a search; the windows'
+    # plan reaches it, so that bound (the cells kept cost the heavy bins) proves the
+    # second phase, which the plain best runs of data would not.
+    assert "windows" in r.phases[1]["search"]
+    assert r.phases[1]["status"] == "OPTIMAL" and r.phases[1]["bound"] == r.phases[1]["value"]
 
 
 def test_budget_picks_the_heavier_telescope() -> None:

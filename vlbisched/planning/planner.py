@@ -914,6 +914,7 @@ def solve(
     wall_stop = False
     fill: dict[str, Any] = {}
     filled: list[Decisions] | None = None  # the next phase's start, when the fill made it
+    known_bound: int | None = None  # the second phase's bound known without a search
     for k, (label, expr) in enumerate(objectives):
         is_cells = k == 0 and cells_phase
         if is_cells and hint_ok and hint_cells == cap:
@@ -938,7 +939,11 @@ def solve(
             # Where the start is already within the gap of a bound known without a search
             # (on most days: greedy takes each day's best data bins), none is needed.
             cover = floor is not None and floor >= every + SPACE_SPACE_WEIGHT * len(pairs.cells)
-            known = _within_data_bound(m, models, gap, cover)
+            known = _data_phase_bound(m, models, cover)
+            # Relative to the bound, or absolute under 1 (CP-SAT's convention).
+            if known is not None and known[1] - known[0] > gap * max(abs(known[1]), 1):
+                known_bound = known[1]  # for a window search to report
+                known = None
             if known is not None:
                 start_value, data_bound, cover = known
                 best = filled if filled is not None else best
@@ -982,6 +987,8 @@ def solve(
             )
             wall_stop |= capped
             top = cap if is_cells else _tie_break_bound(models, pairs)
+            if not is_cells and known_bound is not None:
+                top = min(top, known_bound)
             phases.append(
                 {
                     "objective": label,
@@ -1588,11 +1595,11 @@ def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> 
     return _solve_fixed(m, models, settings)[1] in ("OPTIMAL", "FEASIBLE")
 
 
-def _within_data_bound(
-    m: cp_model.CpModel, models: list[_Model], gap: float, cover: bool = False
+def _data_phase_bound(
+    m: cp_model.CpModel, models: list[_Model], cover: bool = False
 ) -> tuple[int, int, bool] | None:
-    """The model's hint's value on the second phase and a bound of that phase, when the
-    hint is within ``gap`` of it: weighted data at most each day's best runs
+    """The model's hint's value on the second phase and a bound of that phase's optimum
+    (a plan at least as good as the hint): weighted data at most each day's best runs
     (:meth:`_Model.data_bound`); the tie-break at most minus the fewest desaturations the
     clock allows (:meth:`_Model.fewest_desats`) and, where the hint's data reaches its
     bound (so a better plan's does too, and scans every bin that any plan reaching it
@@ -1602,7 +1609,7 @@ def _within_data_bound(
     phase keeps every cell a legal scan reaches, so the data is also at most what the runs
     take while entering each of them (:func:`covered_data_bound`); the third value says
     whether that bound was needed.
-    None when it is not within ``gap``, or the hint is not complete."""
+    None when the hint is not complete (or above the bound)."""
     values = hint_values(m)
     scale = tidy_scale([mod.p for mod in models])
 
@@ -1644,8 +1651,7 @@ def _within_data_bound(
     bound = scale * data - slews - desats
     if value == bound - 1 and slews == 0 and _slew_needed(models):
         bound -= 1
-    # Relative to the bound, or absolute under 1 (CP-SAT's convention).
-    if value > bound or bound - value > gap * max(abs(bound), 1):
+    if value > bound:
         return None
     return value, bound, covered
 
