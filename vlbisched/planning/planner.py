@@ -986,9 +986,13 @@ def solve(
                 window_caps if is_cells else None,
             )
             wall_stop |= capped
-            top = cap if is_cells else _tie_break_bound(models, pairs)
-            if not is_cells and known_bound is not None:
-                top = min(top, known_bound)
+            # One spacecraft's bound from the skip check is the plain one's, tightened.
+            if is_cells:
+                top = cap
+            elif known_bound is not None:
+                top = known_bound
+            else:
+                top = _tie_break_bound(models, pairs)
             phases.append(
                 {
                     "objective": label,
@@ -1514,6 +1518,7 @@ def window_search(
     day = max(1, round(86400.0 / p.resolution_s))
     starts = window_starts(p.n_bins, day)
     per_bin = [_bin_variables(mod) for mod in models]
+    joint_cells = caps is not None and len(models) > 1
     m.maximize(expr)
     capped = False
     for lo in starts:
@@ -1533,7 +1538,6 @@ def window_search(
             _add_at_most(sub, terms, cap)
         sub.clear_hints()
         _write_hint(sub, list(values), list(values.values()))
-        joint_cells = caps is not None and len(models) > 1
         window = _window_solver(p.settings, limit_s / len(starts), gap, joint_cells)
         st = window.status_name(window.solve(sub))
         capped |= _wall_capped(window, st)
