@@ -250,9 +250,10 @@ def test_joint_export_one_vex_with_each_orbiting_site(
 def test_two_day_joint_plan_beats_greedy_and_reports_what_its_schedules_hold() -> None:
     """Over two days the day-window search runs. Greedy gives each spacecraft its scans in
     turn, THEZA-A first; where both want the one terminal of a station, the windows of the
-    cells phase, searched with the relaxation that sees which bins take data, find a
-    better share (279 -> 280 cells). The reported objective is the plans' own count of
-    cells, each phase states its bound, and both schedules validate."""
+    cells phase, searched with the relaxation that sees which bins take data and presolve's
+    dual reductions, find a better share (279 -> 284 cells), each window proven at its own
+    optimum. The reported objective is the plans' own count of cells, each phase states
+    its bound, and both schedules validate."""
     from vlbisched.pipeline import PlanRequest, plan_horizon
     from vlbisched.planning.problem import score
 
@@ -260,6 +261,7 @@ def test_two_day_joint_plan_beats_greedy_and_reports_what_its_schedules_hold() -
     plan = plan_horizon(PlanRequest(sc, "M87", DAY0, 2.0, time_limit_s=5.0))
     result = plan.result
     assert all(ph["search"].startswith("3 day windows") for ph in result.phases)
+    assert result.phases[0]["search"] == "3 day windows, 3 searched to their optimum"
     # The tie-break's bound is known without a search.
     assert all("gap" in ph and ph["value"] <= ph["bound"] for ph in result.phases)
     ground = sum(
@@ -267,7 +269,7 @@ def test_two_day_joint_plan_beats_greedy_and_reports_what_its_schedules_hold() -
     )
     (pair,) = result.pairs
     assert result.objective == pytest.approx(ground + pair.space_space_cells)
-    assert result.objective > plan.greedy.objective
+    assert result.objective >= plan.greedy.objective + 5
     assert plan.valid, plan.violations
 
 

@@ -1001,7 +1001,13 @@ def solve(
                     "bound": top / WEIGHT_SCALE if is_cells else float(top),
                     "solve_time_s": round(time.perf_counter() - t1, 3),
                     "search": f"{n} day windows"
-                    + (f", {work['at_bound']:g} at their bound" if work.get("at_bound") else ""),
+                    + (f", {work['at_bound']:g} at their bound" if work.get("at_bound") else "")
+                    + (
+                        f", {work['proven']:g} searched to "
+                        + ("their optimum" if is_cells or not gap else "within the gap")
+                        if work.get("proven")
+                        else ""
+                    ),
                     "deterministic_time_s": round(work.get("deterministic_time_s", 0.0), 3),
                     "branches": int(work.get("branches", 0)),
                 }
@@ -1510,15 +1516,15 @@ def window_search(
     equal share of ``limit_s`` (deterministic). A window's plan is kept when it improves on
     ``value`` (any feasible plan when None). Returns the objective, the plan, the number of
     windows and whether a wall-clock cap stopped any of them; ``work`` (if given) gathers
-    their deterministic time and branches. ``gap``: a window stops once proven within this
-    share of its own bound. ``caps`` (the cells phase): each window's own bound on the
-    cells of each spacecraft and of the space-space pairs, given the plan outside it, added
-    to the window's model; a window whose plan already reaches it is not searched."""
+    their deterministic time, branches and windows proven. ``gap``: a window stops once
+    proven within this share of its own bound. ``caps`` (the cells phase): each window's
+    own bound on the cells of each spacecraft and of the space-space pairs, given the plan
+    outside it, added to the window's model; a window whose plan already reaches it is not
+    searched."""
     p = models[0].p
     day = max(1, round(86400.0 / p.resolution_s))
     starts = window_starts(p.n_bins, day)
     per_bin = [_bin_variables(mod) for mod in models]
-    joint_cells = caps is not None and len(models) > 1
     m.maximize(expr)
     capped = False
     for lo in starts:
@@ -1538,7 +1544,7 @@ def window_search(
             _add_at_most(sub, terms, cap)
         sub.clear_hints()
         _write_hint(sub, list(values), list(values.values()))
-        window = _window_solver(p.settings, limit_s / len(starts), gap, joint_cells)
+        window = _window_solver(p.settings, limit_s / len(starts), gap, len(models) > 1)
         st = window.status_name(window.solve(sub))
         capped |= _wall_capped(window, st)
         if work is not None:
@@ -1547,25 +1553,27 @@ def window_search(
                 work.get("deterministic_time_s", 0.0) + window.deterministic_time
             )
             work["branches"] = work.get("branches", 0) + window.num_branches
+            work["proven"] = work.get("proven", 0) + (st == "OPTIMAL")
         if st in ("OPTIMAL", "FEASIBLE") and (value is None or window.objective_value > value):
             values = dict(enumerate(window.response_proto.solution))
             value = window.objective_value
     return (value if value is not None else 0.0), values, len(starts), capped
 
 
-def _window_solver(
-    settings: Any, limit_s: float, gap: float, joint_cells: bool
-) -> cp_model.CpSolver:
+def _window_solver(settings: Any, limit_s: float, gap: float, joint: bool) -> cp_model.CpSolver:
     """The solver of one day window: its share of the limit, stopping within ``gap``;
-    ``joint_cells``: the cells phase of several spacecraft."""
+    ``joint``: several spacecraft."""
     window = _solver(settings, limit_s, wall_factor=WINDOW_WALL_FACTOR)
     window.parameters.relative_gap_limit = gap
-    if joint_cells:
+    if joint:
         # Where spacecraft compete for terminals, a cell's "some bin takes data" clause is
-        # what bounds it, and only the full relaxation holds clauses; with the rest of the
-        # horizon fixed it stays small. THEZA week: 957 -> 996 cells, 6 of 10 windows
-        # proven at their optimum (none before: each stopped about 20 % above its plan).
+        # what bounds it, and only the full relaxation holds clauses; presolve's dual
+        # reductions (with the rest of the horizon fixed) then leave a window its proof in
+        # a few hundred branches. THEZA week: 957 -> 1013 cells, every searched window of
+        # both phases proven. One spacecraft's windows gain nothing from either and lose
+        # wall time to the presolve.
         window.parameters.linearization_level = 2
+        window.parameters.keep_all_feasible_solutions_in_presolve = False
     return window
 
 
