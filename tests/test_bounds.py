@@ -607,3 +607,63 @@ def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
     inside[6:9] = True
     assert _pinned_best(p, plan, inside) == 1000
     assert window_cell_bound(p, plan, legal_scan_bins(p), inside) == 1000
+
+
+def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed() -> None:
+    # Random days of two sources, budgets on two UTC days and a battery or none, a random
+    # feasible plan and a random window of it: the window's own model (the counts after
+    # it following the one at its end, every constraint the outside settles left out) has
+    # the optimum of the whole model with each decision outside fixed, and its solution,
+    # the following counts filled in, satisfies the whole model. With a battery, whose
+    # charge more than a window's length after it is kept as planned, it is at most that.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import (
+        _bin_variables,
+        _fix_bins,
+        _follow,
+        _Model,
+        _Structure,
+        _window_model,
+    )
+
+    def solved(m: cp_model.CpModel) -> tuple[cp_model.CpSolver, int]:
+        s = cp_model.CpSolver()
+        s.parameters.num_workers = 1
+        assert s.solve(m) == cp_model.OPTIMAL
+        return s, round(s.objective_value)
+
+    rng = np.random.default_rng(31)
+    equal = 0
+    for k in range(16):
+        battery = k % 2 == 1
+        gen = rng.integers(0, 25, (3, NB))
+        e = units(gen=gen, bus=8, observing=6, floor=20, soc0=60, cap=120)
+        extra = dict(energy=e, soc0_wh=1.0) if battery else {}
+        p = _two_source_day(rng, PlanState(), day=DAY, **extra)
+        mod = _Model(p)
+        mod.build()
+        m = mod.m
+        m.maximize(sum(int(w) * v for w, v in zip(rng.integers(-2, 4, NB), mod.on, strict=True)))
+        plan, _ = solved(m)
+        values = dict(enumerate(plan.response_proto.solution))
+        lo = int(rng.integers(0, NB - 4))
+        inside = range(lo, min(NB, lo + int(rng.integers(3, 9))))
+        m.maximize(sum(int(w) * v for w, v in zip(rng.integers(-2, 4, NB), mod.on, strict=True)))
+        per_bin = [_bin_variables(mod)]
+        whole = m.clone()
+        _fix_bins(whole, per_bin, values, [b for b in range(NB) if b not in inside])
+        _, best = solved(whole)
+        sub, follows = _window_model(m, _Structure(m.proto), [mod], per_bin, values, inside)
+        assert len(sub.proto.constraints) < len(m.proto.constraints)
+        window, got = solved(sub)
+        far = 2 * inside.stop - inside.start >= NB
+        assert got <= best and (got == best or (battery and not far))
+        equal += got == best
+        found = dict(enumerate(window.response_proto.solution))
+        _follow(found, follows)
+        check = m.clone()
+        for i, x in found.items():
+            check.proto.variables[i].domain[0] = check.proto.variables[i].domain[1] = x
+        assert solved(check)[1] == got
+    assert equal >= 12

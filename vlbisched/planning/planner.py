@@ -598,6 +598,11 @@ class _Model:
                     _when(m.add(ff[b] - ff[first] >= sum(other)), lits)
         self.source_on = on
 
+    def prefix_counts(self) -> list[list[cp_model.IntVar]]:
+        """Counts of bins before each bin boundary (``n_bins + 1`` each), every constraint
+        on them a difference of two: a change in a window shifts all later ones alike."""
+        return [self.scan_count, self.desat_count, *(c for _, c in self.role_counts)]
+
     # --- objective ---------------------------------------------------------------------------
     def cell_terms(self) -> list[tuple[int, cp_model.IntVar]]:
         """(weight, literal) per (cell, telescope) that data can fill; one telescope per cell."""
@@ -908,6 +913,8 @@ def solve(
     # cap would bind): each phase re-optimises day-long windows in turn instead.
     windows = hint_ok and _longer_than_a_day(first)
     window_values = hint_values(m) if windows else {}
+    # Read once: the constraints each phase adds after it are kept in every window.
+    structure = _Structure(m.proto) if windows else None
 
     phases: list[dict[str, Any]] = []
     best: list[Decisions] | None = None
@@ -984,6 +991,7 @@ def solve(
                 work,
                 0.0 if is_cells else gap,
                 window_caps if is_cells else None,
+                structure,
             )
             wall_stop |= capped
             # One spacecraft's bound from the skip check is the plain one's, tightened.
@@ -1421,6 +1429,134 @@ def _fix_bins(
                 domain[1] = x
 
 
+class _Structure:
+    """Each constraint's variables and linear coefficients (0 for literals), read once
+    from a model's proto: the first ``n`` constraints, as flat arrays cut by ``ptr``."""
+
+    def __init__(self, proto: Any) -> None:
+        var: list[int] = []
+        coef: list[int] = []
+        ptr = [0]
+        kinds = ("bool_or", "bool_and", "at_most_one", "exactly_one")
+        for ct in proto.constraints:
+            lits = list(ct.enforcement_literal)
+            if ct.has_linear():
+                terms = list(ct.linear.vars)
+                var += lits + terms
+                coef += [0] * len(lits) + list(ct.linear.coeffs)
+            else:
+                kind = next((k for k in kinds if getattr(ct, f"has_{k}")()), None)
+                if kind is None:
+                    raise ValueError("a window keeps only linear and Boolean constraints")
+                lits += list(getattr(ct, kind).literals)
+                var += lits
+                coef += [0] * len(lits)
+            ptr.append(len(var))
+        self.n = len(ptr) - 1
+        # A negated literal -i - 1 is variable i.
+        v = np.asarray(var, np.int64)
+        self.var = np.where(v < 0, -v - 1, v)
+        self.coef = np.asarray(coef, np.int64)
+        self.ptr = np.asarray(ptr, np.int64)
+
+    def per_constraint(self, x: np.ndarray) -> np.ndarray:
+        """Sum of ``x`` (one value per entry) over each constraint."""
+        total = np.concatenate(([0], np.cumsum(x)))
+        return total[self.ptr[1:]] - total[self.ptr[:-1]]
+
+
+def _window_model(
+    m: cp_model.CpModel,
+    structure: _Structure,
+    models: list[_Model],
+    per_bin: list[list[list[int]]],
+    values: Mapping[int, int],
+    inside: range,
+) -> tuple[cp_model.CpModel, dict[int, tuple[int, int]]]:
+    """The model of one day window, the plan ``values`` (by proto index, complete and
+    feasible) kept outside it, with only what the window can change: each decision
+    outside fixed; each prefix count before the window fixed and after it following the
+    one at its end (``count[j] = count[end] + old difference``, substituted); the battery
+    before the window fixed, and from a window's length after it on kept as planned (a
+    restriction, as a neighbourhood may be: the plan after the window has that long to
+    recharge to where it was, and the chain of charge states left to presolve stays
+    short); and every constraint the fixed and following values satisfy whatever the
+    window holds, left out. Returns the model and the following counts (index: (count at
+    the window's end, difference)), for :func:`_follow`."""
+    lo, hi = inside.start, inside.stop
+    nb = models[0].p.n_bins
+    fixed: list[int] = []
+    follows: dict[int, tuple[int, int]] = {}
+    for mod, by_bin in zip(models, per_bin, strict=True):
+        for b in range(nb):
+            if not lo <= b < hi:
+                fixed += by_bin[b]
+        for count in mod.prefix_counts():
+            idx = [v.index for v in count]
+            fixed += idx[: lo + 1]
+            end = idx[hi]
+            for j in idx[hi + 1 :]:
+                follows[j] = (end, values[j] - values[end])
+        if mod.soc is not None:
+            far = hi + (hi - lo)
+            fixed += [v.index for v in mod.soc[: lo + 1] + mod.soc[far + 1 :]]
+            for row in (mod.charge, mod.drain):
+                fixed += [v.index for v in row[:lo] + row[far:]]
+    # Free: 0, fixed: 1, following: 2. A count in the objective stays free.
+    status = np.zeros(len(m.proto.variables), np.int8)
+    status[fixed] = 1
+    for j in set(m.proto.objective.vars) & follows.keys():
+        del follows[j]
+    status[list(follows)] = 2
+    st = status[structure.var]
+    free = structure.per_constraint(st == 0) > 0
+    follow = structure.per_constraint(st == 2) > 0
+    # A difference of following counts is what it was; a sum is not.
+    net = structure.per_constraint(np.where(st == 2, structure.coef, 0)) != 0
+    keep = np.flatnonzero(free | net).tolist()
+    sub = m.clone()
+    variables = sub.proto.variables
+    for i in fixed:
+        domain = variables[i].domain
+        domain[0] = domain[1] = values[i]
+    source, out = m.proto.constraints, sub.proto.constraints
+    out.clear()
+    for i in keep:
+        ct = out.add()
+        ct.copy_from(source[i])
+        if follow[i]:
+            _substitute(ct.linear, follows)
+    for i in range(structure.n, len(source)):
+        out.add().copy_from(source[i])
+    return sub, follows
+
+
+def _substitute(lin: Any, follows: Mapping[int, tuple[int, int]]) -> None:
+    """Write each following count of a linear constraint as the count it follows plus
+    its difference."""
+    terms: dict[int, int] = {}
+    shift = 0
+    for v, a in zip(list(lin.vars), list(lin.coeffs), strict=True):
+        if v in follows:
+            v, d = follows[v]
+            shift += a * d
+        terms[v] = terms.get(v, 0) + a
+    terms = {v: a for v, a in terms.items() if a}
+    domain = [x if abs(x) >= 2**62 else x - shift for x in list(lin.domain)]
+    lin.vars.clear()
+    lin.vars.extend(list(terms))
+    lin.coeffs.clear()
+    lin.coeffs.extend(list(terms.values()))
+    lin.domain.clear()
+    lin.domain.extend(domain)
+
+
+def _follow(values: dict[int, int], follows: Mapping[int, tuple[int, int]]) -> None:
+    """Set the following counts of a window's solution from the counts they follow."""
+    for j, (end, d) in follows.items():
+        values[j] = values[end] + d
+
+
 def _pin(
     m: cp_model.CpModel, models: list[_Model], values: dict[int, int], fixed: int, settings: Any
 ) -> bool:
@@ -1509,6 +1645,7 @@ def window_search(
     work: dict[str, float] | None = None,
     gap: float = 0.0,
     caps: _WindowCaps | None = None,
+    structure: _Structure | None = None,
 ) -> tuple[float, dict[int, int], int, bool]:
     """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
     plan (``values`` by proto index, every decision included): a time-window neighbourhood
@@ -1525,6 +1662,7 @@ def window_search(
     day = max(1, round(86400.0 / p.resolution_s))
     starts = window_starts(p.n_bins, day)
     per_bin = [_bin_variables(mod) for mod in models]
+    structure = structure if structure is not None else _Structure(m.proto)
     m.maximize(expr)
     capped = False
     for lo in starts:
@@ -1537,9 +1675,8 @@ def window_search(
                 if work is not None:
                     work["at_bound"] = work.get("at_bound", 0) + 1
                 continue
-        sub = m.clone()
-        outside = [b for b in range(p.n_bins) if not lo <= b < lo + day]
-        _fix_bins(sub, per_bin, values, outside)
+        window_bins = range(lo, min(lo + day, p.n_bins))
+        sub, follows = _window_model(m, structure, models, per_bin, values, window_bins)
         for terms, cap in limits:
             _add_at_most(sub, terms, cap)
         sub.clear_hints()
@@ -1556,6 +1693,7 @@ def window_search(
             work["proven"] = work.get("proven", 0) + (st == "OPTIMAL")
         if st in ("OPTIMAL", "FEASIBLE") and (value is None or window.objective_value > value):
             values = dict(enumerate(window.response_proto.solution))
+            _follow(values, follows)
             value = window.objective_value
     return (value if value is not None else 0.0), values, len(starts), capped
 
