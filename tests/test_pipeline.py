@@ -80,6 +80,19 @@ def test_a_plan_starting_at_noon_validates() -> None:
     assert plan.valid, plan.violations
 
 
+def test_a_phase_reports_the_least_bound_it_knows(bhex) -> None:  # type: ignore[no-untyped-def]
+    # 3C 279 on 2025-01-10: the battery cuts the scans, and CP-SAT's own cell bound stays
+    # above the reachable-cell bound the model holds (258.5 against 205). The phase states
+    # the least, as the plan does, and each phase's value is within its bound.
+    start = datetime(2025, 1, 10, tzinfo=UTC)
+    plan = plan_horizon(PlanRequest(bhex, "3C279", start, 1.0, time_limit_s=0.5, validate=False))
+    result = plan.result
+    cells, _ = result.phases
+    assert cells["status"] == "FEASIBLE" and cells["bound"] == result.bound
+    assert cells["gap"] == pytest.approx(1 - result.objective / result.bound, abs=1e-6)
+    assert all(ph["value"] <= ph["bound"] for ph in result.phases)
+
+
 def test_objectives_compare_without_conversion() -> None:
     a = arrays()
     a.scan_ok[0, 2:12] = a.link_ok[0, 0, 2:12] = True

@@ -1037,17 +1037,24 @@ def solve(
         status = solver.status_name(solver.solve(m))
         wall_stop |= _wall_capped(solver, status)
         ok = status in ("OPTIMAL", "FEASIBLE")
-        within = status == "OPTIMAL" and solver.objective_value < solver.best_objective_bound
+        bound = solver.best_objective_bound
+        # A bound known without a search holds too (CP-SAT's may stay above it).
+        known_top = cap if is_cells else known_bound
+        if ok and known_top is not None:
+            bound = min(bound, known_top)
+        within = status == "OPTIMAL" and solver.objective_value < bound
         if within:
             # Stopped by the gap limit, not by a proof: say so.
             status = "FEASIBLE"
+        elif ok and solver.objective_value >= bound:
+            status = "OPTIMAL"
         scale = WEIGHT_SCALE if is_cells else 1
         phases.append(
             {
                 "objective": label,
                 "status": status,
                 "value": solver.objective_value / scale if ok else None,
-                "bound": solver.best_objective_bound / scale if ok else None,
+                "bound": bound / scale if ok else None,
                 "solve_time_s": round(solver.wall_time, 3),
                 "deterministic_time_s": round(solver.deterministic_time, 3),
                 "branches": solver.num_branches,
