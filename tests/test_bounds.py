@@ -615,7 +615,9 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
     # it following the one at its end, every constraint the outside settles left out) has
     # the optimum of the whole model with each decision outside fixed, and its solution,
     # the following counts filled in, satisfies the whole model. With a battery, whose
-    # charge more than a window's length after it is kept as planned, it is at most that.
+    # charge more than a window's length after it is kept as planned, it is at most that;
+    # before the window it starts from the most charge the plan allows, not the lower
+    # charge a solution may hold (seed 2, case 15: 5 against 7 without that).
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import (
@@ -633,9 +635,9 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
         assert s.solve(m) == cp_model.OPTIMAL
         return s, round(s.objective_value)
 
-    rng = np.random.default_rng(31)
+    rng = np.random.default_rng(2)
     equal = 0
-    for k in range(16):
+    for k in range(24):
         battery = k % 2 == 1
         gen = rng.integers(0, 25, (3, NB))
         e = units(gen=gen, bus=8, observing=6, floor=20, soc0=60, cap=120)
@@ -666,4 +668,4 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
         for i, x in found.items():
             check.proto.variables[i].domain[0] = check.proto.variables[i].domain[1] = x
         assert solved(check)[1] == got
-    assert equal >= 12
+    assert equal >= 20, equal

@@ -599,8 +599,9 @@ class _Model:
         self.source_on = on
 
     def prefix_counts(self) -> list[list[cp_model.IntVar]]:
-        """Counts of bins before each bin boundary (``n_bins + 1`` each), every constraint
-        on them a difference of two: a change in a window shifts all later ones alike."""
+        """Counts of bins before each bin boundary (``n_bins + 1`` each): a change in a
+        window shifts all later ones alike, and the constraints on them are differences or
+        a bound on one count (which a window keeps)."""
         return [self.scan_count, self.desat_count, *(c for _, c in self.role_counts)]
 
     # --- objective ---------------------------------------------------------------------------
@@ -1040,7 +1041,7 @@ def solve(
         bound = solver.best_objective_bound
         # A bound known without a search holds too (CP-SAT's may stay above it).
         known_top = cap if is_cells else known_bound
-        if ok and known_top is not None:
+        if ok and known_top is not None and solver.objective_value <= known_top:
             bound = min(bound, known_top)
         within = status == "OPTIMAL" and solver.objective_value < bound
         if within:
@@ -1356,23 +1357,32 @@ def _hint(model: _Model, plan: Decisions) -> None:
         out.add(v, total)
         total += b in desat_first
     if model.soc is not None:
-        e = p.energy
-        assert e is not None
-        soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
-        low = e.gen.min(axis=0)
-        supply = np.where(plan.roll < 0, low, e.gen[np.maximum(plan.roll, 0), np.arange(nb)])
-        load = (
-            e.bus
-            + e.observing * np.asarray(plan.scan, np.int64)
-            + e.link * (plan.station >= 0).astype(np.int64)
-            + e.slew * np.asarray(plan.slew, np.int64)
-            + e.desat * np.asarray(plan.desat, np.int64)
-        )
-        for b, net in enumerate((supply - load).tolist()):
-            out.add(model.charge[b], min(max(net, 0), e.max_in))
-            out.add(model.drain[b], max(-net, 0))
-        out.many(model.soc, soc.tolist())
+        soc, charge, drain = _battery_values(p, plan)
+        out.many(model.charge, charge)
+        out.many(model.drain, drain)
+        out.many(model.soc, soc)
     out.write(m)
+
+
+def _battery_values(p: PlanProblem, plan: Decisions) -> tuple[list[int], list[int], list[int]]:
+    """The most charge a plan's decisions leave at each bin boundary, and each bin's
+    charge and drain that give it, in the model's units."""
+    e = p.energy
+    assert e is not None
+    soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
+    low = e.gen.min(axis=0)
+    supply = np.where(plan.roll < 0, low, e.gen[np.maximum(plan.roll, 0), np.arange(p.n_bins)])
+    load = (
+        e.bus
+        + e.observing * np.asarray(plan.scan, np.int64)
+        + e.link * (plan.station >= 0).astype(np.int64)
+        + e.slew * np.asarray(plan.slew, np.int64)
+        + e.desat * np.asarray(plan.desat, np.int64)
+    )
+    net = supply - load
+    charge = np.clip(net, 0, e.max_in).tolist()
+    drain = np.maximum(-net, 0).tolist()
+    return soc.tolist(), charge, drain
 
 
 class Solution:
@@ -1465,6 +1475,7 @@ class _Structure:
         self.var = np.where(v < 0, -v - 1, v)
         self.coef = np.asarray(coef, np.int64)
         self.ptr = np.asarray(ptr, np.int64)
+        self.row = np.repeat(np.arange(self.n), np.diff(self.ptr))
 
     def per_constraint(self, x: np.ndarray) -> np.ndarray:
         """Sum of ``x`` (one value per entry) over each constraint."""
@@ -1477,14 +1488,15 @@ def _window_model(
     structure: _Structure,
     models: list[_Model],
     per_bin: list[list[list[int]]],
-    values: Mapping[int, int],
+    values: dict[int, int],
     inside: range,
 ) -> tuple[cp_model.CpModel, dict[int, tuple[int, int]]]:
     """The model of one day window, the plan ``values`` (by proto index, complete and
     feasible) kept outside it, with only what the window can change: each decision
     outside fixed; each prefix count before the window fixed and after it following the
     one at its end (``count[j] = count[end] + old difference``, substituted); the battery
-    before the window fixed, and from a window's length after it on kept as planned (a
+    before the window fixed at the most charge the plan allows (set in ``values``, which
+    the window's hint then holds), and from a window's length after it on kept as planned (a
     restriction, as a neighbourhood may be: the plan after the window has that long to
     recharge to where it was, and the chain of charge states left to presolve stays
     short); and every constraint the fixed and following values satisfy whatever the
@@ -1505,6 +1517,15 @@ def _window_model(
             for j in idx[hi + 1 :]:
                 follows[j] = (end, values[j] - values[end])
         if mod.soc is not None:
+            # The most charge the plan before the window allows (a solution's may be less).
+            soc, charge, drain = _battery_values(mod.p, _extract(mod, Solution(values)))
+            for row, level, n in (
+                (mod.soc, soc, lo + 1),
+                (mod.charge, charge, lo),
+                (mod.drain, drain, lo),
+            ):
+                for v, x in zip(row[:n], level[:n], strict=True):
+                    values[v.index] = x
             far = hi + (hi - lo)
             fixed += [v.index for v in mod.soc[: lo + 1] + mod.soc[far + 1 :]]
             for row in (mod.charge, mod.drain):
@@ -1518,8 +1539,14 @@ def _window_model(
     st = status[structure.var]
     free = structure.per_constraint(st == 0) > 0
     follow = structure.per_constraint(st == 2) > 0
-    # A difference of following counts is what it was; a sum is not.
-    net = structure.per_constraint(np.where(st == 2, structure.coef, 0)) != 0
+    # A difference of counts following one end is what it was; a sum is not.
+    ends = sorted({end for end, _ in follows.values()})
+    series = np.full(len(status), -1, np.int64)
+    series[list(follows)] = np.searchsorted(ends, [end for end, _ in follows.values()])
+    on = st == 2
+    net_by = np.zeros(structure.n * max(len(ends), 1), np.int64)
+    np.add.at(net_by, structure.row[on] * len(ends) + series[structure.var[on]], structure.coef[on])
+    net = (net_by.reshape(structure.n, -1) != 0).any(axis=1)
     keep = np.flatnonzero(free | net).tolist()
     sub = m.clone()
     variables = sub.proto.variables
@@ -1534,7 +1561,10 @@ def _window_model(
         if follow[i]:
             _substitute(ct.linear, follows)
     for i in range(structure.n, len(source)):
-        out.add().copy_from(source[i])
+        ct = out.add()
+        ct.copy_from(source[i])
+        if ct.has_linear():
+            _substitute(ct.linear, follows)
     return sub, follows
 
 
