@@ -93,6 +93,23 @@ def test_a_phase_reports_the_least_bound_it_knows(bhex) -> None:  # type: ignore
     assert all(ph["value"] <= ph["bound"] for ph in result.phases)
 
 
+def test_a_horizon_proven_without_a_search_reads_no_window_structure(  # type: ignore[no-untyped-def]
+    bhex, monkeypatch
+) -> None:
+    # Two M87* days: both phases proven by bounds known without a search, so the windows'
+    # structure (a pass over every constraint; 9 s of a 15 s seven-day plan) is not read.
+    from vlbisched.planning import planner
+
+    def unread(*_: object) -> None:
+        raise AssertionError("the window structure was read with no window to search")
+
+    monkeypatch.setattr(planner, "_Structure", unread)
+    start = datetime(2025, 1, 1, tzinfo=UTC)
+    plan = plan_horizon(PlanRequest(bhex, "M87", start, 2.0, validate=False))
+    assert [ph["status"] for ph in plan.result.phases] == ["OPTIMAL", "OPTIMAL"]
+    assert all("proof" in ph for ph in plan.result.phases)
+
+
 def test_objectives_compare_without_conversion() -> None:
     a = arrays()
     a.scan_ok[0, 2:12] = a.link_ok[0, 0, 2:12] = True

@@ -914,8 +914,7 @@ def solve(
     # cap would bind): each phase re-optimises day-long windows in turn instead.
     windows = hint_ok and _longer_than_a_day(first)
     window_values = hint_values(m) if windows else {}
-    # Read once: the constraints each phase adds after it are kept in every window.
-    structure = _Structure(m.proto) if windows else None
+    structure: _Structure | None = None  # read once, at the first window search
 
     phases: list[dict[str, Any]] = []
     best: list[Decisions] | None = None
@@ -982,6 +981,8 @@ def solve(
             t1 = time.perf_counter()
             start = hint_cells if is_cells else None
             work: dict[str, float] = {}
+            # The constraints a phase adds after it are copied into every window.
+            structure = structure if structure is not None else _Structure(m.proto)
             value, window_values, n, capped = window_search(
                 m,
                 models,
