@@ -16,7 +16,7 @@ from vlbisched.operations.season import run_season
 from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import apply_events, load_events, with_events
 from vlbisched.planning.greedy import greedy_result
-from vlbisched.planning.planner import solve
+from vlbisched.planning.planner import reachable_cells, solve
 from vlbisched.scenario import load_scenario
 from vlbisched.schedules.files import FORMATS, PlanManifest, ScheduleFile, read_model
 from vlbisched.schedules.schedule import load_plan
@@ -88,6 +88,9 @@ def test_a_phase_reports_the_least_bound_it_knows(bhex) -> None:  # type: ignore
     plan = plan_horizon(PlanRequest(bhex, "3C279", start, 1.0, time_limit_s=0.5, validate=False))
     result = plan.result
     cells, _ = result.phases
+    # Every cell a legal scan reaches, at its best weight: a bound read from the problem.
+    (p,) = plan.problems
+    assert cells["bound"] <= reachable_cells(p) / 100 < 258.5
     assert cells["status"] == "FEASIBLE" and cells["bound"] == result.bound
     assert cells["gap"] == pytest.approx(1 - result.objective / result.bound, abs=1e-6)
     assert all(ph["value"] <= ph["bound"] for ph in result.phases)

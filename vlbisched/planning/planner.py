@@ -975,6 +975,9 @@ def solve(
                         "with no search"
                     )
                 continue
+        # The phase's bound known without a search, if any: the cell cap, or the one the
+        # skip check computed.
+        known_top = cap if is_cells else known_bound
         # Fixed shares of the limit (not what is left), so that a run is reproducible.
         share = limit if len(objectives) == 1 else limit * (1 / 3 if k else 2 / 3)
         if windows:
@@ -993,16 +996,11 @@ def solve(
                 work,
                 0.0 if is_cells else gap,
                 window_caps if is_cells else None,
-                structure,
+                structure=structure,
             )
             wall_stop |= capped
             # One spacecraft's bound from the skip check is the plain one's, tightened.
-            if is_cells:
-                top = cap
-            elif known_bound is not None:
-                top = known_bound
-            else:
-                top = _tie_break_bound(models, pairs)
+            top = known_top if known_top is not None else _tie_break_bound(models, pairs)
             phases.append(
                 {
                     "objective": label,
@@ -1041,7 +1039,6 @@ def solve(
         ok = status in ("OPTIMAL", "FEASIBLE")
         bound = solver.best_objective_bound
         # A bound known without a search holds too (CP-SAT's may stay above it).
-        known_top = cap if is_cells else known_bound
         if ok and known_top is not None and solver.objective_value <= known_top:
             bound = min(bound, known_top)
         within = status == "OPTIMAL" and solver.objective_value < bound
@@ -1437,14 +1434,15 @@ def _fix_bins(
 ) -> None:
     """Fix each decision of ``bins`` (proto indices per bin, per spacecraft) to ``values``,
     in the proto's domains."""
+    _fix(m, values, [i for by_bin in per_bin for b in bins for i in by_bin[b]])
+
+
+def _fix(m: cp_model.CpModel, values: Mapping[int, int], indices: Iterable[int]) -> None:
+    """Fix each variable of ``indices`` (proto indices) to ``values``, in the proto."""
     variables = m.proto.variables
-    for indices_by_bin in per_bin:
-        for b in bins:
-            for i in indices_by_bin[b]:
-                x = values[i]
-                domain = variables[i].domain
-                domain[0] = x
-                domain[1] = x
+    for i in indices:
+        domain = variables[i].domain
+        domain[0] = domain[1] = values[i]
 
 
 class _Structure:
@@ -1508,9 +1506,7 @@ def _window_model(
     fixed: list[int] = []
     follows: dict[int, tuple[int, int]] = {}
     for mod, by_bin in zip(models, per_bin, strict=True):
-        for b in range(nb):
-            if not lo <= b < hi:
-                fixed += by_bin[b]
+        fixed += [i for b in range(nb) if not lo <= b < hi for i in by_bin[b]]
         for count in mod.prefix_counts():
             idx = [v.index for v in count]
             fixed += idx[: lo + 1]
@@ -1550,10 +1546,7 @@ def _window_model(
     net = (net_by.reshape(structure.n, -1) != 0).any(axis=1)
     keep = np.flatnonzero(free | net).tolist()
     sub = m.clone()
-    variables = sub.proto.variables
-    for i in fixed:
-        domain = variables[i].domain
-        domain[0] = domain[1] = values[i]
+    _fix(sub, values, fixed)
     source, out = m.proto.constraints, sub.proto.constraints
     out.clear()
     for i in keep:
@@ -1683,7 +1676,8 @@ def window_search(
     work: dict[str, float] | None = None,
     gap: float = 0.0,
     caps: _WindowCaps | None = None,
-    structure: _Structure | None = None,
+    *,
+    structure: _Structure,
 ) -> tuple[float, dict[int, int], int, bool]:
     """Maximise ``expr`` one day at a time, every decision outside the day fixed, from a
     plan (``values`` by proto index, every decision included): a time-window neighbourhood
@@ -1695,12 +1689,12 @@ def window_search(
     proven within this share of its own bound. ``caps`` (the cells phase): each window's
     own bound on the cells of each spacecraft and of the space-space pairs, given the plan
     outside it, added to the window's model; a window whose plan already reaches it is not
-    searched."""
+    searched. ``structure``: the model's constraints (:class:`_Structure`), for each
+    window's own model (:func:`_window_model`)."""
     p = models[0].p
     day = max(1, round(86400.0 / p.resolution_s))
     starts = window_starts(p.n_bins, day)
     per_bin = [_bin_variables(mod) for mod in models]
-    structure = structure if structure is not None else _Structure(m.proto)
     m.maximize(expr)
     capped = False
     for lo in starts:
