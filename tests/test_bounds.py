@@ -15,6 +15,7 @@ from vlbisched.planning.problem import (
     holdable,
     legal_scan_bins,
     scan_runs_bound,
+    slewed_runs_bound,
     window_cell_bound,
 )
 
@@ -98,6 +99,49 @@ def test_the_scan_runs_bound_is_the_best_pointing_and_traces_it() -> None:
             assert _worth(traced, start, more) == best
 
 
+def _slewed_worth(c: np.ndarray, credit: np.ndarray, gaps: np.ndarray, lo: int) -> int | None:
+    """A pointing's worth under :func:`slewed_runs_bound`'s rules, None if they forbid it:
+    ``credit[t]`` where a run starts ``t`` idle bins after a run of its own source (``K``
+    after another's, capped, or first), ``credit[0]`` after; ``gaps`` idle bins between
+    runs of two sources."""
+    big_k = credit.shape[0] - 1
+    edges = np.flatnonzero(np.diff(np.r_[-1, c, -1]) != 0)
+    scans = [(lo_, hi, int(c[lo_])) for lo_, hi in itertools.pairwise(edges) if c[lo_] >= 0]
+    total, before = 0, None
+    for a, b, x in scans:
+        if b - a < lo:
+            return None
+        t = big_k
+        if before is not None:
+            idle = a - before[0]
+            if before[1] != x and idle < gaps[before[1], x]:
+                return None
+            t = min(idle, big_k) if before[1] == x else big_k
+        total += int(credit[t, x, a]) + int(credit[0, x, a + 1 : b].sum())
+        before = (b, x)
+    return total
+
+
+def test_the_slewed_runs_bound_is_the_best_pointing_and_traces_it() -> None:
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        p = random_problem(rng, 2)
+        g = int(rng.integers(1, 4))
+        gaps = np.array([[0, g], [g, 0]])
+        big_k = int(rng.integers(g, 5))
+        credit = np.zeros((big_k + 1, 2, NB), np.int64)
+        credit[:, :, :N] = rng.integers(0, 50, (big_k + 1, 2, N))
+        worths = [_slewed_worth(c, credit, gaps, p.min_scan_bins) for c in pointings(p, 2)]
+        best = max(w for w in worths if w is not None)
+        found: list[np.ndarray] = []
+        assert slewed_runs_bound(p, credit, gaps, found) == best
+        on = found[0]
+        assert not on[:, N:].any() and (on.sum(axis=0) <= 1).all()
+        traced = np.where(on[:, :N].any(axis=0), on[:, :N].argmax(axis=0), -1)
+        assert any(np.array_equal(traced, c) for c in pointings(p, 2))
+        assert _slewed_worth(traced, credit, gaps, p.min_scan_bins) == best
+
+
 def test_the_cell_bound_is_never_below_the_best_coverage() -> None:
     # Each cell counts once, at the best weight of a row that fills it; the bound, with
     # its Lagrangian rounds run towards the optimum itself, stays at or above it.
@@ -123,6 +167,53 @@ def test_the_cell_bound_is_never_below_the_best_coverage() -> None:
             )
             tighter += cell_runs_bound(p, legal, target=best) < every
     assert tighter > 0  # the budget and the minimum scan do bind on some of them
+
+
+def test_a_cell_is_worth_the_weight_of_the_rows_a_plan_can_take_it_with() -> None:
+    # Cell 0 is seen by the heavy dish (3) in bins 0-1 and by the light one (1) in 4-5,
+    # where the light one also sees cell 1. Two bins of budget: bins 0-1 give 3, bins 4-5
+    # give 1 + 1. Crediting cell 0 at 3 wherever any row sees it would give 4.
+    a = arrays(n_tel=2)
+    a.scan_ok[0, :6] = a.link_ok[0, 0, :6] = True
+    put_cells(a, 1, [0, 1], [0, 0])
+    put_cells(a, 0, [4, 5], [0, 1])
+    p = tiny(a, budget_bins=2, sources=("A",), row_source=np.array([0, 0]))
+    assert cell_runs_bound(p, legal_scan_bins(p)) == 300
+
+
+def test_the_cell_bound_holds_with_dishes_of_several_weights() -> None:
+    # One source seen by two dishes of different weights: a plan holds a cell at the best
+    # weight among the rows it takes it with; the bound stays at or above the best plan.
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        a = arrays(n_tel=2)
+        ok = rng.random(N) < 0.9
+        a.scan_ok[0, :N] = a.link_ok[0, 0, :N] = ok
+        for t in (0, 1):
+            seen = ok & (rng.random(N) < 0.6)
+            a.visible[t, :N] = a.long[t, :N] = seen
+            a.cell[t, :N] = np.where(seen, rng.integers(0, 3, N), -1)
+        p = tiny(
+            a,
+            weights=rng.integers(1, 5, 2) * 100,
+            sources=("A",),
+            row_source=np.array([0, 0]),
+            min_scan_bins=int(rng.integers(1, 4)),
+            budget_bins=int(rng.integers(2, 7)),
+            day=DAY,
+            n_cells=3,
+        )
+        legal = legal_scan_bins(p)
+        best = 0
+        for c in pointings(p, 1):
+            filled: dict[int, int] = {}
+            for t, b in itertools.product((0, 1), range(N)):
+                if c[b] >= 0 and legal[0, b] and p.cell[t, b] >= 0:
+                    k = int(p.cell[t, b])
+                    filled[k] = max(filled.get(k, 0), int(p.weights[t]))
+            best = max(best, sum(filled.values()))
+        assert cell_runs_bound(p, legal) >= best
+        assert cell_runs_bound(p, legal, target=best) >= best
 
 
 def test_the_covered_data_bound_holds_over_every_plan_that_fills_each_cell() -> None:

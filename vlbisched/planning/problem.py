@@ -52,6 +52,8 @@ __all__ = [
     "runs",
     "score",
     "slew_matrix_bins",
+    "slewed_runs_bound",
+    "source_gaps",
     "uv_cells",
     "uv_weight_bins",
     "window_cell_bound",
@@ -1180,6 +1182,156 @@ def scan_runs_bound(
     return value
 
 
+def source_gaps(p: PlanProblem) -> IntArray:
+    """(sources, sources): the fewest bins between a scan bin of one source and the next
+    of another, the quickest chain of slews between any of their attitude states
+    (``slew_matrix``; no slew from a state to itself); 0 on the diagonal."""
+    assert p.slew_matrix is not None  # filled in by __post_init__
+    n, ns = len(p.roll_states), len(p.sources)
+    far = np.int64(p.n_bins + 1)
+    d = np.where(np.asarray(p.slew_matrix) >= 0, p.slew_matrix, far).astype(np.int64)
+    np.fill_diagonal(d, 0)
+    for k in range(n):  # Floyd-Warshall: n is a handful of states
+        d = np.minimum(d, d[:, [k]] + d[[k], :])
+    of = np.asarray(p.state_source)
+    out = np.zeros((ns, ns), np.int64)
+    for a in range(ns):
+        for b in range(ns):
+            if a != b and (of == a).any() and (of == b).any():
+                out[a, b] = min(int(d[np.ix_(of == a, of == b)].min()), int(far))
+    return out
+
+
+def slewed_runs_bound(
+    p: PlanProblem, credit: IntArray, gaps: IntArray, runs_out: list[Any] | None = None
+) -> int:
+    """:func:`scan_runs_bound` with two rules more: a run of one source starts at least
+    ``gaps[s, s2]`` idle bins after a run of another ends (:func:`source_gaps`), and a run
+    that starts again on the source of the run before, ``t`` idle bins after it, is worth
+    ``credit[t, s, b]`` at its first bin ``b`` (``t`` capped at ``K = len(credit) - 1``; the
+    cap, after another source, or with nothing before: ``credit[K]``); a run going on is
+    worth ``credit[0]``. So a credit paid once per key run entered (:func:`_run_credit`) is
+    not paid again by a scan that stops and starts inside the same run: ``credit[t]``
+    holds the runs that start within the ``t`` idle bins or at ``b``. State: the source of
+    the last run and the idle bins since it ended (up to K), or a run under way and its
+    length up to the minimum scan, with the budget used that day."""
+    nb, lo = p.n_bins, max(1, p.min_scan_bins)
+    credit = np.asarray(credit, np.int64)
+    big_k, ns = credit.shape[0] - 1, credit.shape[1]
+    possible = _pointable(p, ns)
+    caps = _day_caps(p)
+    top = max(caps.values(), default=0)
+    if nb == 0 or top == 0:
+        if runs_out is not None:
+            runs_out.append(np.zeros((ns, nb), bool))
+        return 0
+    if big_k < 1:
+        raise ValueError("slewed_runs_bound needs credit for at least one idle bin")
+    neg, k1 = _NEG, big_k + 1
+    gaps = np.minimum(np.asarray(gaps, np.int64), big_k)
+    # off[s, t, u]: the last run on s ended t idle bins ago (t = K: K or more, or none yet);
+    # run[s, l - 1, u]: bin b the l-th bin of a run on s (l capped at lo); u: budget used
+    off = np.full((ns, k1, top + 1), neg, np.int64)
+    off[:, big_k, 0] = 0
+    run = np.full((ns, lo, top + 1), neg, np.int64)
+    own = np.arange(ns)
+    ts = np.arange(k1)
+    trace: list[Any] = []
+    day = p.day[0]
+    pointable = np.asarray(possible.any(axis=0), dtype=bool).tolist()
+    for b in range(nb):
+        reset = None
+        if p.day[b] != day:
+            day = p.day[b]
+            if runs_out is not None:
+                reset = (off.argmax(axis=2), run.argmax(axis=2))
+            off[:, :, 0], off[:, :, 1:] = off.max(axis=2), neg
+            run[:, :, 0], run[:, :, 1:] = run.max(axis=2), neg
+        full = run[:, lo - 1]
+        # before bin b, the idle side: t idle bins since the last run of s (t = 0: it
+        # ended at b - 1)
+        ended = full > off[:, 0]
+        pre = off.copy()
+        pre[:, 0] = np.maximum(pre[:, 0], full)
+        cap = caps[int(day)]
+        nxt = np.full_like(run, neg)
+        came = np.zeros((ns, top + 1), np.int64)  # a run's start: from (s, t), s * K1 + t
+        kept = np.zeros((ns, top + 1), bool)
+        if cap > 0 and pointable[b]:
+            again = pre + credit[:, :, b].T[:, :, None]  # (s, t, u), the same source
+            t_again = again.argmax(axis=1)
+            best = np.take_along_axis(again, t_again[:, None, :], axis=1)[:, 0]
+            came = own[:, None] * k1 + t_again
+            # after another source: the best of t >= its gap, at the full credit
+            tail, t_tail = pre.copy(), np.broadcast_to(ts[None, :, None], pre.shape).copy()
+            for t in range(big_k - 1, -1, -1):
+                up = tail[:, t + 1] > tail[:, t]
+                tail[:, t] = np.where(up, tail[:, t + 1], tail[:, t])
+                t_tail[:, t] = np.where(up, t_tail[:, t + 1], t)
+            other = tail[own[:, None], gaps]  # (s, s2, u)
+            other[own, own] = neg
+            s_from = other.argmax(axis=0)  # (s2, u)
+            o_best = np.take_along_axis(other, s_from[None], axis=0)[0] + credit[big_k, :, b, None]
+            better = o_best > best
+            t_from = t_tail[s_from, gaps[s_from, own[:, None]], np.arange(top + 1)[None, :]]
+            came = np.where(better, s_from * k1 + t_from, came)
+            best = np.maximum(best, o_best)
+            w1 = credit[0, :, b, None]
+            nxt[:, 0, 1:] = best[:, :-1]
+            nxt[:, 1:, 1:] = run[:, :-1, :-1] + w1[:, :, None]
+            on_full = run[:, lo - 1, :-1] + w1
+            kept[:, 1:] = on_full > nxt[:, lo - 1, 1:]
+            nxt[:, lo - 1, 1:] = np.maximum(nxt[:, lo - 1, 1:], on_full)
+            nxt[~possible[:, b]] = neg
+            nxt[:, :, cap + 1 :] = neg
+        aged = np.full_like(off, neg)
+        aged[:, 1:] = pre[:, :-1]
+        stayed = pre[:, big_k] > pre[:, big_k - 1]
+        aged[:, big_k] = np.maximum(aged[:, big_k], pre[:, big_k])
+        if runs_out is not None:
+            trace.append((ended, came, kept, stayed, reset))
+        off, run = aged, nxt
+    value = int(max(off.max(), run[:, lo - 1].max(), 0))
+    if runs_out is not None:
+        runs_out.append(_trace_slewed(off, run, trace, lo, big_k, nb, ns))
+    return value
+
+
+def _trace_slewed(
+    off: Any, run: Any, trace: list[Any], lo: int, big_k: int, nb: int, ns: int
+) -> BoolArray:
+    """The bins of the best runs :func:`slewed_runs_bound` found, walked back from the end."""
+    on = np.zeros((ns, nb), bool)
+    k1 = big_k + 1
+    if off.max() >= run[:, lo - 1].max():
+        s, t, u = (int(x) for x in np.unravel_index(off.argmax(), off.shape))
+        idle = True
+    else:
+        s, u = (int(x) for x in np.unravel_index(run[:, lo - 1].argmax(), run[:, lo - 1].shape))
+        t, idle = lo - 1, False
+    for b in range(nb - 1, -1, -1):
+        ended, came, kept, stayed, reset = trace[b]
+        # the state after bin b is (idle, s, t, u); find the one after bin b - 1
+        if idle:
+            t = big_k if t == big_k and stayed[s, u] else t - 1
+            if t == 0:  # nothing idle before: a run ended at b - 1, or off at t = 0
+                idle, t = not ended[s, u], (0 if not ended[s, u] else lo - 1)
+        else:
+            on[s, b] = True
+            u -= 1
+            if t == lo - 1 and kept[s, u + 1]:
+                pass  # the run went on, full already
+            elif t == 0:
+                s, t = divmod(int(came[s, u]), k1)
+                idle = not (t == 0 and ended[s, u])
+                t = lo - 1 if not idle else t
+            else:
+                t -= 1
+        if reset is not None and b > 0:
+            u = int(reset[0][s, t]) if idle else int(reset[1][s, t])
+    return on
+
+
 def forced_scan_bins(
     p: PlanProblem, weight: IntArray, known: tuple[int, list[Any]] | None = None
 ) -> tuple[int, BoolArray]:
@@ -1281,16 +1433,23 @@ def _trace_runs(
 def _cell_runs(
     p: PlanProblem, legal: BoolArray, best_rows: bool = False, held: IntArray | None = None
 ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray] | None:
-    """Each cell of each source that a legal scan can take, as runs of the bins where a
-    telescope row of its source sees it (``best_rows``: only rows of the cell's best
-    weight): per run its source, first and last bin and its cell's key; and per key the
-    cell's best weight, less what ``held`` (per cell) already holds; cells that gain
-    nothing are left out. None when there is no such cell."""
+    """The cells of each source that a legal scan can take, as coverage keys: per run of
+    bins where a key is seen, its source, first and last bin and key; and per key its worth.
+
+    A cell's worth is the best weight among the telescope rows that see it in the plan's
+    data, so it is split in layers, one per weight level ``v`` of its source's rows: the
+    layer is seen where a row of weight at least ``v`` sees the cell, and is worth ``v``
+    less the next level down. A plan's weight for the cell is the sum of the layers it
+    sees; counting each at the cell's best weight wherever any row sees it would credit a
+    small dish's bins with the largest dish's weight. ``held`` (per cell): weights a plan
+    already holds; a layer is worth only what it adds above them. ``best_rows``: one key
+    per cell, seen only by the rows of its best weight, worth that weight. Keys worth
+    nothing are left out; None when no key is left."""
     ns = len(p.sources)
     state_source = np.asarray(p.state_source)
     row_source = np.asarray(p.row_source)
     weights = np.asarray(p.weights, np.int64)
-    src, first, last, key, w_cell = [], [], [], [], []
+    src, first, last, key, worth = [], [], [], [], []
     n_keys = 0
     for s in range(ns):
         rows = np.flatnonzero(row_source == s)
@@ -1298,33 +1457,35 @@ def _cell_runs(
         kk, bb = np.nonzero((p.cell[rows] >= 0) & p.long[rows] & ok[None, :])
         if not bb.size:
             continue
-        cc = p.cell[rows][kk, bb]
+        cc, ww = p.cell[rows][kk, bb], weights[rows][kk]
         best = np.zeros(int(cc.max()) + 1, np.int64)
-        np.maximum.at(best, cc, weights[rows][kk])
-        if best_rows:
-            top = weights[rows][kk] == best[cc]
-            kk, bb, cc = kk[top], bb[top], cc[top]
-        if held is not None:
-            best = np.maximum(best - held[: best.size], 0)
-            gain = best[cc] > 0
-            kk, bb, cc = kk[gain], bb[gain], cc[gain]
-            if not bb.size:
+        np.maximum.at(best, cc, ww)
+        base = np.zeros_like(best) if held is None else held[: best.size]
+        levels = np.unique(ww)[::-1]
+        for i, level in enumerate(levels.tolist()):
+            below = int(levels[i + 1]) if i + 1 < levels.size and not best_rows else 0
+            seen = ww == best[cc] if best_rows else ww >= level
+            if best_rows:
+                seen &= best[cc] == level
+            gain = level - np.maximum(below, base)  # per cell
+            seen &= gain[cc] > 0
+            if not seen.any():
                 continue
-        pairs = np.unique(np.stack([cc, bb], axis=1), axis=0)  # sorted by cell, then bin
-        c, b = pairs[:, 0], pairs[:, 1]
-        opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] != b[:-1] + 1)]
-        closes = np.r_[opens[1:], True]
-        used, index = np.unique(c, return_inverse=True)
-        src.append(np.full(int(opens.sum()), s))
-        first.append(b[opens])
-        last.append(b[closes])
-        key.append(n_keys + index[opens])
-        w_cell.append(best[used])
-        n_keys += used.size
+            pairs = np.unique(np.stack([cc[seen], bb[seen]], axis=1), axis=0)  # cell, bin
+            c, b = pairs[:, 0], pairs[:, 1]
+            opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] != b[:-1] + 1)]
+            closes = np.r_[opens[1:], True]
+            used, index = np.unique(c, return_inverse=True)
+            src.append(np.full(int(opens.sum()), s))
+            first.append(b[opens])
+            last.append(b[closes])
+            key.append(n_keys + index[opens])
+            worth.append(gain[used])
+            n_keys += used.size
     if not n_keys:
         return None
     src_r, first_r, last_r, key_r = (np.concatenate(x) for x in (src, first, last, key))
-    return src_r, first_r, last_r, key_r, np.concatenate(w_cell)
+    return src_r, first_r, last_r, key_r, np.concatenate(worth)
 
 
 def _run_credit(
@@ -1342,6 +1503,23 @@ def _run_credit(
     np.add.at(start, (src_r, last_r + 1), -c)
     np.add.at(more, (src_r, first_r), c)
     return np.cumsum(start, axis=1)[:, :nb], more
+
+
+def _reentry_credit(
+    p: PlanProblem, runs_of: tuple[IntArray, ...], credit: IntArray, big_k: int
+) -> IntArray:
+    """Worth arrays of :func:`slewed_runs_bound`, (K + 1, sources, bins): ``[t, s, b]``
+    pays ``credit`` per key for each of its runs that holds bin ``b`` and starts at most
+    ``t`` bins before it (``t = K``: every run holding ``b``)."""
+    src_r, first_r, last_r, key_r = runs_of[:4]
+    ns, nb = len(p.sources), p.n_bins
+    c = credit[key_r]
+    out = np.zeros((big_k + 1, ns, nb + 1), np.int64)
+    for t in range(big_k + 1):
+        end = last_r if t == big_k else np.minimum(last_r, first_r + t)
+        np.add.at(out[t], (src_r, first_r), c)
+        np.add.at(out[t], (src_r, end + 1), -c)
+    return np.cumsum(out, axis=2)[:, :, :nb]
 
 
 def _entered(runs_of: tuple[IntArray, ...], on: BoolArray, n_keys: int) -> FloatArray:
@@ -1394,14 +1572,14 @@ def cell_runs_bound(
     held: IntArray | None = None,
 ) -> int:
     """An upper bound on a plan's weighted cells (hundredths) that counts the budget and
-    the minimum scan. Each cell, at its best weight ``w``, is a set of bins where some
-    telescope row of its source sees it and a legal scan (``legal``,
-    :func:`legal_scan_bins`) could take data; a plan fills it only by entering one of that
+    the minimum scan. Each layer of a cell (:func:`_cell_runs`), worth ``w``, is a set of
+    bins where telescope rows of its source and weight see it and a legal scan (``legal``,
+    :func:`legal_scan_bins`) could take data; a plan holds it only by entering one of that
     set's runs. A credit ``lam <= w`` for each run a scan enters, plus ``w - lam`` for
-    every cell, is a bound for any ``lam`` in [0, w] (Lagrangian relaxation of "each cell
+    every layer, is a bound for any ``lam`` in [0, w] (Lagrangian relaxation of "each layer
     counts once"), and :func:`scan_runs_bound` finds the best runs for it. ``lam`` starts
     at ``w`` (or at 0, where that bound is less) and moves by subgradient steps (Polyak's,
-    towards ``target``, a plan's value when known) where the best runs enter a cell twice
+    towards ``target``, a plan's value when known) where the best runs enter a layer twice
     or more, or never; the least bound is kept, and the rounds stop once it reaches
     ``target``. ``held``: weights (per cell) a plan already holds; what a cell adds is the
     rest."""
@@ -1424,7 +1602,7 @@ def cell_runs_bound(
         if steps.done(bound):
             break
         g = _entered(runs_of, found[0], w.size) - 1.0
-        g[(g < 0) & (lam >= w)] = 0.0  # a credit already at its cell's weight stays there
+        g[(g < 0) & (lam >= w)] = 0.0  # a credit already at its layer's worth stays there
         step = steps.step(bound, g)
         if step is None:
             break
