@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 
@@ -50,16 +51,17 @@ def random_problem(rng: np.random.Generator, n_sources: int) -> PlanProblem:
     )
 
 
-def pointings(p: PlanProblem, n_sources: int):  # type: ignore[no-untyped-def]
+def pointings(p: PlanProblem, n_sources: int, gap: int = 1):  # type: ignore[no-untyped-def]
     """Every legal way to point the first N bins: -1 (not) or a source per bin, runs of
-    one source at least the minimum scan, two sources never back to back, each day
-    within its budget."""
+    one source at least the minimum scan, ``gap`` idle bins at least between two sources,
+    each day within its budget."""
     ok = p.scan_ok[:, :N] & p.link_ok[:, 0, :N]
     for choice in itertools.product(range(-1, n_sources), repeat=N):
         c = np.array(choice)
         if any(x >= 0 and not ok[x, b] for b, x in enumerate(choice)):
             continue
-        if any(x >= 0 and y >= 0 and x != y for x, y in itertools.pairwise(choice)):
+        on = [(b, x) for b, x in enumerate(choice) if x >= 0]
+        if any(x != y and b2 - b1 <= gap for (b1, x), (b2, y) in itertools.pairwise(on)):
             continue
         edges = np.flatnonzero(np.diff(np.r_[-1, c, -1]) != 0)
         lengths = [(hi - lo, c[lo]) for lo, hi in itertools.pairwise(edges)]
@@ -147,12 +149,14 @@ def test_the_cell_bound_is_never_below_the_best_coverage() -> None:
     # its Lagrangian rounds run towards the optimum itself, stays at or above it.
     rng = np.random.default_rng(11)
     tighter = 0
-    for n_sources in (1, 2):
+    for n_sources in (1, 2, 2):
         for _ in range(25):
             p = random_problem(rng, n_sources)
+            gap = int(rng.integers(1, 4))  # the slew between the two sources
+            p = replace(p, slew_matrix=gap * np.asarray(p.slew_matrix))
             legal = legal_scan_bins(p)
             best = 0
-            for c in pointings(p, n_sources):
+            for c in pointings(p, n_sources, gap):
                 filled: dict[int, int] = {}
                 for b, x in enumerate(c.tolist()):
                     if x >= 0 and legal[x, b] and p.cell[x, b] >= 0:
@@ -216,6 +220,28 @@ def test_the_cell_bound_holds_with_dishes_of_several_weights() -> None:
         assert cell_runs_bound(p, legal, target=best) >= best
 
 
+def test_the_cell_bound_of_two_sources_counts_the_slew_between_them() -> None:
+    # A's cell is seen in bins 0-1, B's in 2-3, and the slew from A to B takes 3 bins:
+    # a plan takes one of the two cells. Runs that switch source at once would take both.
+    a = arrays(n_rolls=2, n_tel=2)
+    a.scan_ok[0, :4] = a.link_ok[0, 0, :4] = True
+    a.scan_ok[1, 2:8] = a.link_ok[1, 0, 2:8] = True
+    put_cells(a, 0, [0, 1], [0, 0])
+    put_cells(a, 1, [2, 3], [0, 0])
+    p = tiny(
+        a,
+        roll_states=[0.0, 0.0],
+        telescopes=["T", "T"],
+        weights=np.array([100, 100]),
+        sources=("A", "B"),
+        state_source=(0, 1),
+        row_source=np.arange(2),
+        slew_matrix=np.array([[0, 3], [3, 0]]),
+        source="A,B",
+    )
+    assert cell_runs_bound(p, legal_scan_bins(p)) == 100
+
+
 def test_the_covered_data_bound_holds_over_every_plan_that_fills_each_cell() -> None:
     # Among the pointings that fill every cell a legal scan reaches, none takes more data
     # than the bound, with its rounds run towards that best; it is tighter on some.
@@ -269,7 +295,6 @@ def _tie_break_optimum(p: PlanProblem, cells: float = 0.0) -> float:
 def test_the_fewest_desaturations_are_what_a_search_finds() -> None:
     # Nothing to observe: the tie-break is minus the desaturations alone, and the count
     # the clock allows (carried in, forced, every 7 bins) is the proven optimum.
-    from dataclasses import replace
 
     from vlbisched.planning.greedy import greedy_result
     from vlbisched.planning.planner import _Model, solve

@@ -1227,70 +1227,81 @@ def slewed_runs_bound(
         return 0
     if big_k < 1:
         raise ValueError("slewed_runs_bound needs credit for at least one idle bin")
-    neg, k1 = _NEG, big_k + 1
+    k1 = big_k + 1
     gaps = np.minimum(np.asarray(gaps, np.int64), big_k)
-    # off[s, t, u]: the last run on s ended t idle bins ago (t = K: K or more, or none yet);
-    # run[s, l - 1, u]: bin b the l-th bin of a run on s (l capped at lo); u: budget used
+    own = np.arange(ns)
+    # the distinct gaps between two sources, and each pair's among them
+    levels, level_of = np.unique(np.where(np.eye(ns, dtype=bool), big_k, gaps), return_inverse=True)
+    level_of = level_of.reshape(ns, ns)
+    trace_on = runs_out is not None
+    # A value and where it came from in one integer, so one max finds both: the value
+    # shifted up by two fields of ``bits``, the idle bins t and the source s below it.
+    bits = max(big_k, ns - 1, 1).bit_length()
+    mask = (1 << bits) - 1
+    neg = -(1 << 46)  # "no such state", shifted twice still far inside int64
+    ts = np.arange(k1)[None, :, None]
+    # off[s, t, u]: the last run on s ended t idle bins ago (t = K: K or more, or none yet;
+    # t = 0, before a bin: it ended at the bin before); run[s, l - 1, u]: the bin the l-th
+    # of a run on s (l capped at lo); u: the day's budget used
     off = np.full((ns, k1, top + 1), neg, np.int64)
     off[:, big_k, 0] = 0
     run = np.full((ns, lo, top + 1), neg, np.int64)
-    own = np.arange(ns)
-    ts = np.arange(k1)
+    nxt = np.empty_like(run)
     trace: list[Any] = []
     day = p.day[0]
     pointable = np.asarray(possible.any(axis=0), dtype=bool).tolist()
+    quiet = 0  # bins since the last pointable one: after K + 1, nothing changes
     for b in range(nb):
         reset = None
         if p.day[b] != day:
             day = p.day[b]
-            if runs_out is not None:
+            if trace_on:
                 reset = (off.argmax(axis=2), run.argmax(axis=2))
             off[:, :, 0], off[:, :, 1:] = off.max(axis=2), neg
             run[:, :, 0], run[:, :, 1:] = run.max(axis=2), neg
+        elif not pointable[b] and quiet > big_k:
+            if trace_on:
+                trace.append(None)  # idle at t = K, as the bin before
+            continue
+        quiet = 0 if pointable[b] else quiet + 1
         full = run[:, lo - 1]
-        # before bin b, the idle side: t idle bins since the last run of s (t = 0: it
-        # ended at b - 1)
-        ended = full > off[:, 0]
-        pre = off.copy()
-        pre[:, 0] = np.maximum(pre[:, 0], full)
+        ended = full > neg // 2
+        off[:, 0] = full  # off is now the state before bin b
         cap = caps[int(day)]
-        nxt = np.full_like(run, neg)
-        came = np.zeros((ns, top + 1), np.int64)  # a run's start: from (s, t), s * K1 + t
-        kept = np.zeros((ns, top + 1), bool)
+        nxt.fill(neg)
+        came = kept = None
         if cap > 0 and pointable[b]:
-            again = pre + credit[:, :, b].T[:, :, None]  # (s, t, u), the same source
-            t_again = again.argmax(axis=1)
-            best = np.take_along_axis(again, t_again[:, None, :], axis=1)[:, 0]
-            came = own[:, None] * k1 + t_again
-            # after another source: the best of t >= its gap, at the full credit
-            tail, t_tail = pre.copy(), np.broadcast_to(ts[None, :, None], pre.shape).copy()
-            for t in range(big_k - 1, -1, -1):
-                up = tail[:, t + 1] > tail[:, t]
-                tail[:, t] = np.where(up, tail[:, t + 1], tail[:, t])
-                t_tail[:, t] = np.where(up, t_tail[:, t + 1], t)
-            other = tail[own[:, None], gaps]  # (s, s2, u)
-            other[own, own] = neg
-            s_from = other.argmax(axis=0)  # (s2, u)
-            o_best = np.take_along_axis(other, s_from[None], axis=0)[0] + credit[big_k, :, b, None]
-            better = o_best > best
-            t_from = t_tail[s_from, gaps[s_from, own[:, None]], np.arange(top + 1)[None, :]]
-            came = np.where(better, s_from * k1 + t_from, came)
+            # the same source, t idle bins on, at credit[t]
+            again = (((off + credit[:, :, b].T[:, :, None]) << bits) | ts).max(axis=1)
+            best = again >> bits
+            # another source, at least its gap on, at credit[K]
+            packed = (off << bits) | ts
+            tails = np.stack([packed[:, g:].max(axis=1) for g in levels.tolist()])
+            other = (tails[level_of, own[:, None]] << bits) | own[:, None, None]  # (s, s2, u)
+            other[own, own] = neg << (2 * bits)
+            other = other.max(axis=0)
+            o_best = (other >> (2 * bits)) + credit[big_k, :, b, None]
+            if trace_on:
+                from_other = (other & mask) * k1 + ((other >> bits) & mask)
+                came = np.where(o_best > best, from_other, own[:, None] * k1 + (again & mask))
             best = np.maximum(best, o_best)
             w1 = credit[0, :, b, None]
             nxt[:, 0, 1:] = best[:, :-1]
             nxt[:, 1:, 1:] = run[:, :-1, :-1] + w1[:, :, None]
             on_full = run[:, lo - 1, :-1] + w1
-            kept[:, 1:] = on_full > nxt[:, lo - 1, 1:]
-            nxt[:, lo - 1, 1:] = np.maximum(nxt[:, lo - 1, 1:], on_full)
+            if trace_on:
+                kept = np.zeros((ns, top + 1), bool)
+                kept[:, 1:] = on_full > nxt[:, lo - 1, 1:]
+            np.maximum(nxt[:, lo - 1, 1:], on_full, out=nxt[:, lo - 1, 1:])
             nxt[~possible[:, b]] = neg
             nxt[:, :, cap + 1 :] = neg
-        aged = np.full_like(off, neg)
-        aged[:, 1:] = pre[:, :-1]
-        stayed = pre[:, big_k] > pre[:, big_k - 1]
-        aged[:, big_k] = np.maximum(aged[:, big_k], pre[:, big_k])
-        if runs_out is not None:
-            trace.append((ended, came, kept, stayed, reset))
-        off, run = aged, nxt
+        if trace_on:
+            trace.append((ended, came, kept, off[:, big_k] > off[:, big_k - 1], reset))
+        # bin b idle: every t one more, K staying K
+        top_k = np.maximum(off[:, big_k - 1], off[:, big_k])
+        off[:, 1:] = off[:, :-1].copy()
+        off[:, big_k], off[:, 0] = top_k, neg
+        run, nxt = nxt, run
     value = int(max(off.max(), run[:, lo - 1].max(), 0))
     if runs_out is not None:
         runs_out.append(_trace_slewed(off, run, trace, lo, big_k, nb, ns))
@@ -1310,6 +1321,8 @@ def _trace_slewed(
         s, u = (int(x) for x in np.unravel_index(run[:, lo - 1].argmax(), run[:, lo - 1].shape))
         t, idle = lo - 1, False
     for b in range(nb - 1, -1, -1):
+        if trace[b] is None:
+            continue  # idle at t = K before and after
         ended, came, kept, stayed, reset = trace[b]
         # the state after bin b is (idle, s, t, u); find the one after bin b - 1
         if idle:
@@ -1577,7 +1590,9 @@ def cell_runs_bound(
     :func:`legal_scan_bins`) could take data; a plan holds it only by entering one of that
     set's runs. A credit ``lam <= w`` for each run a scan enters, plus ``w - lam`` for
     every layer, is a bound for any ``lam`` in [0, w] (Lagrangian relaxation of "each layer
-    counts once"), and :func:`scan_runs_bound` finds the best runs for it. ``lam`` starts
+    counts once"), and :func:`scan_runs_bound` finds the best runs for it; with several
+    sources, :func:`slewed_runs_bound`, which holds runs of two sources a slew apart and pays
+    a run once when a scan stops and starts again inside it. ``lam`` starts
     at ``w`` (or at 0, where that bound is less) and moves by subgradient steps (Polyak's,
     towards ``target``, a plan's value when known) where the best runs enter a layer twice
     or more, or never; the least bound is kept, and the rounds stop once it reaches
@@ -1590,9 +1605,14 @@ def cell_runs_bound(
     w = runs_of[4]
     lam = w.copy()
     steps = _Polyak(target)
+    gaps = source_gaps(p)
+    big_k = int(gaps.max())
     for _ in range(max(1, rounds)):
         found: list[Any] = []
-        value = scan_runs_bound(p, *_run_credit(p, runs_of, lam), found)
+        if big_k:
+            value = slewed_runs_bound(p, _reentry_credit(p, runs_of, lam, big_k), gaps, found)
+        else:
+            value = scan_runs_bound(p, *_run_credit(p, runs_of, lam), found)
         bound = int((w - lam).sum()) + value
         if steps.best is None and int(w.sum()) < bound:
             # Every cell once (no credit) is the better start: where the runs reach most
