@@ -242,6 +242,38 @@ def test_the_cell_bound_of_two_sources_counts_the_slew_between_them() -> None:
     assert cell_runs_bound(p, legal_scan_bins(p)) == 100
 
 
+def test_a_slew_longer_than_the_counted_idle_bins_still_bounds() -> None:
+    # 300 bins, a 290-bin slew between the sources, A's cell in bins 0-9, B's in 50-59:
+    # a plan takes one. The programme counts idle bins up to MAX_IDLE_BINS only, which
+    # still bounds, and packs its states without overflow.
+    nb = 300
+    scan_ok = np.zeros((2, nb), bool)
+    scan_ok[0, :10] = scan_ok[1, 50:60] = True
+    cell = np.where(scan_ok, 0, -1)
+    p = tiny(
+        arrays(n_rolls=2, n_tel=2),
+        n_bins=nb,
+        scan_ok=scan_ok,
+        link_ok=scan_ok[:, None, :].copy(),
+        blocked=np.zeros(nb, bool),
+        day=np.zeros(nb, np.int64),
+        visible=scan_ok.copy(),
+        long=scan_ok.copy(),
+        cell=cell,
+        roll_states=[0.0, 0.0],
+        telescopes=["T", "T"],
+        weights=np.array([100, 100]),
+        sources=("A", "B"),
+        state_source=(0, 1),
+        row_source=np.arange(2),
+        slew_matrix=np.array([[0, 290], [290, 0]]),
+        source="A,B",
+        max_scan_bins=nb,
+        budget_bins=nb,
+    )
+    assert cell_runs_bound(p, legal_scan_bins(p)) == 100
+
+
 def test_the_covered_data_bound_holds_over_every_plan_that_fills_each_cell() -> None:
     # Among the pointings that fill every cell a legal scan reaches, none takes more data
     # than the bound, with its rounds run towards that best; it is tighter on some.

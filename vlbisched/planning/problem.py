@@ -1238,7 +1238,9 @@ def slewed_runs_bound(
     # shifted up by two fields of ``bits``, the idle bins t and the source s below it.
     bits = max(big_k, ns - 1, 1).bit_length()
     mask = (1 << bits) - 1
-    neg = -(1 << 46)  # "no such state", shifted twice still far inside int64
+    neg = -(1 << (61 - 2 * bits))  # "no such state", shifted twice still inside int64
+    if -neg < 1 << 44:
+        raise ValueError("slewed_runs_bound: too many sources or idle bins to pack")
     ts = np.arange(k1)[None, :, None]
     # off[s, t, u]: the last run on s ended t idle bins ago (t = K: K or more, or none yet;
     # t = 0, before a bin: it ended at the bin before); run[s, l - 1, u]: the bin the l-th
@@ -1548,6 +1550,9 @@ def _entered(runs_of: tuple[IntArray, ...], on: BoolArray, n_keys: int) -> Float
 
 #: subgradient rounds of :func:`cell_runs_bound`'s Lagrangian, at most
 LAGRANGE_ROUNDS = 20
+#: the idle bins :func:`slewed_runs_bound` counts at most (a longer slew counts as this
+#: long): its state grows with them
+MAX_IDLE_BINS = 64
 
 
 class _Polyak:
@@ -1606,7 +1611,7 @@ def cell_runs_bound(
     lam = w.copy()
     steps = _Polyak(target)
     gaps = source_gaps(p)
-    big_k = int(gaps.max())
+    big_k = min(int(gaps.max()), MAX_IDLE_BINS)
     for _ in range(max(1, rounds)):
         found: list[Any] = []
         if big_k:
