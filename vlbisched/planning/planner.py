@@ -1032,6 +1032,12 @@ def solve(
             continue
         m.maximize(expr)
         solver = _solver(settings, share)
+        if any(p.several_sources for p in problems):
+            # A source per bin multiplies the attitude chains; presolve's dual reductions
+            # shorten them. Four BHEX sources on 2025-03-01: 132 s -> 84 s (two runs each,
+            # alternating), 2025-04-01: 165 s -> 102 s, the same plans and bounds. With one
+            # source they cost time (3C 279's two-day windows: 67 s -> 129 s).
+            solver.parameters.keep_all_feasible_solutions_in_presolve = False
         if not is_cells:
             solver.parameters.relative_gap_limit = gap
         status = solver.status_name(solver.solve(m))
