@@ -220,6 +220,22 @@ def test_the_cell_bound_holds_with_dishes_of_several_weights() -> None:
         assert cell_runs_bound(p, legal, target=best) >= best
 
 
+def _sources_a_and_b(a, slew: int, **kw):  # type: ignore[no-untyped-def]
+    """A tiny problem of sources A and B, a roll state and a dish each, ``slew`` bins apart."""
+    return tiny(
+        a,
+        roll_states=[0.0, 0.0],
+        telescopes=["T", "T"],
+        weights=np.array([100, 100]),
+        sources=("A", "B"),
+        state_source=(0, 1),
+        row_source=np.arange(2),
+        slew_matrix=np.array([[0, slew], [slew, 0]]),
+        source="A,B",
+        **kw,
+    )
+
+
 def test_the_cell_bound_of_two_sources_counts_the_slew_between_them() -> None:
     # A's cell is seen in bins 0-1, B's in 2-3, and the slew from A to B takes 3 bins:
     # a plan takes one of the two cells. Runs that switch source at once would take both.
@@ -228,17 +244,7 @@ def test_the_cell_bound_of_two_sources_counts_the_slew_between_them() -> None:
     a.scan_ok[1, 2:8] = a.link_ok[1, 0, 2:8] = True
     put_cells(a, 0, [0, 1], [0, 0])
     put_cells(a, 1, [2, 3], [0, 0])
-    p = tiny(
-        a,
-        roll_states=[0.0, 0.0],
-        telescopes=["T", "T"],
-        weights=np.array([100, 100]),
-        sources=("A", "B"),
-        state_source=(0, 1),
-        row_source=np.arange(2),
-        slew_matrix=np.array([[0, 3], [3, 0]]),
-        source="A,B",
-    )
+    p = _sources_a_and_b(a, 3)
     assert cell_runs_bound(p, legal_scan_bins(p)) == 100
 
 
@@ -250,8 +256,9 @@ def test_a_slew_longer_than_the_counted_idle_bins_still_bounds() -> None:
     scan_ok = np.zeros((2, nb), bool)
     scan_ok[0, :10] = scan_ok[1, 50:60] = True
     cell = np.where(scan_ok, 0, -1)
-    p = tiny(
+    p = _sources_a_and_b(
         arrays(n_rolls=2, n_tel=2),
+        290,
         n_bins=nb,
         scan_ok=scan_ok,
         link_ok=scan_ok[:, None, :].copy(),
@@ -260,14 +267,6 @@ def test_a_slew_longer_than_the_counted_idle_bins_still_bounds() -> None:
         visible=scan_ok.copy(),
         long=scan_ok.copy(),
         cell=cell,
-        roll_states=[0.0, 0.0],
-        telescopes=["T", "T"],
-        weights=np.array([100, 100]),
-        sources=("A", "B"),
-        state_source=(0, 1),
-        row_source=np.arange(2),
-        slew_matrix=np.array([[0, 290], [290, 0]]),
-        source="A,B",
         max_scan_bins=nb,
         budget_bins=nb,
     )

@@ -1092,6 +1092,11 @@ def _day_caps(p: PlanProblem) -> dict[int, int]:
     return {int(d): max(0, p.budget_for(int(d))) for d in np.unique(p.day).tolist()}
 
 
+def _top_budget(p: PlanProblem) -> int:
+    """The most scan bins any UTC day of the horizon may hold."""
+    return max(_day_caps(p).values(), default=0)
+
+
 #: the programme's "no such state" value: far below any worth, with room to add to it
 _NEG = np.int64(-(1 << 60))
 
@@ -1118,9 +1123,7 @@ def scan_runs_bound(
     start = np.atleast_2d(np.asarray(start, np.int64))
     more = start if more is None else np.atleast_2d(np.asarray(more, np.int64))
     ns = start.shape[0]
-    possible = _pointable(p, ns)
-    caps = _day_caps(p)
-    top = max(caps.values(), default=0)
+    possible, caps, top = _pointable(p, ns), _day_caps(p), _top_budget(p)
     if nb == 0 or top == 0:
         if runs_out is not None:
             runs_out.append(np.zeros((ns, nb), bool))
@@ -1218,9 +1221,7 @@ def slewed_runs_bound(
     nb, lo = p.n_bins, max(1, p.min_scan_bins)
     credit = np.asarray(credit, np.int64)
     big_k, ns = credit.shape[0] - 1, credit.shape[1]
-    possible = _pointable(p, ns)
-    caps = _day_caps(p)
-    top = max(caps.values(), default=0)
+    possible, caps, top = _pointable(p, ns), _day_caps(p), _top_budget(p)
     if nb == 0 or top == 0:
         if runs_out is not None:
             runs_out.append(np.zeros((ns, nb), bool))
