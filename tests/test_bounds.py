@@ -756,21 +756,56 @@ def test_the_window_cell_bound_counts_what_a_fixed_scan_can_go_on_to() -> None:
     assert window_cell_bound(p, plan, legal_scan_bins(p), inside) == 1000
 
 
+def test_the_model_battery_allows_the_simulated_charge_and_no_more() -> None:
+    # Each decision fixed to a random feasible plan: the most charge the model allows at a
+    # random boundary is the simulation's, and a floor just above the simulated path's
+    # lowest point leaves the model infeasible (the charge and drain are three cuts on
+    # the net supply, no variables of their own).
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import Solution, _bin_variables, _extract, _fix_bins, _Model
+
+    rng = np.random.default_rng(4)
+    for _ in range(12):
+        gen = rng.integers(0, 25, (3, NB))
+        e = units(gen=gen, bus=8, observing=6, floor=20, soc0=60, cap=120, max_in=14)
+        e = replace(e, eff_in=int(rng.integers(850, 1001)), eff_out=int(rng.integers(1000, 1200)))
+        p = _two_source_day(rng, PlanState(), day=DAY, energy=e, soc0_wh=1.0)
+        mod = _Model(p)
+        mod.build()
+        m = mod.m
+        m.maximize(sum(int(w) * v for w, v in zip(rng.integers(-2, 4, NB), mod.on, strict=True)))
+        s = cp_model.CpSolver()
+        s.parameters.num_workers = 1
+        assert s.solve(m) == cp_model.OPTIMAL
+        values = dict(enumerate(s.response_proto.solution))
+        _fix_bins(m, [_bin_variables(mod)], values, range(NB))
+        plan = _extract(mod, Solution(values))
+        path = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
+        b = int(rng.integers(1, NB + 1))
+        m.maximize(mod.soc[b])
+        assert s.solve(m) == cp_model.OPTIMAL
+        assert round(s.objective_value) == path[b]
+        high = _Model(replace(p, energy=replace(e, floor=int(path[1:].min()) + 1)))
+        high.build()
+        _fix_bins(high.m, [_bin_variables(high)], values, range(NB))
+        assert s.solve(high.m) == cp_model.INFEASIBLE
+
+
 def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed() -> None:
     # Random days of two sources, budgets on two UTC days and a battery or none, a random
     # feasible plan and a random window of it: the window's own model (the counts after
     # it following the one at its end, every constraint the outside settles left out) has
     # the optimum of the whole model with each decision outside fixed, and its solution,
-    # the following counts filled in, satisfies the whole model. With a battery, whose
-    # charge more than a window's length after it is kept as planned, it is at most that;
-    # before the window it starts from the most charge the plan allows, not the lower
-    # charge a solution may hold (seed 2, case 15: 5 against 7 without that).
+    # the following counts filled in, satisfies the whole model. With a battery too: before
+    # the window it starts from the most charge the plan allows, not the lower charge a
+    # solution may hold (seed 2, case 15: 5 against 7 without that), and after it the least
+    # end charge from which the plan after it holds stands for the charge states there.
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import (
         _bin_variables,
         _fix_bins,
-        _follow,
         _Model,
         _Structure,
         _window_model,
@@ -783,7 +818,6 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
         return s, round(s.objective_value)
 
     rng = np.random.default_rng(2)
-    equal = 0
     for k in range(24):
         battery = k % 2 == 1
         gen = rng.integers(0, 25, (3, NB))
@@ -803,16 +837,13 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
         whole = m.clone()
         _fix_bins(whole, per_bin, values, [b for b in range(NB) if b not in inside])
         _, best = solved(whole)
-        sub, follows = _window_model(m, _Structure(m.proto), [mod], per_bin, values, inside)
+        win = _window_model(m, _Structure(m.proto), [mod], per_bin, values, inside)
+        sub = win.model
         assert len(sub.proto.constraints) < len(m.proto.constraints)
         window, got = solved(sub)
-        far = 2 * inside.stop - inside.start >= NB
-        assert got <= best and (got == best or (battery and not far))
-        equal += got == best
-        found = dict(enumerate(window.response_proto.solution))
-        _follow(found, follows)
+        assert got == best, (k, got, best)
+        found = win.read(values, window.response_proto.solution, [mod])
         check = m.clone()
         for i, x in found.items():
             check.proto.variables[i].domain[0] = check.proto.variables[i].domain[1] = x
         assert solved(check)[1] == got
-    assert equal >= 20, equal

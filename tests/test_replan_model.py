@@ -126,3 +126,32 @@ def test_a_repair_pins_the_models_fixing_a_copy_in_every_bin_gives(
     first = planner._bin_variables(models[0])
     assert all(variables[i].domain[0] == variables[i].domain[1] for i in first[0])
     assert any(variables[i].domain[0] != variables[i].domain[1] for i in first[-1])
+
+
+def test_the_least_start_is_the_least_charge_from_which_the_floor_holds() -> None:
+    # Against every start, on random batteries and net supplies: some no start holds,
+    # some every start holds, and the charge is monotone in where it starts.
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        cap = int(rng.integers(50, 400))
+        e = EnergyUnits(
+            gen=np.zeros((1, 1), np.int64),
+            bus=0,
+            observing=0,
+            link=0,
+            slew=0,
+            desat=0,
+            cap=cap,
+            floor=int(rng.integers(0, cap // 2)),
+            soc0=0,
+            eff_in=int(rng.integers(850, 1001)),
+            eff_out=int(rng.integers(1000, 1200)),
+            max_in=int(rng.integers(0, 60)),
+        )
+        nets = rng.integers(-60, 80, int(rng.integers(0, 12))).tolist()
+        holds = [
+            min(e.charge_from(s, nets)[1:], default=e.floor) >= e.floor for s in range(cap + 1)
+        ]
+        least = holds.index(True) if any(holds) else cap + 1
+        assert e.least_start(nets) == least
+        assert all(holds[least:])

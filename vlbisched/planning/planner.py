@@ -481,23 +481,28 @@ class _Model:
         """State of charge per bin boundary, kept at or above the battery's minimum.
 
         Energy in hundredths of a Wh (:class:`EnergyUnits`, rounded in the safe direction).
-        The update is an inequality, so surplus beyond the charge limit or a full battery is
-        spilled, as a real battery does.
+        A bin's net supply ``net`` adds ``eff_in * min(net, max_in)`` per mille when
+        positive and ``eff_out * net`` when negative: with ``eff_out >= eff_in`` a concave
+        function, so "at most it" is the three linear cuts below, exactly, with no
+        variables for the charge and drain (whose chains presolve's dual reductions walk
+        one link per loop: 2 s of each THEZA day window). The update is an inequality, so
+        surplus beyond the charge limit or a full battery is spilled, as a real battery does.
         """
         p, m = self.p, self.m
         if p.energy is None:
             self.soc = None
             return
         e = p.energy
+        if e.eff_out < e.eff_in:
+            raise ValueError("the battery model needs eff_out >= eff_in (efficiencies at most 1)")
         nb, nr = p.n_bins, len(p.roll_states)
         lits = self.lits("power")
         soc = [m.new_int_var(0, e.cap, f"soc_b{b}") for b in range(nb + 1)]
-        self.charge: list[cp_model.IntVar] = []
-        self.drain: list[cp_model.IntVar] = []
+        self.soc_steps: list[list[int]] = []  # each bin's charge update, by constraint index
         m.add(soc[0] == e.soc0)
-        most = e.bus + e.observing + e.link + e.slew + e.desat
         # Python integers, not numpy scalars read bin by bin: the same coefficients.
         gen, low = e.gen.tolist(), e.gen.min(axis=0).tolist()
+        most_net = (e.gen.max(axis=0) + e.gen.min(axis=0) - e.bus).tolist()
         for b in range(nb):
             load = (
                 e.bus
@@ -507,12 +512,14 @@ class _Model:
                 + e.desat * self.desat[b]
             )
             supply = sum(gen[r][b] * self.att[r][b] for r in range(nr)) + low[b] * self.slew[b]
-            charge = m.new_int_var(0, e.max_in, f"charge_b{b}")
-            drain = m.new_int_var(0, most, f"drain_b{b}")
-            self.charge.append(charge)
-            self.drain.append(drain)
-            m.add(charge - drain <= supply - load)
-            m.add(1000 * soc[b + 1] <= 1000 * soc[b] + e.eff_in * charge - e.eff_out * drain)
+            step = 1000 * soc[b + 1] - 1000 * soc[b]
+            cuts = [
+                m.add(step <= e.eff_in * (supply - load)),
+                m.add(step <= e.eff_out * (supply - load)),
+            ]
+            if most_net[b] > e.max_in:
+                cuts.append(m.add(step <= e.eff_in * e.max_in))
+            self.soc_steps.append([ct.index for ct in cuts])
             _when(m.add(soc[b + 1] >= e.floor), lits)
         self.soc = soc
 
@@ -1361,38 +1368,21 @@ def _hint(model: _Model, plan: Decisions) -> None:
         out.add(v, total)
         total += b in desat_first
     if model.soc is not None:
-        soc, charge, drain = _battery_values(p, plan)
-        out.many(model.charge, charge)
-        out.many(model.drain, drain)
-        out.many(model.soc, soc)
+        out.many(model.soc, _battery_values(p, plan))
     out.write(m)
 
 
-def _battery_values(p: PlanProblem, plan: Decisions) -> tuple[list[int], list[int], list[int]]:
-    """The most charge a plan's decisions leave at each bin boundary, and each bin's
-    charge and drain that give it, in the model's units."""
+def _battery_values(p: PlanProblem, plan: Decisions) -> list[int]:
+    """The most charge a plan's decisions leave at each bin boundary, in the model's units."""
     e = p.energy
     assert e is not None
-    soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
-    low = e.gen.min(axis=0)
-    supply = np.where(plan.roll < 0, low, e.gen[np.maximum(plan.roll, 0), np.arange(p.n_bins)])
-    load = (
-        e.bus
-        + e.observing * np.asarray(plan.scan, np.int64)
-        + e.link * (plan.station >= 0).astype(np.int64)
-        + e.slew * np.asarray(plan.slew, np.int64)
-        + e.desat * np.asarray(plan.desat, np.int64)
-    )
-    net = supply - load
-    charge = np.clip(net, 0, e.max_in).tolist()
-    drain = np.maximum(-net, 0).tolist()
-    return soc.tolist(), charge, drain
+    return e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat).tolist()
 
 
 class Solution:
     """A solution by proto index, read like a solver (``value(var)``)."""
 
-    def __init__(self, values: dict[int, int]) -> None:
+    def __init__(self, values: Mapping[int, int]) -> None:
         self.values = values
 
     def value(self, v: Any) -> int:
@@ -1451,6 +1441,14 @@ def _fix(m: cp_model.CpModel, values: Mapping[int, int], indices: Iterable[int])
         domain[0] = domain[1] = values[i]
 
 
+_BOOLEAN_KINDS = ("bool_or", "bool_and", "at_most_one", "exactly_one")
+
+
+def _variable(refs: np.ndarray) -> np.ndarray:
+    """The variable of each proto reference (a negated literal ``-i - 1`` is variable i)."""
+    return np.where(refs < 0, -refs - 1, refs)
+
+
 class _Structure:
     """Each constraint's variables and linear coefficients (0 for literals), read once
     from a model's proto: the first ``n`` constraints, as flat arrays cut by ``ptr``."""
@@ -1459,28 +1457,29 @@ class _Structure:
         var: list[int] = []
         coef: list[int] = []
         ptr = [0]
-        kinds = ("bool_or", "bool_and", "at_most_one", "exactly_one")
         for ct in proto.constraints:
-            lits = list(ct.enforcement_literal)
-            if ct.has_linear():
-                terms = list(ct.linear.vars)
-                var += lits + terms
-                coef += [0] * len(lits) + list(ct.linear.coeffs)
-            else:
-                kind = next((k for k in kinds if getattr(ct, f"has_{k}")()), None)
-                if kind is None:
-                    raise ValueError("a window keeps only linear and Boolean constraints")
-                lits += list(getattr(ct, kind).literals)
-                var += lits
-                coef += [0] * len(lits)
+            refs, coeffs = self.terms(ct)
+            var += refs
+            coef += coeffs
             ptr.append(len(var))
         self.n = len(ptr) - 1
-        # A negated literal -i - 1 is variable i.
-        v = np.asarray(var, np.int64)
-        self.var = np.where(v < 0, -v - 1, v)
+        self.var = _variable(np.asarray(var, np.int64))
         self.coef = np.asarray(coef, np.int64)
         self.ptr = np.asarray(ptr, np.int64)
         self.row = np.repeat(np.arange(self.n), np.diff(self.ptr))
+
+    @staticmethod
+    def terms(ct: Any) -> tuple[list[int], list[int]]:
+        """A constraint's references (a negated literal ``-i - 1``) and their linear
+        coefficients (0 for literals)."""
+        lits = list(ct.enforcement_literal)
+        if ct.has_linear():
+            return lits + list(ct.linear.vars), [0] * len(lits) + list(ct.linear.coeffs)
+        kind = next((k for k in _BOOLEAN_KINDS if getattr(ct, f"has_{k}")()), None)
+        if kind is None:
+            raise ValueError("a window keeps only linear and Boolean constraints")
+        lits += list(getattr(ct, kind).literals)
+        return lits, [0] * len(lits)
 
     def per_constraint(self, x: np.ndarray) -> np.ndarray:
         """Sum of ``x`` (one value per entry) over each constraint."""
@@ -1495,22 +1494,28 @@ def _window_model(
     per_bin: list[list[list[int]]],
     values: dict[int, int],
     inside: range,
-) -> tuple[cp_model.CpModel, dict[int, tuple[int, int]]]:
+    limits: Sequence[tuple[list[tuple[int, Any]], int]] = (),
+    template: cp_model.CpModel | None = None,
+) -> _Window:
     """The model of one day window, the plan ``values`` (by proto index, complete and
     feasible) kept outside it, with only what the window can change: each decision
     outside fixed; each prefix count before the window fixed and after it following the
-    one at its end (``count[j] = count[end] + old difference``, substituted); the battery
-    before the window fixed at the most charge the plan allows (set in ``values``, which
-    the window's hint then holds), and from a window's length after it on kept as planned (a
-    restriction, as a neighbourhood may be: the plan after the window has that long to
-    recharge to where it was, and the chain of charge states left to presolve stays
-    short); and every constraint the fixed and following values satisfy whatever the
-    window holds, left out. Returns the model and the following counts (index: (count at
-    the window's end, difference)), for :func:`_follow`."""
+    one at its end (``count[j] = count[end] + old difference``, substituted); the battery's
+    charge the most the plan allows at every boundary (set in ``values``, which the
+    window's hint then holds), fixed outside the window, its updates from the window's
+    end on left out for the least end charge from which the plan after it holds the floor
+    (the charge is monotone in where it starts, so this is exact, and no chain of charge
+    states after the window is left to presolve); and every constraint the fixed and
+    following values satisfy whatever the window holds, left out; ``limits``: (terms,
+    cap) constraints added; ``template``: :func:`_window_template` of ``m`` (built if
+    None). A variable the model holds nowhere stays fixed at 0 and out of the hint (in a
+    day window of a week, most of them): :meth:`_Window.read` keeps its value."""
     lo, hi = inside.start, inside.stop
     nb = models[0].p.n_bins
     fixed: list[int] = []
     follows: dict[int, tuple[int, int]] = {}
+    settled: list[int] = []  # constraints the least end charge stands for
+    least: dict[int, int] = {}
     for mod, by_bin in zip(models, per_bin, strict=True):
         fixed += [i for b in range(nb) if not lo <= b < hi for i in by_bin[b]]
         for count in mod.prefix_counts():
@@ -1520,19 +1525,15 @@ def _window_model(
             for j in idx[hi + 1 :]:
                 follows[j] = (end, values[j] - values[end])
         if mod.soc is not None:
-            # The most charge the plan before the window allows (a solution's may be less).
-            soc, charge, drain = _battery_values(mod.p, _extract(mod, Solution(values)))
-            for row, level, n in (
-                (mod.soc, soc, lo + 1),
-                (mod.charge, charge, lo),
-                (mod.drain, drain, lo),
-            ):
-                for v, x in zip(row[:n], level[:n], strict=True):
-                    values[v.index] = x
-            far = hi + (hi - lo)
-            fixed += [v.index for v in mod.soc[: lo + 1] + mod.soc[far + 1 :]]
-            for row in (mod.charge, mod.drain):
-                fixed += [v.index for v in row[:lo] + row[far:]]
+            e = mod.p.energy
+            assert e is not None
+            nets = _battery_nets(mod, values)
+            for v, x in zip(mod.soc, e.charge_from(e.soc0, nets), strict=True):
+                values[v.index] = x
+            fixed += [v.index for v in mod.soc[: lo + 1] + mod.soc[hi + 1 :]]
+            settled += [i for row in mod.soc_steps[hi:] for i in row]
+            if hi < nb:
+                least[mod.soc[hi].index] = e.least_start(nets[hi:])
     # Free: 0, fixed: 1, following: 2. A count in the objective stays free.
     status = np.zeros(len(m.proto.variables), np.int8)
     status[fixed] = 1
@@ -1550,22 +1551,78 @@ def _window_model(
     net_by = np.zeros(structure.n * max(len(ends), 1), np.int64)
     np.add.at(net_by, structure.row[on] * len(ends) + series[structure.var[on]], structure.coef[on])
     net = (net_by.reshape(structure.n, -1) != 0).any(axis=1)
-    keep = np.flatnonzero(free | net).tolist()
-    sub = m.clone()
-    _fix(sub, values, fixed)
+    keep_rows = free | net
+    keep_rows[settled] = False
+    keep = np.flatnonzero(keep_rows).tolist()
+    sub = (template if template is not None else _window_template(m)).clone()
+    sub.proto.objective.copy_from(m.proto.objective)
     source, out = m.proto.constraints, sub.proto.constraints
-    out.clear()
     for i in keep:
         ct = out.add()
         ct.copy_from(source[i])
         if follow[i]:
             _substitute(ct.linear, follows)
+    held = [structure.var[keep_rows[structure.row]], list(m.proto.objective.vars)]
     for i in range(structure.n, len(source)):
         ct = out.add()
         ct.copy_from(source[i])
         if ct.has_linear():
             _substitute(ct.linear, follows)
-    return sub, follows
+        held.append(_Structure.terms(ct)[0])
+    for terms, cap in limits:
+        _add_at_most(sub, terms, cap)
+        held.append([y.index for _, y in terms])
+    used = np.zeros(len(status), bool)
+    used[_variable(np.concatenate([np.asarray(h, np.int64) for h in held]))] = True
+    free_vars = np.flatnonzero(status == 0).tolist()
+    _fix(sub, values, np.flatnonzero(used & (status == 1)).tolist())
+    variables, domains = sub.proto.variables, m.proto.variables
+    for i in free_vars:
+        domain, whole = variables[i].domain, domains[i].domain
+        domain[0], domain[1] = whole[0], whole[1]
+    for i, x in least.items():
+        domain = variables[i].domain
+        domain[0] = max(domain[0], x)
+    hinted = np.flatnonzero(used | (status == 0)).tolist()
+    _write_hint(sub, hinted, [values[i] for i in hinted])
+    return _Window(sub, follows, np.flatnonzero(status != 1))
+
+
+def _window_template(m: cp_model.CpModel) -> cp_model.CpModel:
+    """``m``'s variables, each fixed at 0, and nothing else: what a window's model starts
+    from, so that the variables it holds nowhere are ones presolve drops at once."""
+    t = m.clone()
+    t.proto.constraints.clear()
+    t.proto.clear_objective()
+    t.clear_hints()
+    variables = t.proto.variables
+    for i in range(len(variables)):
+        domain = variables[i].domain
+        if len(domain) != 2:
+            raise ValueError("a window needs each variable's domain as one interval")
+        domain[0] = domain[1] = 0
+    return t
+
+
+class _Window:
+    """A day window's model, the counts following the one at its end (index: (count at
+    the window's end, difference)) and the variables its solution sets."""
+
+    def __init__(
+        self, model: cp_model.CpModel, follows: dict[int, tuple[int, int]], free: np.ndarray
+    ) -> None:
+        self.model, self.follows, self.free = model, follows, free
+
+    def read(
+        self, values: Mapping[int, int], solution: Sequence[int], models: list[_Model]
+    ) -> dict[int, int]:
+        """The plan ``values`` with the window's ``solution`` (by proto index) in it."""
+        out = dict(values)
+        got = list(solution)
+        for i in self.free.tolist():
+            out[i] = got[i]
+        _follow(out, self.follows, models)
+        return out
 
 
 def _substitute(lin: Any, follows: Mapping[int, tuple[int, int]]) -> None:
@@ -1588,10 +1645,29 @@ def _substitute(lin: Any, follows: Mapping[int, tuple[int, int]]) -> None:
     lin.domain.extend(domain)
 
 
-def _follow(values: dict[int, int], follows: Mapping[int, tuple[int, int]]) -> None:
-    """Set the following counts of a window's solution from the counts they follow."""
+def _follow(
+    values: dict[int, int], follows: Mapping[int, tuple[int, int]], models: list[_Model]
+) -> None:
+    """Set the following counts of a window's solution from the counts they follow, and
+    the battery's charge from its decisions."""
     for j, (end, d) in follows.items():
         values[j] = values[end] + d
+    for mod in models:
+        if mod.soc is not None:
+            e = mod.p.energy
+            assert e is not None
+            for v, x in zip(
+                mod.soc, e.charge_from(e.soc0, _battery_nets(mod, values)), strict=True
+            ):
+                values[v.index] = x
+
+
+def _battery_nets(mod: _Model, values: Mapping[int, int]) -> list[int]:
+    """Each bin's net supply under the plan ``values`` (by proto index)."""
+    e = mod.p.energy
+    assert e is not None
+    plan = _extract(mod, Solution(values))
+    return e.net(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
 
 
 def _pin(
@@ -1702,6 +1778,7 @@ def window_search(
     starts = window_starts(p.n_bins, day)
     per_bin = [_bin_variables(mod) for mod in models]
     m.maximize(expr)
+    template = _window_template(m)
     capped = False
     for lo in starts:
         limits = []
@@ -1714,11 +1791,8 @@ def window_search(
                     work["at_bound"] = work.get("at_bound", 0) + 1
                 continue
         window_bins = range(lo, min(lo + day, p.n_bins))
-        sub, follows = _window_model(m, structure, models, per_bin, values, window_bins)
-        for terms, cap in limits:
-            _add_at_most(sub, terms, cap)
-        sub.clear_hints()
-        _write_hint(sub, list(values), list(values.values()))
+        win = _window_model(m, structure, models, per_bin, values, window_bins, limits, template)
+        sub = win.model
         window = _window_solver(p.settings, limit_s / len(starts), gap, len(models) > 1)
         st = window.status_name(window.solve(sub))
         capped |= _wall_capped(window, st)
@@ -1730,8 +1804,7 @@ def window_search(
             work["branches"] = work.get("branches", 0) + window.num_branches
             work["proven"] = work.get("proven", 0) + (st == "OPTIMAL")
         if st in ("OPTIMAL", "FEASIBLE") and (value is None or window.objective_value > value):
-            values = dict(enumerate(window.response_proto.solution))
-            _follow(values, follows)
+            values = win.read(values, window.response_proto.solution, models)
             value = window.objective_value
     return (value if value is not None else 0.0), values, len(starts), capped
 

@@ -927,15 +927,15 @@ class EnergyUnits:
             max_in=math.floor(bat.max_charge_w * per_bin),
         )
 
-    def simulate(
+    def net(
         self,
         roll: IntArray,
         scan: BoolArray,
         data: BoolArray,
         slew: BoolArray,
         desat: BoolArray,
-    ) -> IntArray:
-        """Charge at each bin boundary (hundredths of a Wh) for given per-bin decisions."""
+    ) -> list[int]:
+        """Each bin's supply less its load (hundredths of a Wh) for given per-bin decisions."""
         roll = np.asarray(roll)
         nb = roll.size
         low = self.gen.min(axis=0)
@@ -951,16 +951,51 @@ class EnergyUnits:
             + self.slew * on(slew)
             + self.desat * on(desat)
         )
-        # The balance per bin in numpy, the battery's recursion on Python integers (the
-        # same floor division): a per-bin loop on numpy scalars costs ten times as much.
+        result: list[int] = (supply - load).tolist()
+        return result
+
+    def charge_from(self, level: int, nets: Sequence[int]) -> list[int]:
+        """Charge at each bin boundary from ``level``, through bins of net supply ``nets``:
+        the most the planner's inequalities allow (surplus beyond the charge limit or a full
+        battery spilled). Nondecreasing in ``level``."""
+        # On Python integers (the same floor division): a per-bin loop on numpy scalars
+        # costs ten times as much.
         cap, max_in, eff_in, eff_out = self.cap, self.max_in, self.eff_in, self.eff_out
-        level = int(self.soc0)
         out = [level]
-        for net in (supply - load).tolist():
+        for net in nets:
             charge = min(max(net, 0), max_in)
             level = min(cap, (1000 * level + eff_in * charge - eff_out * max(-net, 0)) // 1000)
             out.append(level)
-        return np.array(out, dtype=np.int64)
+        return out
+
+    def least_start(self, nets: Sequence[int]) -> int:
+        """The least charge from which bins of net supply ``nets`` keep the battery at or
+        above its floor at every boundary after the first (``cap + 1`` if none does): the
+        update ``min(cap, (1000 * level + gain) // 1000)`` reaches ``t`` exactly when
+        ``t <= cap`` and ``level >= ceil(t - gain / 1000)``, so one pass backwards."""
+        cap, max_in, eff_in, eff_out = self.cap, self.max_in, self.eff_in, self.eff_out
+        need = self.floor if nets else 0
+        for k in range(len(nets) - 1, -1, -1):
+            if need > cap:
+                return cap + 1
+            net = nets[k]
+            gain = eff_in * min(max(net, 0), max_in) - eff_out * max(-net, 0)
+            need = -((gain - 1000 * need) // 1000)  # ceil((1000 * need - gain) / 1000)
+            if k:
+                need = max(need, self.floor)
+        return min(max(need, 0), cap + 1)
+
+    def simulate(
+        self,
+        roll: IntArray,
+        scan: BoolArray,
+        data: BoolArray,
+        slew: BoolArray,
+        desat: BoolArray,
+    ) -> IntArray:
+        """Charge at each bin boundary (hundredths of a Wh) for given per-bin decisions."""
+        nets = self.net(roll, scan, data, slew, desat)
+        return np.array(self.charge_from(int(self.soc0), nets), dtype=np.int64)
 
 
 #: epochs a bin is sampled at for the array's output (its least counts) and the turn to the Sun
