@@ -99,15 +99,16 @@ def test_a_repair_pins_the_models_fixing_a_copy_in_every_bin_gives(
         planner._hint(mod, greedy_plan(p))
         return m, [mod], planner.hint_values(m)
 
-    # Fixed the way it was: a copy in every bin, then the model's prefix.
+    # Fixed one variable at a time: a copy in every bin and the battery's charge (the most
+    # those decisions allow), then the model's prefix.
     m_old, models, values = hinted()
     per_bin = planner._bin_variables(models[0])
     check_old = m_old.clone()
-    for upto, target in ((len(per_bin), check_old), (fixed, m_old)):
-        for indices in per_bin[:upto]:
-            for i in indices:
-                domain = target.proto.variables[i].domain
-                domain[0] = domain[1] = values[i]
+    charge = [v.index for v in models[0].soc] if models[0].soc is not None else []
+    for upto, target, more in ((len(per_bin), check_old, charge), (fixed, m_old, [])):
+        for i in [i for indices in per_bin[:upto] for i in indices] + more:
+            domain = target.proto.variables[i].domain
+            domain[0] = domain[1] = values[i]
 
     solved: list[str] = []
     solve = cp_model.CpSolver.solve

@@ -1433,6 +1433,13 @@ def _fix_bins(
     _fix(m, values, [i for by_bin in per_bin for b in bins for i in by_bin[b]])
 
 
+def _fix_charge(m: cp_model.CpModel, models: list[_Model], values: Mapping[int, int]) -> None:
+    """Fix the battery's charge to ``values`` (a hint's: the most its decisions allow, so
+    with every decision fixed as well the model is feasible exactly when it is); left free,
+    presolve walks its chain of bounds one link per loop (1 s of a seven-day plan)."""
+    _fix(m, values, [v.index for mod in models if mod.soc is not None for v in mod.soc])
+
+
 def _fix(m: cp_model.CpModel, values: Mapping[int, int], indices: Iterable[int]) -> None:
     """Fix each variable of ``indices`` (proto indices) to ``values``, in the proto."""
     variables = m.proto.variables
@@ -1682,6 +1689,7 @@ def _pin(
     _fix_bins(m, per_bin, values, range(min(fixed, n_bins)))
     check = m.clone()
     _fix_bins(check, per_bin, values, range(min(fixed, n_bins), n_bins))
+    _fix_charge(check, models, values)
     status = _solver(settings, 1.0).solve(check)
     return status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
 
@@ -1844,7 +1852,9 @@ def _solve_fixed(
     ``expr`` when given): whether the hint satisfies the model, and what it scores."""
     sub = m.clone()
     bins = range(models[0].p.n_bins)
-    _fix_bins(sub, [_bin_variables(mod) for mod in models], hint_values(m), bins)
+    hint = hint_values(m)
+    _fix_bins(sub, [_bin_variables(mod) for mod in models], hint, bins)
+    _fix_charge(sub, models, hint)
     if expr is not None:
         sub.maximize(expr)
     check = _solver(settings, 1.0)
