@@ -837,7 +837,7 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
         whole = m.clone()
         _fix_bins(whole, per_bin, values, [b for b in range(NB) if b not in inside])
         _, best = solved(whole)
-        win = _window_model(m, _Structure(m.proto), [mod], per_bin, values, inside)
+        win = _window_model(m, _Structure(m), [mod], per_bin, values, inside)
         sub = win.model
         assert len(sub.proto.constraints) < len(m.proto.constraints)
         window, got = solved(sub)

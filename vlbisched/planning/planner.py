@@ -34,13 +34,16 @@ conflict, which :func:`explain` turns into words.
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from functools import cached_property
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+from ortools.sat import cp_model_pb2
 from ortools.sat.python import cp_model
 
 from vlbisched.planning.greedy import fill_data, greedy_plan
@@ -992,7 +995,7 @@ def solve(
             start = hint_cells if is_cells else None
             work: dict[str, float] = {}
             # The constraints a phase adds after it are copied into every window.
-            structure = structure if structure is not None else _Structure(m.proto)
+            structure = structure if structure is not None else _Structure(m)
             value, window_values, n, capped = window_search(
                 m,
                 models,
@@ -1460,14 +1463,31 @@ class _Structure:
     """Each constraint's variables and linear coefficients (0 for literals), read once
     from a model's proto: the first ``n`` constraints, as flat arrays cut by ``ptr``."""
 
-    def __init__(self, proto: Any) -> None:
+    def __init__(self, m: cp_model.CpModel) -> None:
         var: list[int] = []
         coef: list[int] = []
         ptr = [0]
+        # Read through protobuf's own runtime, from the model's bytes: a third of the time
+        # of the model's Python accessors (THEZA week: 2.2 s).
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "model.pb"
+            m.export_to_file(str(path))
+            proto = cp_model_pb2.CpModelProto.FromString(path.read_bytes())
         for ct in proto.constraints:
-            refs, coeffs = self.terms(ct)
-            var += refs
-            coef += coeffs
+            lits = list(ct.enforcement_literal)
+            kind = ct.WhichOneof("constraint")
+            if kind == "linear":
+                var += lits
+                var += ct.linear.vars
+                coef += [0] * len(lits)
+                coef += ct.linear.coeffs
+            elif kind in _BOOLEAN_KINDS:
+                literals = getattr(ct, kind).literals
+                var += lits
+                var += literals
+                coef += [0] * (len(lits) + len(literals))
+            else:
+                raise ValueError("a window keeps only linear and Boolean constraints")
             ptr.append(len(var))
         self.n = len(ptr) - 1
         self.var = _variable(np.asarray(var, np.int64))
@@ -1476,17 +1496,15 @@ class _Structure:
         self.row = np.repeat(np.arange(self.n), np.diff(self.ptr))
 
     @staticmethod
-    def terms(ct: Any) -> tuple[list[int], list[int]]:
-        """A constraint's references (a negated literal ``-i - 1``) and their linear
-        coefficients (0 for literals)."""
+    def refs(ct: Any) -> list[int]:
+        """The references of one constraint of a model (a negated literal ``-i - 1``)."""
         lits = list(ct.enforcement_literal)
         if ct.has_linear():
-            return lits + list(ct.linear.vars), [0] * len(lits) + list(ct.linear.coeffs)
+            return lits + list(ct.linear.vars)
         kind = next((k for k in _BOOLEAN_KINDS if getattr(ct, f"has_{k}")()), None)
         if kind is None:
             raise ValueError("a window keeps only linear and Boolean constraints")
-        lits += list(getattr(ct, kind).literals)
-        return lits, [0] * len(lits)
+        return lits + list(getattr(ct, kind).literals)
 
     def per_constraint(self, x: np.ndarray) -> np.ndarray:
         """Sum of ``x`` (one value per entry) over each constraint."""
@@ -1575,7 +1593,7 @@ def _window_model(
         ct.copy_from(source[i])
         if ct.has_linear():
             _substitute(ct.linear, follows)
-        held.append(_Structure.terms(ct)[0])
+        held.append(_Structure.refs(ct))
     for terms, cap in limits:
         _add_at_most(sub, terms, cap)
         held.append([y.index for _, y in terms])
