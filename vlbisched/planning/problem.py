@@ -954,17 +954,25 @@ class EnergyUnits:
         result: list[int] = (supply - load).tolist()
         return result
 
+    def gains(self, nets: Sequence[int]) -> list[int]:
+        """Each bin's change of charge, in thousandths, before the cap: the charge limit and
+        efficiency on a surplus, the cost of discharge on a deficit."""
+        n = np.asarray(nets, np.int64)
+        out: list[int] = (
+            self.eff_in * np.clip(n, 0, self.max_in) - self.eff_out * np.maximum(-n, 0)
+        ).tolist()
+        return out
+
     def charge_from(self, level: int, nets: Sequence[int]) -> list[int]:
         """Charge at each bin boundary from ``level``, through bins of net supply ``nets``:
         the most the planner's inequalities allow (surplus beyond the charge limit or a full
         battery spilled). Nondecreasing in ``level``."""
         # On Python integers (the same floor division): a per-bin loop on numpy scalars
         # costs ten times as much.
-        cap, max_in, eff_in, eff_out = self.cap, self.max_in, self.eff_in, self.eff_out
+        cap = self.cap
         out = [level]
-        for net in nets:
-            charge = min(max(net, 0), max_in)
-            level = min(cap, (1000 * level + eff_in * charge - eff_out * max(-net, 0)) // 1000)
+        for gain in self.gains(nets):
+            level = min(cap, (1000 * level + gain) // 1000)
             out.append(level)
         return out
 
@@ -973,16 +981,15 @@ class EnergyUnits:
         above its floor at every boundary after the first (``cap + 1`` if none does): the
         update ``min(cap, (1000 * level + gain) // 1000)`` reaches ``t`` exactly when
         ``t <= cap`` and ``level >= ceil(t - gain / 1000)``, so one pass backwards."""
-        cap, max_in, eff_in, eff_out = self.cap, self.max_in, self.eff_in, self.eff_out
-        need = self.floor if nets else 0
-        for k in range(len(nets) - 1, -1, -1):
+        cap, floor = self.cap, self.floor
+        gains = self.gains(nets)
+        need = floor if gains else 0
+        for k in range(len(gains) - 1, -1, -1):
             if need > cap:
                 return cap + 1
-            net = nets[k]
-            gain = eff_in * min(max(net, 0), max_in) - eff_out * max(-net, 0)
-            need = -((gain - 1000 * need) // 1000)  # ceil((1000 * need - gain) / 1000)
+            need = -((gains[k] - 1000 * need) // 1000)  # ceil((1000 * need - gain) / 1000)
             if k:
-                need = max(need, self.floor)
+                need = max(need, floor)
         return min(max(need, 0), cap + 1)
 
     def simulate(
