@@ -1603,8 +1603,7 @@ def _window_model(
     _fix(sub, values, np.flatnonzero(used & (status == 1)).tolist())
     variables, domains = sub.proto.variables, m.proto.variables
     for i in free_vars:
-        domain, whole = variables[i].domain, domains[i].domain
-        domain[0], domain[1] = whole[0], whole[1]
+        variables[i].copy_from(domains[i])
     for i, x in least.items():
         domain = variables[i].domain
         domain[0] = max(domain[0], x)
