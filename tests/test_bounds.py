@@ -839,6 +839,10 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
         _, best = solved(whole)
         win = _window_model(m, _Structure(m), [mod], per_bin, values, inside)
         sub = win.model
+        # Its hint, the plan, lies in its domains (the counts substituted out are not hinted).
+        hint, domains = sub.proto.solution_hint, sub.proto.variables
+        for i, x in zip(hint.vars, hint.values, strict=True):
+            assert domains[i].domain[0] <= x <= domains[i].domain[1], (k, domains[i].name)
         assert len(sub.proto.constraints) < len(m.proto.constraints)
         window, got = solved(sub)
         assert got == best, (k, got, best)

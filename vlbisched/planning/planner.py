@@ -1371,15 +1371,11 @@ def _hint(model: _Model, plan: Decisions) -> None:
         out.add(v, total)
         total += b in desat_first
     if model.soc is not None:
-        out.many(model.soc, _battery_values(p, plan))
+        e = p.energy
+        assert e is not None
+        soc = e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
+        out.many(model.soc, soc.tolist())
     out.write(m)
-
-
-def _battery_values(p: PlanProblem, plan: Decisions) -> list[int]:
-    """The most charge a plan's decisions leave at each bin boundary, in the model's units."""
-    e = p.energy
-    assert e is not None
-    return e.simulate(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat).tolist()
 
 
 class Solution:
@@ -1552,9 +1548,7 @@ def _window_model(
         if mod.soc is not None:
             e = mod.p.energy
             assert e is not None
-            nets = _battery_nets(mod, values)
-            for v, x in zip(mod.soc, e.charge_from(e.soc0, nets), strict=True):
-                values[v.index] = x
+            nets = _set_charge(mod, values)
             fixed += [v.index for v in mod.soc[: lo + 1] + mod.soc[hi + 1 :]]
             settled += [i for row in mod.soc_steps[hi:] for i in row]
             if hi < nb:
@@ -1607,7 +1601,8 @@ def _window_model(
     for i, x in least.items():
         domain = variables[i].domain
         domain[0] = max(domain[0], x)
-    hinted = np.flatnonzero(used | (status == 0)).tolist()
+    # The following counts are substituted out (their rows read before that mark them used).
+    hinted = np.flatnonzero((used | (status == 0)) & (status != 2)).tolist()
     _write_hint(sub, hinted, [values[i] for i in hinted])
     return _Window(sub, follows, np.flatnonzero(status != 1))
 
@@ -1678,20 +1673,19 @@ def _follow(
         values[j] = values[end] + d
     for mod in models:
         if mod.soc is not None:
-            e = mod.p.energy
-            assert e is not None
-            for v, x in zip(
-                mod.soc, e.charge_from(e.soc0, _battery_nets(mod, values)), strict=True
-            ):
-                values[v.index] = x
+            _set_charge(mod, values)
 
 
-def _battery_nets(mod: _Model, values: Mapping[int, int]) -> list[int]:
-    """Each bin's net supply under the plan ``values`` (by proto index)."""
+def _set_charge(mod: _Model, values: dict[int, int]) -> list[int]:
+    """Set the battery's charge in the plan ``values`` (by proto index) to the most its
+    decisions allow; return each bin's net supply."""
     e = mod.p.energy
-    assert e is not None
+    assert e is not None and mod.soc is not None
     plan = _extract(mod, Solution(values))
-    return e.net(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
+    nets = e.net(plan.roll, plan.scan, plan.station >= 0, plan.slew, plan.desat)
+    for v, x in zip(mod.soc, e.charge_from(e.soc0, nets), strict=True):
+        values[v.index] = x
+    return nets
 
 
 def _pin(
