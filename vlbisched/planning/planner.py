@@ -1601,9 +1601,10 @@ def _window_model(
     for i, x in least.items():
         domain = variables[i].domain
         domain[0] = max(domain[0], x)
-    # The following counts are substituted out (their rows read before that mark them used).
-    hinted = np.flatnonzero((used | (status == 0)) & (status != 2)).tolist()
-    _write_hint(sub, hinted, [values[i] for i in hinted])
+    # The following counts are substituted out, held at the template's 0 (their rows, read
+    # before that, mark them used): hinted so, the hint stays complete.
+    hinted = np.flatnonzero(used | (status == 0)).tolist()
+    _write_hint(sub, hinted, [0 if status[i] == 2 else values[i] for i in hinted])
     return _Window(sub, follows, np.flatnonzero(status != 1))
 
 
