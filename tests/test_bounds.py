@@ -792,6 +792,37 @@ def test_the_model_battery_allows_the_simulated_charge_and_no_more() -> None:
         assert s.solve(high.m) == cp_model.INFEASIBLE
 
 
+def test_the_window_structure_is_what_the_model_holds() -> None:
+    # Read from the model's bytes, each constraint's references and coefficients are those
+    # of the model's own accessors, enforcement and negated literals included (an
+    # explaining model enforces its families by literals).
+    from vlbisched.planning.planner import _Model, _Structure
+
+    rng = np.random.default_rng(6)
+    for explain in (False, True):
+        p = _two_source_day(rng, PlanState(), day=DAY)
+        mod = _Model(p, explain=explain)
+        mod.build()
+        x = mod.m.new_bool_var("x")
+        mod.m.add_bool_or([~x, ~mod.on[0]]).only_enforce_if(~mod.on[1])
+        st = _Structure(mod.m)
+        cts = mod.m.proto.constraints
+        assert st.n == len(cts)
+        negated = 0
+        for i in range(len(cts)):
+            ct = cts[i]
+            refs = _Structure.refs(ct)
+            negated += sum(r < 0 for r in refs)
+            row = slice(int(st.ptr[i]), int(st.ptr[i + 1]))
+            assert st.var[row].tolist() == [-r - 1 if r < 0 else r for r in refs]
+            lits = len(ct.enforcement_literal)
+            coef = [0] * lits + (
+                list(ct.linear.coeffs) if ct.has_linear() else [0] * (len(refs) - lits)
+            )
+            assert st.coef[row].tolist() == coef
+        assert negated >= 3
+
+
 def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed() -> None:
     # Random days of two sources, budgets on two UTC days and a battery or none, a random
     # feasible plan and a random window of it: the window's own model (the counts after

@@ -1725,7 +1725,7 @@ class _WindowCaps:
     ) -> list[tuple[list[tuple[int, Any]], int]]:
         """(terms, cap) per spacecraft, then one for the space-space cells (if any), in
         hundredths, for the plan ``values`` (by proto index) changed only ``inside``."""
-        found = Solution(dict(values))
+        found = Solution(values)
         plans = [_extract(mod, found) for mod in self.models]
         out = [
             (terms, window_cell_bound(mod.p, plan, mod.legal, inside))
