@@ -792,6 +792,49 @@ def test_the_model_battery_allows_the_simulated_charge_and_no_more() -> None:
         assert s.solve(high.m) == cp_model.INFEASIBLE
 
 
+def test_a_window_holds_the_battery_only_where_a_decision_inside_can_break_it() -> None:
+    # A window whose worst decisions (every bin at its lowest generation and its largest
+    # load) keep the floor holds no charge state; one where scanning drains the battery
+    # past it holds them. Both have the whole model's optimum. Generous: the net supply is
+    # positive whatever a bin does. Tight: the idle day keeps the floor, but at most one
+    # bin of scans does.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning.planner import _bin_variables, _Model, _Structure, _window_model
+
+    def best(p: PlanProblem, idle: bool = False) -> tuple[_Model, cp_model.CpSolver]:
+        mod = _Model(p)
+        mod.build()
+        if idle:
+            mod.m.add(sum(mod.on) == 0)
+        mod.m.maximize(sum(mod.on))
+        s = cp_model.CpSolver()
+        s.parameters.num_workers = 1
+        assert s.solve(mod.m) == cp_model.OPTIMAL
+        return mod, s
+
+    rng = np.random.default_rng(5)
+    generous = units(gen=np.full((3, NB), 40), bus=8, observing=6, floor=20, soc0=60, cap=120)
+    tight = units(gen=np.zeros((3, NB), np.int64), bus=1, observing=12, floor=20, soc0=60)
+    for energy, binds in ((generous, False), (tight, True)):
+        p = _two_source_day(rng, PlanState(), day=DAY, energy=energy, soc0_wh=1.0)
+        whole = best(p)[1].objective_value
+        assert (whole < best(replace(p, energy=None))[1].objective_value) == binds
+        mod, start = best(p, idle=True)
+        values = dict(enumerate(start.response_proto.solution))
+        mod, _ = best(p)  # the same variables, without the idle rule
+        m = mod.m
+        win = _window_model(m, _Structure(m), [mod], [_bin_variables(mod)], values, range(NB))
+        soc = {v.index for v in mod.soc}
+        rows = win.model.proto.constraints
+        held = {i for ct in rows if ct.has_linear() for i in ct.linear.vars if i in soc}
+        assert bool(held) == binds
+        s = cp_model.CpSolver()
+        s.parameters.num_workers = 1
+        assert s.solve(win.model) == cp_model.OPTIMAL
+        assert s.objective_value == whole
+
+
 def test_the_window_structure_is_what_the_model_holds() -> None:
     # Read from the model's bytes, each constraint's references and coefficients are those
     # of the model's own accessors, enforcement and negated literals included (an

@@ -1549,10 +1549,16 @@ def _window_model(
             e = mod.p.energy
             assert e is not None
             nets = _set_charge(mod, values)
+            need = e.least_start(nets[hi:]) if hi < nb else 0
+            if _battery_holds(mod, values[mod.soc[lo].index], inside, need):
+                # No decision inside can break it: no charge state is left to presolve.
+                fixed += [v.index for v in mod.soc]
+                settled += [i for row in mod.soc_steps for i in row]
+                continue
             fixed += [v.index for v in mod.soc[: lo + 1] + mod.soc[hi + 1 :]]
             settled += [i for row in mod.soc_steps[hi:] for i in row]
             if hi < nb:
-                least[mod.soc[hi].index] = e.least_start(nets[hi:])
+                least[mod.soc[hi].index] = need
     # Free: 0, fixed: 1, following: 2. A count in the objective stays free.
     status = np.zeros(len(m.proto.variables), np.int8)
     status[fixed] = 1
@@ -1606,6 +1612,24 @@ def _window_model(
     hinted = np.flatnonzero(used | (status == 0)).tolist()
     _write_hint(sub, hinted, [0 if status[i] == 2 else values[i] for i in hinted])
     return _Window(sub, follows, np.flatnonzero(status != 1))
+
+
+def _battery_holds(mod: _Model, level: int, inside: range, need: int) -> bool:
+    """Whether the battery keeps its floor in the bins ``inside``, from the charge
+    ``level`` at their start, and ends at ``need`` or more, whatever the bins decide. The
+    charge is nondecreasing in each bin's net supply, and a bin's least is its lowest
+    generation (one attitude or a slew holds it) less the bus and the largest of what it
+    can add at once: observing with one link, a slew or a desaturation (a link needs a
+    scan, a bin holds one link, and pointing, slewing and desaturating exclude each
+    other)."""
+    e = mod.p.energy
+    assert e is not None
+    bins = np.arange(inside.start, inside.stop)
+    links = np.array([bool(mod.data_lits[b]) for b in bins.tolist()], np.int64)
+    extra = np.maximum(e.observing + e.link * links, max(e.slew, e.desat))
+    worst = e.gen[:, bins].min(axis=0) - e.bus - extra
+    path = e.charge_from(level, worst.tolist())
+    return min(path[1:], default=level) >= e.floor and path[-1] >= need
 
 
 def _window_template(m: cp_model.CpModel) -> cp_model.CpModel:
