@@ -37,10 +37,10 @@ import math
 import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from ortools.sat import cp_model_pb2
@@ -113,6 +113,24 @@ class _Model:
         """The problem's :func:`legal_scan_bins`, read by the rules, the bounds and the
         window search."""
         return legal_scan_bins(self.p)
+
+    @cached_property
+    def decision_index(self) -> _DecisionIndex:
+        """Where :func:`_extract` reads this spacecraft's decisions."""
+        keys = list(self.link)
+        variables = [
+            *(v for row in self.att for v in row),
+            *self.on,
+            *self.desat,
+            *self.slew,
+            *self.link.values(),
+        ]
+        return _DecisionIndex(
+            shape=(len(self.att), self.p.n_bins),
+            all=np.array([v.index for v in variables], np.int64),
+            link_station=np.array([s for _, s, _ in keys], np.int64),
+            link_bin=np.array([b for _, _, b in keys], np.int64),
+        )
 
     def lits(self, family: str) -> list[cp_model.IntVar]:
         """Enforcement literals of a family: none normally, one assumption when explaining."""
@@ -1233,27 +1251,40 @@ def reachable_cells(p: PlanProblem, legal: np.ndarray | None = None) -> int:
     return sum(best.values())
 
 
-class Values(Protocol):
-    """A solution read variable by variable: a solver after a solve, or stored values."""
-
-    def value(self, v: Any, /) -> Any: ...
-
-
-def _extract(model: _Model, solver: Values) -> Decisions:
-    p = model.p
-    nb, nr = p.n_bins, len(p.roll_states)
-    att = np.array([[solver.value(model.att[r][b]) for b in range(nb)] for r in range(nr)])
+def _extract(model: _Model, solver: Solution | cp_model.CpSolver) -> Decisions:
+    """A spacecraft's decisions in a solution: a solver's after a solve, or a
+    :class:`Solution`, read through the proto indices at once (a read variable by variable
+    cost a week's window search 0.8 s)."""
+    ix = model.decision_index
+    if isinstance(solver, Solution):
+        x = np.fromiter(map(solver.values.__getitem__, ix.all.tolist()), np.int64, ix.all.size)
+    else:
+        x = np.asarray(solver.response_proto.solution, np.int64)[ix.all]
+    nr, nb = ix.shape
+    att = x[: nr * nb].reshape(nr, nb)
+    scan, desat, slew = x[nr * nb : (nr + 3) * nb].reshape(3, nb).astype(bool)
     station = np.full(nb, -1, dtype=np.int64)
-    for (_, s, b), v in model.link.items():
-        if solver.value(v):
-            station[b] = s
+    taken = x[(nr + 3) * nb :].astype(bool)
+    station[ix.link_bin[taken]] = ix.link_station[taken]
     return Decisions(
         roll=np.where(att.any(axis=0), att.argmax(axis=0), -1),
-        scan=np.array([solver.value(v) for v in model.on], bool),
+        scan=scan,
         station=station,
-        desat=np.array([solver.value(v) for v in model.desat], bool),
-        slew=np.array([solver.value(v) for v in model.slew], bool),
+        desat=desat,
+        slew=slew,
     )
+
+
+@dataclass(frozen=True)
+class _DecisionIndex:
+    """Proto indices of a spacecraft's decisions (``all``): attitude by roll state and bin
+    (``shape``); then pointing, desaturation and slew per bin; then the links, with their
+    station and bin."""
+
+    shape: tuple[int, int]
+    all: np.ndarray
+    link_station: np.ndarray
+    link_bin: np.ndarray
 
 
 class _HintWriter:
