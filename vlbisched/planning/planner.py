@@ -1557,11 +1557,13 @@ def _window_model(
     window's hint then holds), fixed outside the window, its updates from the window's
     end on left out for the least end charge from which the plan after it holds the floor
     (the charge is monotone in where it starts, so this is exact, and no chain of charge
-    states after the window is left to presolve); and every constraint the fixed and
-    following values satisfy whatever the window holds, left out; ``limits``: (terms,
-    cap) constraints added; ``template``: :func:`_window_template` of ``m`` (built if
-    None). A variable the model holds nowhere stays fixed at 0 and out of the hint (in a
-    day window of a week, most of them): :meth:`_Window.read` keeps its value."""
+    states after the window is left to presolve), or no charge state at all where no
+    decision inside can break the battery (:func:`_battery_holds`); and every constraint
+    the fixed and following values satisfy whatever the window holds, left out;
+    ``limits``: (terms, cap) constraints added; ``template``: :func:`_window_template` of
+    ``m`` (built if None). A variable the model holds nowhere stays fixed at 0 and out of
+    the hint (in a day window of a week, most of them): :meth:`_Window.read` keeps its
+    value."""
     lo, hi = inside.start, inside.stop
     nb = models[0].p.n_bins
     fixed: list[int] = []
