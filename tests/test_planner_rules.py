@@ -334,6 +334,37 @@ def test_greedy_charges_between_scans_where_the_battery_binds() -> None:
     assert (plan.roll == 1).any()  # at the Sun in between
 
 
+def test_a_charge_in_a_gap_that_changes_roll_turns_back_to_the_other_roll() -> None:
+    # Roll 0 observes bins 2-9, roll 180 bins 17-23, a cell per bin. A scan bin costs 30 and
+    # an idle or turning one 10, from 400 to a floor of 50: the first scan leaves 140, too
+    # little for the second. The gap 10-16 changes roll, so a charge there must turn back to
+    # roll 180: out in 2 bins (10-11), one bin at the Sun (12, +190), back in the 2 of the
+    # turn and the 2 of the roll slew (13-16); a turn back home and a slew on would be two
+    # slews with nothing between. Then the battery carries both scans: all 15 cells, from
+    # the model and from greedy.
+    from vlbisched.planning.greedy import greedy_plan
+    from vlbisched.planning.problem import add_charge_states
+    from vlbisched.planning.result import power_ok
+
+    a = arrays(n_rolls=2)
+    a.scan_ok[0, 2:10] = a.link_ok[0, 0, 2:10] = True
+    a.scan_ok[1, 17:NB] = a.link_ok[1, 0, 17:NB] = True
+    put_cells(a, 0, list(range(2, 10)), list(range(8)))
+    put_cells(a, 0, list(range(17, NB)), list(range(8, 15)))
+    e = units(gen=np.zeros((2, NB), np.int64), bus=10, observing=20, floor=50, soc0=400)
+    p = tiny(a, energy=e, soc0_wh=4.0, slew_bins=2, min_scan_bins=2)
+    assert solve(p).objective < 15
+    charged = add_charge_states(p, np.array([2, 2]), np.full(NB, 200, dtype=np.int64))
+    assert charged.slew_between(2, 1) == 4 and charged.slew_between(3, 0) == 4
+    assert charged.slew_between(1, 2) == -1  # out only to the Sun from the state itself
+    r = solve(charged)
+    assert_optimal(r, 15.0)
+    for d in (r.plans[0], greedy_plan(charged)):
+        assert power_ok(charged, d) and d.scan[2:10].all() and d.scan[17:].all()
+        assert d.roll[12] == 2 and runs(d.slew[10:17]) == [(0, 2), (3, 7)]
+        assert d.roll[17] == 1
+
+
 def test_greedy_keeps_a_plan_its_charges_would_spoil() -> None:
     # The turn to the Sun costs 60 a bin at the least generation: charging after the first
     # scan would sink the battery below its floor. Greedy on the problem with charge states

@@ -761,3 +761,34 @@ def test_a_charge_at_the_start_needs_one_carried_in(base: Schedule) -> None:
     assert "charge" in families(other)
     bare = replace(base, state_in=replace(base.state_in, roll_deg=r, charging=True))
     assert "charge" in families(bare)
+
+
+def test_a_turn_back_from_the_sun_may_end_at_the_other_roll(bhex: Scenario) -> None:
+    """3C 279 on 2025-01-10 (1 s of search from greedy's plan): the charge before the
+    14:58 scan at roll 0 turned from roll 180, and turns back to roll 0 in one slew as long
+    as the turn and the roll slew together. Valid as planned; at 8 minutes, less than the
+    half turn on alone needs (6 min at 0.5 deg/s plus the 5 min settle), it is refused,
+    naming the charge rule and the angle on; named at roll 180 while the scan is at roll 0,
+    refused too."""
+    from vlbisched.pipeline import PlanRequest, plan_horizon
+
+    request = PlanRequest(bhex, "3C279", "2025-01-10", 1.0, time_limit_s=1.0, power_cost=False)
+    s = plan_horizon(request).schedules[0]
+    assert validate(s) == []
+    (back,) = [
+        a
+        for a in s.of_kind("slew")
+        if a.label == "from sun-pointing" and a.roll_deg != a.from_roll_deg
+    ]
+    (charge,) = [c for c in s.of_kind("charge") if c.end_s == back.start_s]
+    assert charge.roll_deg == back.from_roll_deg
+    short = replace(back, start_s=back.end_s - 8 * minute)
+    longer = replace(charge, end_s=short.start_s)
+    cut = replace(
+        s, activities=[longer if a is charge else short if a is back else a for a in s.activities]
+    )
+    found = validate(cut)
+    assert {v.rule for v in found} == {"charge"} and "deg on" in found[0].message
+    home = replace(back, roll_deg=back.from_roll_deg)
+    named = replace(s, activities=[home if a is back else a for a in s.activities])
+    assert "slew" in families(named)

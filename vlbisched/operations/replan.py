@@ -488,7 +488,7 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
     d = p.desat_bins
     periods = _charge_periods(p, old)
     turns = np.zeros(nb, bool)
-    for out, a, b, back, _ in periods:
+    for out, a, b, back, *_ in periods:
         turns[out:a] = turns[b:back] = True
     for a, b in runs(old.desat):
         if a < fixed or not p.blocked[a:b].any():
@@ -506,6 +506,7 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
         if b >= fixed and not desat[b]:
             desat[b : b + p.desat_bins] = True
     at_sun, charge_slew, returns = _keep_charges(p, periods, desat, fixed)
+    reached = dict(returns)  # the bin after each turn back: the attitude it reaches
     charging = (at_sun >= 0) | charge_slew
     rolls = np.where(old.roll >= 0, old.roll, 0)
     ok = np.zeros(nb, bool)
@@ -565,12 +566,13 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
     roll = old.roll.copy()
     held = start_roll
     for b in range(fixed, nb):
+        held = reached.get(b, held)
         if slew[b]:
             roll[b] = -1
             continue
         if at_sun[b] >= 0:
             roll[b] = at_sun[b]
-            held = p.charge_home[int(at_sun[b])]  # the attitude the turn back reaches
+            held = p.charge_home[int(at_sun[b])]  # unless a turn back says otherwise
             continue
         if scan[b]:
             held = int(rolls[b])  # after a slew, the roll of the scan it was laid for
@@ -578,9 +580,10 @@ def repair_hint(p: PlanProblem, old: Decisions, fixed: int) -> Decisions:
     return Decisions(roll=roll, scan=scan, station=station, desat=desat, slew=slew)
 
 
-def _charge_periods(p: PlanProblem, plan: Decisions) -> list[tuple[int, int, int, int, int]]:
+def _charge_periods(p: PlanProblem, plan: Decisions) -> list[tuple[int, int, int, int, int, int]]:
     """A plan's charges: (turn out starts, at the Sun from, to, turn back ends, charge
-    state) for each run of bins in a charge state, its turns the slews on either side."""
+    state, state the turn back reaches) for each run of bins in a charge state, its turns
+    the slews on either side."""
     if not p.charge_home:
         return []
     charging = np.array([r >= 0 and p.is_charge(int(r)) for r in plan.roll], bool)
@@ -591,13 +594,15 @@ def _charge_periods(p: PlanProblem, plan: Decisions) -> list[tuple[int, int, int
             lo -= 1
         while hi < p.n_bins and plan.slew[hi]:
             hi += 1
-        out.append((lo, a, b, hi, int(plan.roll[a])))
+        c = int(plan.roll[a])
+        reach = int(plan.roll[hi]) if hi < p.n_bins and plan.roll[hi] >= 0 else p.charge_home[c]
+        out.append((lo, a, b, hi, c, reach))
     return out
 
 
 def _keep_charges(
     p: PlanProblem,
-    periods: list[tuple[int, int, int, int, int]],
+    periods: list[tuple[int, int, int, int, int, int]],
     desat: np.ndarray,
     fixed: int,
 ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
@@ -616,10 +621,9 @@ def _keep_charges(
     def free(lo: int, hi: int) -> bool:
         return not hard[max(lo, fixed) : hi].any()
 
-    for out, a, b, back, c in periods:
+    for out, a, b, back, c, reach in periods:
         if back <= fixed:
             continue
-        home = p.charge_home[c]
         if free(out, a) and free(b, back):
             turn_back = b
         elif out >= fixed:
@@ -638,7 +642,7 @@ def _keep_charges(
         turns[out:a] = True
         at_sun[a:turn_back] = c
         turns[turn_back : turn_back + t] = True
-        returns.append((turn_back + t, home))
+        returns.append((turn_back + t, reach))
     return at_sun, turns, sorted(returns)
 
 

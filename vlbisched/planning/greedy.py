@@ -667,28 +667,46 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
     """The plan with the array turned to the Sun in every idle stretch that can hold a
     turn out, a charge and a turn back (desaturations may go on while charging, not while
     turning); a stretch that reaches the horizon end needs no turn back (the next horizon
-    carries the charge on). Stretches next to a slew are left alone: a charge is a slew
-    out and back, and two slews need a scan or a charge between."""
+    carries the charge on). A stretch that ends in a slew to another state of the source
+    turns back to that state instead, ending where the slew did (a desaturation in the way
+    moves just before the turn, where the clock allows). Stretches right after a slew are
+    left alone: a charge is a slew out and back, and two slews need a scan or a charge
+    between."""
     if not p.charge_home:
         return plan
     nb = p.n_bins
     roll, slew = plan.roll.copy(), plan.slew.copy()
+    desat = plan.desat.copy()
     charge_of = {h: i for i, h in enumerate(p.charge_home) if h >= 0}
     idle = ~plan.scan & ~plan.slew & ~p.blocked & (plan.roll >= 0)
     for a, b in runs(idle):
         home = int(plan.roll[a])
-        if p.is_charge(home) or (a > 0 and plan.slew[a - 1]) or (b < nb and plan.slew[b]):
+        if p.is_charge(home) or (a > 0 and plan.slew[a - 1]):
             continue
         c = charge_of[home]
         t = p.slew_between(home, c)
         # With no attitude carried in, the horizon's first bin names it: no slew there.
         lo = a if a > 0 or p.initial_state() is not None else 1
-        back = 0 if b == nb else t  # the turn back
-        hi = b
-        while lo + t <= hi and plan.desat[lo : lo + t].any():
+        while lo + t <= b and desat[lo : lo + t].any():
             lo += 1
-        while back and hi - t >= lo and plan.desat[hi - t : hi].any():
-            hi -= 1
+        moved: tuple[int, int, int] | None = None  # a desaturation's bins and new start
+        if b < nb and plan.slew[b]:
+            end = b
+            while end < nb and plan.slew[end]:
+                end += 1
+            to = int(plan.roll[end]) if end < nb else -1
+            back = p.slew_between(c, to) if to >= 0 else -1
+            if back <= 0:
+                continue
+            clear, moved = _clear_turn(p, desat, end - back, end, lo + t)
+            if not clear:
+                continue
+            hi = end
+        else:
+            back = 0 if b == nb else t  # the turn back
+            hi = b
+            while back and hi - t >= lo and desat[hi - t : hi].any():
+                hi -= 1
         if hi - lo < t + back + 1:
             continue
         # Two slews need a scan or a charge between: not across a blackout to another slew.
@@ -696,12 +714,41 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
         after = np.flatnonzero(plan.scan[hi:] | slew[hi:])
         if (before.size and slew[before[-1]]) or (back and after.size and slew[hi + after[0]]):
             continue
+        if moved is not None:
+            d0, d1, new = moved
+            desat[d0:d1] = False
+            desat[new : new + d1 - d0] = True
         slew[lo : lo + t] = True
         roll[lo : lo + t] = -1
         roll[lo + t : hi - back] = c
         slew[hi - back : hi] = True
         roll[hi - back : hi] = -1
-    return Decisions(roll=roll, scan=plan.scan, station=plan.station, desat=plan.desat, slew=slew)
+    return Decisions(roll=roll, scan=plan.scan, station=plan.station, desat=desat, slew=slew)
+
+
+def _clear_turn(
+    p: PlanProblem, desat: np.ndarray, lo: int, hi: int, first: int
+) -> tuple[bool, tuple[int, int, int] | None]:
+    """Whether bins ``lo .. hi - 1`` (a turn) can be kept free of desaturations, and the
+    move that does it: a desaturation there (bins ``d0 .. d1 - 1``) to end at ``lo``,
+    inside a charge from ``first``, where it is not forced and the next one stays within
+    the clock's interval of it."""
+    inside = np.flatnonzero(desat[lo:hi])
+    if not inside.size:
+        return True, None
+    d0 = lo + int(inside[0])
+    d1 = d0
+    while d1 < p.n_bins and desat[d1]:
+        d1 += 1
+    new = lo - (d1 - d0)
+    if d1 - d0 > p.desat_bins or desat[d1:hi].any() or new < first or desat[new:lo].any():
+        return False, None
+    if any(d0 <= f < d1 for f in p.forced_desat_bins):
+        return False, None
+    later = np.flatnonzero(desat[d1:])
+    if later.size and d1 + int(later[0]) - new > p.desat_max_bins:
+        return False, None
+    return True, (d0, d1, new)
 
 
 def _without_charges(p: PlanProblem, plan: Decisions) -> Decisions:

@@ -673,7 +673,11 @@ def with_charge_states(p: PlanProblem, tls: Sequence[Timeline]) -> PlanProblem:
 
 def add_charge_states(p: PlanProblem, turn_bins: IntArray, charge_gen: IntArray) -> PlanProblem:
     """A charge state after each attitude state: ``turn_bins[i]`` to reach it from state i
-    and back, ``charge_gen`` (bins,) the array's output there in the battery's units."""
+    and back, ``charge_gen`` (bins,) the array's output there in the battery's units. The
+    turn back may end at another state j of the same source, in ``turn_bins[i]`` plus the
+    slew from i to j (one slew no shorter than the two: a gap between scans that changes
+    roll can hold a charge, where a turn back home and a slew on would be two slews with
+    neither a scan nor a charge between)."""
     assert p.slew_matrix is not None and p.energy is not None
     nr = len(p.roll_states)
     matrix = np.full((2 * nr, 2 * nr), -1, dtype=np.int64)
@@ -681,6 +685,9 @@ def add_charge_states(p: PlanProblem, turn_bins: IntArray, charge_gen: IntArray)
     for i in range(nr):
         matrix[i, nr + i] = matrix[nr + i, i] = int(turn_bins[i])
         matrix[nr + i, nr + i] = 0
+        for j in range(nr):
+            if j != i and p.state_source[j] == p.state_source[i] and p.slew_matrix[i, j] > 0:
+                matrix[nr + i, j] = int(turn_bins[i]) + int(p.slew_matrix[i, j])
     gen = np.concatenate([p.energy.gen, np.tile(charge_gen, (nr, 1))])
     gen.flags.writeable = False
     return replace(

@@ -73,8 +73,8 @@ RULES = {
     "overlap": "no two of scan, slew and desaturation at once, nor a scan or slew in a charge",
     "blackout": "nothing but the bus inside the embedded scenario's blackouts",
     "slew": "roll changes by a slew between two different states, long enough",
-    "charge": "a charge (array to the Sun) is framed by slews from and back to one state, "
-    "each as long as the turn to the Sun needs",
+    "charge": "a charge (array to the Sun) is framed by slews from a state and back to it or "
+    "to another roll of its source, each as long as the turn to the Sun needs (and the slew on)",
     "thermal": "no scan within thermal_recovery_min of the Earth leaving the antenna cone",
     "desat": "a desaturation of desat_duration_min at least every desat_max_interval_h",
     "scan_length": "scans last between min_scan_min and max_scan_min",
@@ -780,13 +780,23 @@ def validate(
         frames.append((home, framing))
     for home, framing in frames:
         for x, state_at in framing:
-            if state_at is None or not same(state_at, home):
+            # A turn back may end at another roll of the source: as long as the turn home
+            # and the slew on from there (no rotation between the two attitudes is longer).
+            on_to = (
+                state_at is not None
+                and x.label == "from sun-pointing"
+                and state_at[0] == home[0]
+                and not same(state_at, home)
+            )
+            if state_at is None or not (same(state_at, home) or on_to):
                 report(
                     "charge",
                     x.start_s,
                     f"a turn {x.label} of a charge from {named(home)} names another attitude",
                 )
                 continue
+            assert state_at is not None
+            onward = angle(home, state_at) / ops.slew_rate_deg_s if on_to else 0.0
             ts = _seconds(x)
             if grid is None or not ts.size:
                 continue
@@ -805,13 +815,15 @@ def validate(
                 ax = np.asarray(panel.steerable_axis, float) / np.linalg.norm(panel.steerable_axis)
                 n = np.einsum("nij,i->jn", a_mat, ax)
                 turn_deg = np.degrees(np.arcsin(np.clip(np.abs((n * sun).sum(axis=0)), 0.0, 1.0)))
-            need = float(turn_deg.max()) / ops.slew_rate_deg_s + ops.slew_settle_s
+            need = float(turn_deg.max()) / ops.slew_rate_deg_s + ops.slew_settle_s + onward
             if x.duration_s < need - EPS_S:
                 report(
                     "charge",
                     x.start_s,
                     f"turn {x.label} of {x.duration_s:.0f} s where {need:.0f} s is needed: "
-                    f"{turn_deg.max():.1f} deg at slew_rate_deg_s = {ops.slew_rate_deg_s:g} plus "
+                    f"{turn_deg.max():.1f} deg"
+                    + (f" and {angle(home, state_at):.1f} deg on" if on_to else "")
+                    + f" at slew_rate_deg_s = {ops.slew_rate_deg_s:g} plus "
                     f"slew_settle_s = {ops.slew_settle_s:g}",
                 )
     for x in turns:
@@ -824,7 +836,16 @@ def validate(
         sa, sb = as_state(a.source, a.roll_deg), as_state(b.source, b.roll_deg)
         if sa is None or sb is None or same(sa, sb):
             continue
-        if not [x for x in slews if x.start_s >= a.end_s - EPS_S and x.end_s <= b.start_s + EPS_S]:
+        between = [
+            x for x in every_slew if x.start_s >= a.end_s - EPS_S and x.end_s <= b.start_s + EPS_S
+        ]
+        if not [x for x in between if x not in turns] and not (
+            between
+            and between[-1].label == "from sun-pointing"
+            and (reached := as_state(between[-1].source, between[-1].roll_deg)) is not None
+            and same(reached, sb)
+        ):
+            # The change is a slew's, or a turn back from the Sun's that ends at the scan.
             report(
                 "slew",
                 b.start_s,
