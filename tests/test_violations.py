@@ -769,7 +769,8 @@ def test_a_turn_back_from_the_sun_may_end_at_the_other_roll(bhex: Scenario) -> N
     as the turn and the roll slew together. Valid as planned; at 8 minutes, less than the
     half turn on alone needs (6 min at 0.5 deg/s plus the 5 min settle), it is refused,
     naming the charge rule and the angle on; named at roll 180 while the scan is at roll 0,
-    refused too."""
+    refused too, as are a charge named at roll 0 as if the spacecraft held it (turned back in
+    the turn's time alone) and a turn back naming another source."""
     from vlbisched.pipeline import PlanRequest, plan_horizon
 
     request = PlanRequest(bhex, "3C279", "2025-01-10", 1.0, time_limit_s=1.0, power_cost=False)
@@ -792,3 +793,20 @@ def test_a_turn_back_from_the_sun_may_end_at_the_other_roll(bhex: Scenario) -> N
     home = replace(back, roll_deg=back.from_roll_deg)
     named = replace(s, activities=[home if a is back else a for a in s.activities])
     assert "slew" in families(named)
+    # The charge named at the next scan's roll, as if the spacecraft held it, and turned
+    # back home in the turn's time: the roll would change for nothing.
+    (out,) = [
+        a for a in s.of_kind("slew") if a.label == "to sun-pointing" and a.end_s == charge.start_s
+    ]
+    r = back.roll_deg
+    fake = {
+        id(out): replace(out, from_roll_deg=r, roll_deg=r),
+        id(charge): replace(charge, roll_deg=r, end_s=back.end_s - 11 * minute),
+        id(back): replace(back, from_roll_deg=r, start_s=back.end_s - 11 * minute),
+    }
+    faked = replace(s, activities=[fake.get(id(a), a) for a in s.activities])
+    assert "charge" in families(faked)
+    other = replace(
+        s, activities=[replace(a, source="M87") if a is back else a for a in s.activities]
+    )
+    assert "source" in families(other)

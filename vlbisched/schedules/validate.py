@@ -63,7 +63,7 @@ RULES = {
     "spacecraft": "the schedule's spacecraft is in its embedded scenario",
     "steering": "resolution_s, geometry_valid_from_utc and state_in agree with the scenario",
     "horizon": "every activity lies inside the horizon, its end after its start",
-    "source": "every scan, link and slew names one of the schedule's sources",
+    "source": "every scan, link, slew and charge names one of the schedule's sources",
     "roll": "scans, links and slews use the scenario's roll states only",
     "geometry": "every spacecraft rule holds every second of every scan, at its roll",
     "link": "data needs a link: links inside scans, one at a time, stations that see it",
@@ -425,19 +425,19 @@ def validate(
         ):
             report("horizon", a.start_s, f"{a.kind} lies outside the schedule's horizon")
     several = len(sources) > 1
-    for a in [*scans, *links]:
+    for a in [*scans, *links, *charges]:
         if a.source not in sources:
             report(
                 "source",
                 a.start_s,
                 f"{a.kind} observes {a.source!r}, the schedule observes {schedule.source!r}",
             )
-    for a in slews:
+    for a in every_slew:
         for name in ("source", "from_source"):
             value = getattr(a, name)
             if value is not None and value not in sources:
                 report("source", a.start_s, f"slew {name} = {value!r} is not a schedule source")
-    for a in [*scans, *slews]:
+    for a in [*scans, *every_slew]:
         for name, src in (("roll_deg", a.source), ("from_roll_deg", a.from_source)):
             value = getattr(a, name)
             allowed = rolls_of[src_of(None, src)]
@@ -826,6 +826,25 @@ def validate(
                     + f" at slew_rate_deg_s = {ops.slew_rate_deg_s:g} plus "
                     f"slew_settle_s = {ops.slew_settle_s:g}",
                 )
+    # A turn to the Sun leaves the state the spacecraft holds: the last scan's, or the state
+    # the last slew reached where one came after that scan.
+    for x in turns:
+        frm = as_state(x.from_source, x.from_roll_deg)
+        if x.label != "to sun-pointing" or frm is None:
+            continue
+        scanned = [a for a in scans if a.end_s <= x.start_s + EPS_S]
+        moved = [y for y in every_slew if y.end_s <= x.start_s + EPS_S and y is not x]
+        held = start_state
+        if moved and (not scanned or moved[-1].end_s >= scanned[-1].end_s - EPS_S):
+            held = as_state(moved[-1].source, moved[-1].roll_deg)
+        elif scanned:
+            held = as_state(scanned[-1].source, scanned[-1].roll_deg)
+        if held is not None and not same(frm, held):
+            report(
+                "charge",
+                x.start_s,
+                f"a turn to the Sun from {named(frm)} but the spacecraft holds {named(held)}",
+            )
     for x in turns:
         opens_in = carried_in and x.label == "from sun-pointing" and x.start_s <= EPS_S
         if not opens_in and not any(
