@@ -81,16 +81,21 @@ def test_a_plan_starting_at_noon_validates() -> None:
 
 
 def test_a_phase_reports_the_least_bound_it_knows(bhex) -> None:  # type: ignore[no-untyped-def]
-    # 3C 279 on 2025-01-10: the battery cuts the scans, and CP-SAT's own cell bound stays
-    # above the reachable-cell bound the model holds (258.5 against 205). The phase states
-    # the least, as the plan does, and each phase's value is within its bound.
-    start = datetime(2025, 1, 10, tzinfo=UTC)
-    plan = plan_horizon(PlanRequest(bhex, "3C279", start, 1.0, time_limit_s=0.5, validate=False))
+    # M87* on 2025-01-01 with a 4 h budget: the budget binds, the cell phase searches, and
+    # the bound it states is the least it knows, the budgeted cap (194 against every cell a
+    # legal scan reaches, 203.5), as the plan's; each phase's value is within its bound.
+    craft = bhex.spacecraft[0]
+    ops = craft.operations.model_copy(update={"daily_budget_h": 4.0})
+    scenario = bhex.model_copy(
+        update={"spacecraft": [craft.model_copy(update={"operations": ops})]}
+    )
+    start = datetime(2025, 1, 1, tzinfo=UTC)
+    plan = plan_horizon(PlanRequest(scenario, "M87", start, 1.0, time_limit_s=0.5, validate=False))
     result = plan.result
     cells, _ = result.phases
     # Every cell a legal scan reaches, at its best weight: a bound read from the problem.
     (p,) = plan.problems
-    assert cells["bound"] <= reachable_cells(p) / 100 < 258.5
+    assert cells["bound"] < reachable_cells(p) / 100
     assert cells["status"] == "FEASIBLE" and cells["bound"] == result.bound
     assert cells["gap"] == pytest.approx(1 - result.objective / result.bound, abs=1e-6)
     assert all(ph["value"] <= ph["bound"] for ph in result.phases)

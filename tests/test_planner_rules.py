@@ -365,6 +365,31 @@ def test_a_charge_in_a_gap_that_changes_roll_turns_back_to_the_other_roll() -> N
         assert d.roll[17] == 1
 
 
+def test_a_desaturation_in_a_turn_back_moves_before_it_and_later_ones_with_it() -> None:
+    # A turn back in bins 6-9; a 2-bin desaturation at 7-8 moves to end at 6 (4-5), and the
+    # next one, 7 bins after the old one (at 14-15, clock 7 bins), would then fall 10 after
+    # it: it moves as far earlier (11-12), and so does the one after (21-22 -> 18-19); the
+    # charge begins at 3. Where a scan holds the bins one would move to, or the
+    # desaturation in the turn is forced, or the charge has no room for it, none moves.
+    from vlbisched.planning.greedy import _clear_turn
+
+    a = arrays()
+    p = tiny(a, desat_bins=2, desat_max_bins=7)
+    desat = np.zeros(NB, bool)
+    desat[[7, 8, 14, 15, 21, 22]] = True
+    free = np.zeros(NB, bool)
+    out = _clear_turn(p, desat, free, 6, 10, 3)
+    assert out is not None and runs(out) == [(4, 6), (11, 13), (18, 20)]
+    assert runs(desat) == [(7, 9), (14, 16), (21, 23)]  # the input is left as it was
+    busy = free.copy()
+    busy[12] = True
+    assert _clear_turn(p, desat, busy, 6, 10, 3) is None
+    forced = tiny(a, desat_bins=2, desat_max_bins=7, forced_desat_bins=(7,))
+    assert _clear_turn(forced, desat, free, 6, 10, 3) is None
+    assert _clear_turn(p, desat, free, 6, 10, 5) is None
+    assert _clear_turn(p, np.zeros(NB, bool), busy, 6, 10, 3) is not None
+
+
 def test_greedy_keeps_a_plan_its_charges_would_spoil() -> None:
     # The turn to the Sun costs 60 a bin at the least generation: charging after the first
     # scan would sink the battery below its floor. Greedy on the problem with charge states

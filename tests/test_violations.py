@@ -764,7 +764,8 @@ def test_a_charge_at_the_start_needs_one_carried_in(base: Schedule) -> None:
 
 
 def test_a_turn_back_from_the_sun_may_end_at_the_other_roll(bhex: Scenario) -> None:
-    """3C 279 on 2025-01-10 (1 s of search from greedy's plan): the charge before the
+    """3C 279 on 2025-01-10 (1 s of search from greedy's plan) reaches its cell bound of
+    205 with a charge in each of its two gaps that change roll. The charge before the
     14:58 scan at roll 0 turned from roll 180, and turns back to roll 0 in one slew as long
     as the turn and the roll slew together. Valid as planned; at 8 minutes, less than the
     half turn on alone needs (6 min at 0.5 deg/s plus the 5 min settle), it is refused,
@@ -774,12 +775,17 @@ def test_a_turn_back_from_the_sun_may_end_at_the_other_roll(bhex: Scenario) -> N
     from vlbisched.pipeline import PlanRequest, plan_horizon
 
     request = PlanRequest(bhex, "3C279", "2025-01-10", 1.0, time_limit_s=1.0, power_cost=False)
-    s = plan_horizon(request).schedules[0]
+    plan = plan_horizon(request)
+    # A charge in each gap that changes roll: the bound, proven at once.
+    assert plan.result.phases[0]["status"] == "OPTIMAL" and plan.result.objective == 205.0
+    s = plan.schedules[0]
     assert validate(s) == []
     (back,) = [
         a
         for a in s.of_kind("slew")
-        if a.label == "from sun-pointing" and a.roll_deg != a.from_roll_deg
+        if a.label == "from sun-pointing"
+        and a.roll_deg != a.from_roll_deg
+        and a.end_s == 14 * hour + 58 * minute
     ]
     (charge,) = [c for c in s.of_kind("charge") if c.end_s == back.start_s]
     assert charge.roll_deg == back.from_roll_deg

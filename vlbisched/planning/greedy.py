@@ -669,7 +669,8 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
     turning); a stretch that reaches the horizon end needs no turn back (the next horizon
     carries the charge on). A stretch that ends in a slew to another state of the source
     turns back to that state instead, ending where the slew did (a desaturation in the way
-    moves just before the turn, where the clock allows). Stretches right after a slew are
+    moves just before the turn, and later ones with it where the clock needs it:
+    :func:`_clear_turn`). Stretches right after a slew are
     left alone: a charge is a slew out and back, and two slews need a scan or a charge
     between."""
     if not p.charge_home:
@@ -689,7 +690,7 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
         lo = a if a > 0 or p.initial_state() is not None else 1
         while lo + t <= b and desat[lo : lo + t].any():
             lo += 1
-        moved: tuple[int, int, int] | None = None  # a desaturation's bins and new start
+        moved = desat  # the desaturations, one moved out of a turn back where it must
         if b < nb and plan.slew[b]:
             end = b
             while end < nb and plan.slew[end]:
@@ -698,10 +699,10 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
             back = p.slew_between(c, to) if to >= 0 else -1
             if back <= 0:
                 continue
-            clear, moved = _clear_turn(p, desat, end - back, end, lo + t)
-            if not clear:
+            cleared = _clear_turn(p, desat, plan.scan | slew | p.blocked, end - back, end, lo + t)
+            if cleared is None:
                 continue
-            hi = end
+            moved, hi = cleared, end
         else:
             back = 0 if b == nb else t  # the turn back
             hi = b
@@ -714,10 +715,7 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
         after = np.flatnonzero(plan.scan[hi:] | slew[hi:])
         if (before.size and slew[before[-1]]) or (back and after.size and slew[hi + after[0]]):
             continue
-        if moved is not None:
-            d0, d1, new = moved
-            desat[d0:d1] = False
-            desat[new : new + d1 - d0] = True
+        desat = moved
         slew[lo : lo + t] = True
         roll[lo : lo + t] = -1
         roll[lo + t : hi - back] = c
@@ -727,28 +725,53 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
 
 
 def _clear_turn(
-    p: PlanProblem, desat: np.ndarray, lo: int, hi: int, first: int
-) -> tuple[bool, tuple[int, int, int] | None]:
-    """Whether bins ``lo .. hi - 1`` (a turn) can be kept free of desaturations, and the
-    move that does it: a desaturation there (bins ``d0 .. d1 - 1``) to end at ``lo``,
-    inside a charge from ``first``, where it is not forced and the next one stays within
-    the clock's interval of it."""
+    p: PlanProblem, desat: np.ndarray, busy: np.ndarray, lo: int, hi: int, first: int
+) -> np.ndarray | None:
+    """The desaturations with bins ``lo .. hi - 1`` (a turn) free of them, or None where
+    that cannot be: one there (not forced) moves to end at ``lo``, inside a charge from
+    ``first``; each later one that would then fall more than the clock's interval after
+    the one before moves as far earlier, onto bins free of ``busy`` (scans, slews,
+    blackouts), until one needs no move."""
     inside = np.flatnonzero(desat[lo:hi])
     if not inside.size:
-        return True, None
+        return desat
+    nb = p.n_bins
+    forced = set(p.forced_desat_bins)
+
+    def run_at(d0: int) -> int:
+        d1 = d0
+        while d1 < nb and out[d1]:
+            d1 += 1
+        return d1
+
+    out = desat.copy()
     d0 = lo + int(inside[0])
-    d1 = d0
-    while d1 < p.n_bins and desat[d1]:
-        d1 += 1
+    while d0 > 0 and out[d0 - 1]:
+        d0 -= 1  # the whole desaturation, from its start
+    d1 = run_at(d0)
     new = lo - (d1 - d0)
-    if d1 - d0 > p.desat_bins or desat[d1:hi].any() or new < first or desat[new:lo].any():
-        return False, None
-    if any(d0 <= f < d1 for f in p.forced_desat_bins):
-        return False, None
-    later = np.flatnonzero(desat[d1:])
-    if later.size and d1 + int(later[0]) - new > p.desat_max_bins:
-        return False, None
-    return True, (d0, d1, new)
+    if d1 - d0 > p.desat_bins or out[d1:hi].any() or new < first or forced & set(range(d0, d1)):
+        return None
+    out[d0:d1] = False
+    if out[new:lo].any():
+        return None
+    shift = d0 - new
+    out[new:lo] = True
+    prev, k = new, lo
+    while True:
+        later = np.flatnonzero(out[k:])
+        if not later.size:
+            return out
+        n0 = k + int(later[0])
+        n1 = run_at(n0)
+        if n0 - prev <= p.desat_max_bins:
+            return out
+        m0 = n0 - shift
+        if forced & set(range(n0, n1)) or busy[m0 : m0 + n1 - n0].any() or out[m0:n0].any():
+            return None
+        out[n0:n1] = False
+        out[m0 : m0 + n1 - n0] = True
+        prev, k = m0, m0 + n1 - n0
 
 
 def _without_charges(p: PlanProblem, plan: Decisions) -> Decisions:
