@@ -670,9 +670,8 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
     carries the charge on). A stretch that ends in a slew to another state of the source
     turns back to that state instead, ending where the slew did (a desaturation in the way
     moves just before the turn, and later ones with it where the clock needs it:
-    :func:`_clear_turn`). Stretches right after a slew are
-    left alone: a charge is a slew out and back, and two slews need a scan or a charge
-    between."""
+    :func:`_clear_turn`). Stretches right after a slew are left alone: a charge is a slew
+    out and back, and two slews need a scan or a charge between."""
     if not p.charge_home:
         return plan
     nb = p.n_bins
@@ -699,7 +698,9 @@ def add_charges(p: PlanProblem, plan: Decisions) -> Decisions:
             back = p.slew_between(c, to) if to >= 0 else -1
             if back <= 0:
                 continue
-            cleared = _clear_turn(p, desat, plan.scan | slew | p.blocked, end - back, end, lo + t)
+            busy = plan.scan | slew | p.blocked
+            busy[lo : lo + t] = busy[end - back : end] = True  # this charge's own turns
+            cleared = _clear_turn(p, desat, busy, end - back, end, lo + t)
             if cleared is None:
                 continue
             moved, hi = cleared, end
