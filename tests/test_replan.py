@@ -227,6 +227,49 @@ def test_a_repair_ends_a_charge_early_to_turn_back_before_a_blackout(bhex) -> No
     assert not [a for a in done.schedule.of_kind("scan") if a.start_s < t1 and a.end_s > t0]
 
 
+def test_a_repair_keeps_a_charge_that_turns_back_to_the_other_roll(bhex) -> None:  # type: ignore[no-untyped-def]
+    """3C 279 on 10 January charges from 12:15 at roll 180 and turns back from the Sun to
+    roll 0 for the 14:58 scan. A blackout from 14:20 to 14:45, known at 13:00: the repair
+    keeps the charge's start and home roll, ends it sooner, turns back to roll 0 before the
+    blackout (the state the turn reaches, read back from the schedule) and keeps the 14:58
+    scan at roll 0; the day stays valid."""
+    start = datetime(2025, 1, 10, tzinfo=UTC)
+    request = PlanRequest(
+        bhex, "3C279", start, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
+    )
+    planned = plan_horizon(request)
+    s, p, plan = planned.schedules[0], planned.problems[0], planned.result.plans[0]
+    back = decisions_of(s, p)
+    for name in ("roll", "scan", "station", "desat", "slew"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(plan, name), err_msg=name)
+    t0, t1 = 14 * 3600 + 20 * 60, 14 * 3600 + 45 * 60
+    (old,) = [a for a in s.of_kind("charge") if a.start_s < t0 < a.end_s]
+    (turn,) = [
+        a for a in s.of_kind("slew") if a.label == "from sun-pointing" and a.start_s == old.end_s
+    ]
+    assert (old.roll_deg, turn.roll_deg) == (180.0, 0.0) and turn.end_s > t1
+    (next_scan,) = [a for a in s.of_kind("scan") if a.start_s == turn.end_s]
+    h = s.horizon()
+    blackout = parse_event(
+        '{kind="blackout", start_utc=2025-01-10T14:20:00Z, end_utc=2025-01-10T14:45:00Z}',
+        s.scenario,
+        (h.start_utc, h.end_utc),
+    )
+    done = replan(s, [blackout], start.replace(hour=13), 600, time_limit_s=SHORT_LIMIT_S)
+    assert done.method == "repair", done.why
+    assert validate(done.schedule) == []
+    (new,) = [a for a in done.schedule.of_kind("charge") if a.start_s == old.start_s]
+    (new_turn,) = [
+        a
+        for a in done.schedule.of_kind("slew")
+        if a.label == "from sun-pointing" and a.start_s == new.end_s
+    ]
+    assert new.roll_deg == 180.0 and new.end_s < old.end_s
+    assert (new_turn.from_roll_deg, new_turn.roll_deg) == (180.0, 0.0) and new_turn.end_s <= t0
+    assert next_scan in done.schedule.of_kind("scan")
+    assert not [a for a in done.schedule.of_kind("scan") if a.start_s < t1 and a.end_s > t0]
+
+
 def test_a_replan_from_scratch_keeps_the_charge_under_way(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """M87 on 1 July, the array at the Sun all day; a new orbit from 10:00 forces a replan
     from scratch at the charge's middle. The state at the instant is the charge, so the rest
