@@ -282,3 +282,28 @@ def test_validator_battery_is_not_reused_for_another_panel_on_the_same_sky() -> 
     _, fresh = _soc(other, grid, None, states)
     np.testing.assert_allclose(second, fresh)
     assert fresh.min() < first.min()
+
+
+def test_the_validators_battery_is_the_step_by_step_balance() -> None:
+    """The validator's unrolled battery (:func:`battery_levels`) against the balance taken
+    a step at a time: surpluses through the charge limit and efficiency, spilling at
+    capacity; deficits through the discharge efficiency; from below, at and above capacity
+    (a charge carried in may sit there). Agreement to 1e-9 Wh."""
+    from vlbisched.schedules.validate import battery_levels
+
+    bat = Battery(
+        capacity_wh=2000.0, initial_soc=0.8, min_soc=0.3, max_charge_w=600.0,
+        charge_efficiency=0.95, discharge_efficiency=0.9,
+    )  # fmt: skip
+    rng = np.random.default_rng(7)
+    for level0 in (100.0, 1500.0, 2000.0, 2100.0):
+        net = rng.normal(0.0, 900.0, 5000)
+        net[rng.random(5000) < 0.05] = 0.0
+        level, out = level0, [level0]
+        for x in net.tolist():
+            if x >= 0.0:
+                level = min(2000.0, level + min(x, 600.0) * 0.95 * 60.0 / 3600.0)
+            else:
+                level += x / 0.9 * 60.0 / 3600.0
+            out.append(level)
+        np.testing.assert_allclose(battery_levels(net, level0, bat, 60.0), out, rtol=0, atol=1e-9)

@@ -235,18 +235,27 @@ def _soc(
         if schedule.state_in.soc_wh is None
         else schedule.state_in.soc_wh
     )
-    hours = STEP_S / 3600.0
-    soc = np.empty(t.size + 1)
-    soc[0] = level
-    for k, net in enumerate((gen - use).tolist()):
-        if net >= 0.0:
-            level = min(
-                bat.capacity_wh, level + min(net, bat.max_charge_w) * bat.charge_efficiency * hours
-            )
-        else:
-            level += net / bat.discharge_efficiency * hours
-        soc[k + 1] = level
-    return np.append(t, h.duration_s), soc
+    return np.append(t, h.duration_s), battery_levels(gen - use, level, bat, STEP_S)
+
+
+def battery_levels(net_w: np.ndarray, level_wh: float, bat: Any, step_s: float) -> np.ndarray:
+    """Charge (Wh) at each step's start and at the end, from ``level_wh``, through steps of
+    ``step_s`` with net supply ``net_w``: a surplus enters through the charge limit and
+    efficiency and fills the battery at most to its capacity (the rest spills), a deficit
+    is drawn through the discharge efficiency. The step ``x -> min(cap_k, x + g_k)``
+    (``cap_k`` infinite on a deficit) unrolls to ``S_k + min(x_0, min_{j <= k} (cap_j -
+    S_j))`` with ``S`` the running sum of the ``g``: one pass of sums, not a loop."""
+    hours = step_s / 3600.0
+    net = np.asarray(net_w, dtype=np.float64)
+    charging = net >= 0.0
+    gain = np.where(
+        charging,
+        np.minimum(net, bat.max_charge_w) * bat.charge_efficiency * hours,
+        net / bat.discharge_efficiency * hours,
+    )
+    total = np.cumsum(gain)
+    room = np.minimum.accumulate(np.where(charging, bat.capacity_wh - total, np.inf))
+    return np.concatenate(([level_wh], total + np.minimum(level_wh, room)))
 
 
 def validate(
