@@ -797,7 +797,7 @@ def test_a_window_holds_the_battery_only_where_a_decision_inside_can_break_it() 
     # load) keep the floor holds no charge state; one where scanning drains the battery
     # past it holds them. Both have the whole model's optimum. Generous: the net supply is
     # positive whatever a bin does. Tight: the idle day keeps the floor, but at most one
-    # bin of scans does.
+    # bin of scans does. The same holds for the whole model (the window is the horizon).
     from ortools.sat.python import cp_model
 
     from vlbisched.planning.planner import _bin_variables, _Model, _Structure, _window_model
@@ -825,7 +825,9 @@ def test_a_window_holds_the_battery_only_where_a_decision_inside_can_break_it() 
         mod, _ = best(p)  # the same variables, without the idle rule
         m = mod.m
         win = _window_model(m, _Structure(m), [mod], [_bin_variables(mod)], values, range(NB))
-        soc = {v.index for v in mod.soc}
+        # The whole model holds the battery only where a decision can break it, too.
+        assert (mod.soc is not None) == binds
+        soc = {v.index for v in mod.soc or []}
         rows = win.model.proto.constraints
         held = {i for ct in rows if ct.has_linear() for i in ct.linear.vars if i in soc}
         assert bool(held) == binds

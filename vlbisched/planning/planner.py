@@ -517,6 +517,11 @@ class _Model:
         if e.eff_out < e.eff_in:
             raise ValueError("the battery model needs eff_out >= eff_in (efficiencies at most 1)")
         nb, nr = p.n_bins, len(p.roll_states)
+        if _battery_holds(self, e.soc0, range(nb), e.floor):
+            # No plan can take the battery to its floor (most days pointed at M87): its
+            # rows would only cost building and presolve.
+            self.soc = None
+            return
         lits = self.lits("power")
         soc = [m.new_int_var(0, e.cap, f"soc_b{b}") for b in range(nb + 1)]
         self.soc_steps: list[list[int]] = []  # each bin's charge update, by constraint index
