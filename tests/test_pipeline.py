@@ -101,6 +101,27 @@ def test_a_phase_reports_the_least_bound_it_knows(bhex) -> None:  # type: ignore
     assert all(ph["value"] <= ph["bound"] for ph in result.phases)
 
 
+def test_a_day_a_bin_of_data_short_is_proven_after_the_edge_search(bhex) -> None:  # type: ignore[no-untyped-def]
+    # M87* on 2025-03-14: greedy's slew to the roll of the 19:15 scan ends a minute after
+    # that scan's data begins, within planner.tie_break_gap of the bound, so the whole
+    # model is not searched. The edge search moves the slew a minute earlier: one more bin
+    # of data, both phases proven, the same cells, valid.
+    from vlbisched.planning.problem import score
+
+    plan = plan_horizon(PlanRequest(bhex, "M87", "2025-03-14", 1.0, time_limit_s=SHORT_LIMIT_S))
+    cells, tie = plan.result.phases
+    assert cells["status"] == tie["status"] == "OPTIMAL" and tie["value"] == tie["bound"]
+    assert tie["edge_search"]["status"] == "OPTIMAL" and plan.valid
+    (p,) = plan.problems
+    got, greedy = plan.result.plans[0], plan.greedy.plans[0]
+    assert plan.result.objective == plan.greedy.objective
+    assert got.data.sum() == greedy.data.sum() + 1
+    assert (
+        score(p, got)["weighted_long_baseline_minutes"]
+        >= score(p, greedy)["weighted_long_baseline_minutes"]
+    )
+
+
 def test_a_horizon_proven_without_a_search_reads_no_window_structure(  # type: ignore[no-untyped-def]
     bhex, monkeypatch
 ) -> None:

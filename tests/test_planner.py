@@ -541,3 +541,27 @@ def test_a_cell_off_a_long_visible_baseline_is_refused() -> None:
     a.long[0, 3] = False
     with pytest.raises(ValueError, match="cell must be -1 where a baseline is not long"):
         tiny(a)
+
+
+def test_a_tie_break_short_of_its_bound_is_searched_at_the_scan_edges() -> None:
+    # A 4-bin budget; cell 0 at bins 6-7, data worth 1 a bin at bins 6-13. The start scans
+    # 4-7: the cell, but 2 bins of data where 4 are reachable. Within a tie-break gap that
+    # skips the whole model's search, the edge search frees the bins around where the start
+    # and the best runs of data differ, the rest fixed, and reaches the bound: 4 bins.
+    from dataclasses import replace
+
+    a = arrays()
+    a.scan_ok[0, 2:21] = a.link_ok[0, 0, 2:21] = True
+    put_cells(a, 0, [6, 7], [0, 0])
+    a.visible[0, 6:14] = True
+    uv = np.zeros((1, NB), np.int64)
+    uv[0, 6:14] = 1
+    p = tiny(a, budget_bins=4, uv_weight=uv)
+    p = replace(p, settings=replace(p.settings, tie_break_gap=0.6))
+    result = solve(p, hints=[scanning(range(4, 8))])
+    cells, tie = result.phases
+    assert cells["status"] == "OPTIMAL" and result.objective == 1.0
+    assert tie["status"] == "OPTIMAL" and tie["value"] == tie["bound"] == 4 * tidy_scale([p])
+    assert tie["edge_search"]["status"] == "OPTIMAL"
+    scan = np.flatnonzero(result.plans[0].scan)
+    assert scan.size == 4 and set(scan) <= set(range(6, 14)) and {6, 7} & set(scan)

@@ -219,15 +219,18 @@ def test_target_data_needs_a_recent_calibrator() -> None:
 
 
 def test_the_day_opens_on_a_fringe_finder() -> None:
-    # A (target) all day, B a fringe finder at bins 10-13: nothing of A before B; B 10-13,
-    # slew 14-15, A 16-23: 12 cells (A alone would give 24).
+    # A (target) all day, B a fringe finder at bins 10-13: nothing of A before B; B from
+    # 10 (to 12 or 13), a 2-bin slew, A to the end: 12 cells (A alone would give 24), and
+    # 12 bins of data either way.
     p = two_sources(
         range(NB), range(10, 14), source_roles=("target", "fringe_finder"), fringe_first=True
     )
     r = solve(p)
     assert_optimal(r, 12.0)
     d = r.plans[0]
-    assert np.flatnonzero(d.scan)[0] == 10 and _source_bins(d, 1).tolist() == [10, 11, 12, 13]
+    b, a = _source_bins(d, 1), _source_bins(d, 0)
+    assert np.flatnonzero(d.scan)[0] == 10 and b.tolist() in ([10, 11, 12], [10, 11, 12, 13])
+    assert a.tolist() == list(range(b[-1] + 3, NB))
     g = greedy_result([p]).plans[0]
     first = np.flatnonzero(g.scan)
     assert first.size == 0 or first[0] in _source_bins(g, 1)

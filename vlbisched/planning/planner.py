@@ -57,6 +57,7 @@ from vlbisched.planning.problem import (
     forced_scan_bins,
     legal_scan_bins,
     rest_mask,
+    runs,
     scan_runs_bound,
     score,
     window_cell_bound,
@@ -975,11 +976,25 @@ def solve(
             floor = cap
             best = list(hints)
             continue
+        edge_search: dict[str, Any] | None = None
         if not is_cells and not couplings and best is not None:
             # Where the start is already within the gap of a bound known without a search
             # (on most days: greedy takes each day's best data bins), none is needed.
             cover = floor is not None and floor >= every + SPACE_SPACE_WEIGHT * len(pairs.cells)
             known = _data_phase_bound(m, models, cover)
+            if known is not None and known[0] < known[1] and not windows:
+                # Short of the bound: first re-optimise where the bound's runs leave the plan.
+                t1 = time.perf_counter()
+                edges = _edge_search(m, models, expr, known[0], settings, limit / 3)
+                if edges is not None:
+                    polished, edge_search = edges
+                    edge_search["solve_time_s"] = round(time.perf_counter() - t1, 3)
+                    wall_stop |= bool(edge_search.pop("capped"))
+                    if polished is not None:
+                        m.clear_hints()
+                        _write_hint(m, list(polished), list(polished.values()))
+                        filled = [_extract(mod, Solution(polished)) for mod in models]
+                        known = _data_phase_bound(m, models, cover)
             # Relative to the bound, or absolute under 1 (CP-SAT's convention).
             if known is not None and known[1] - known[0] > gap * max(abs(known[1]), 1):
                 known_bound = known[1]  # for a window search to report
@@ -1002,10 +1017,13 @@ def solve(
                         ),
                     }
                 )
+                if edge_search is not None:
+                    phases[-1]["solve_time_s"] = edge_search["solve_time_s"]
+                    phases[-1]["edge_search"] = edge_search
                 if start_value < data_bound:
                     phases[-1]["note"] = (
                         f"stopped within planner.tie_break_gap = {gap:g} of its bound, "
-                        "with no search"
+                        + ("with no search" if edge_search is None else "after the edge search")
                     )
                 continue
         # The phase's bound known without a search, if any: the cell cap, or the one the
@@ -1098,6 +1116,8 @@ def solve(
                 "branches": solver.num_branches,
             }
         )
+        if edge_search is not None:
+            phases[-1]["edge_search"] = edge_search
         if within:
             phases[-1]["note"] = f"stopped within planner.tie_break_gap = {gap:g} of its bound"
         if k > 0 and fill:
@@ -1938,6 +1958,56 @@ def _solve_fixed(
 def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> bool:
     """Whether the model's hint, every per-bin decision fixed to it, satisfies the model."""
     return _solve_fixed(m, models, settings)[1] in ("OPTIMAL", "FEASIBLE")
+
+
+def _edge_search(
+    m: cp_model.CpModel, models: list[_Model], expr: Any, start: int, settings: Any, limit_s: float
+) -> tuple[dict[int, int] | None, dict[str, Any]] | None:
+    """The second phase re-optimised where the model's hint (a plan worth ``start``) and
+    the best runs of weighted data (:meth:`_Model.data_bound`) do not scan alike, every
+    other bin's decisions fixed: each such stretch widened by the minimum scan and the
+    longest slew (a scan's edge moves with the slew before it), all of them in one model,
+    so that a bin of the day's budget may move from one scan to another. On the days whose
+    greedy start stops short of the bound, the search that the whole model's tree search
+    did not finish in its share (2025-03-14: one bin of data, the slew before a scan a
+    minute early). Returns the plan found (by proto index; None if no better one) and the
+    search's figures; None where plan and runs agree or the hint is not complete."""
+    values = hint_values(m)
+    free = np.zeros(models[0].p.n_bins, bool)
+    for mod in models:
+        p = mod.p
+        try:
+            plan = _extract(mod, Solution(values))
+        except KeyError:
+            return None
+        found: list[Any] = []
+        scan_runs_bound(p, mod.data_weights(), runs_out=found)
+        assert p.slew_matrix is not None  # filled in by __post_init__
+        pad = max(p.min_scan_bins, 1) + int(np.max(p.slew_matrix, initial=0))
+        for a, b in runs(plan.scan != found[0].any(axis=0)):
+            free[max(0, a - pad) : b + pad] = True
+    if not free.any():
+        return None
+    sub = m.clone()
+    sub.maximize(expr)
+    _fix_bins(sub, [_bin_variables(mod) for mod in models], values, np.flatnonzero(~free).tolist())
+    # The charge before the first free bin follows from fixed decisions: the most they allow.
+    first = int(np.argmax(free))
+    before = [v.index for mod in models if mod.soc is not None for v in mod.soc[: first + 1]]
+    _fix(sub, values, before)
+    solver = _window_solver(settings, limit_s, 0.0, False)
+    status = solver.status_name(solver.solve(sub))
+    work: dict[str, Any] = {
+        "bins": int(free.sum()),
+        "status": status,
+        "deterministic_time_s": round(solver.deterministic_time, 3),
+        "branches": solver.num_branches,
+        "capped": _wall_capped(solver, status),
+    }
+    if status in ("OPTIMAL", "FEASIBLE") and solver.objective_value > start:
+        work["value"] = solver.objective_value
+        return dict(enumerate(solver.response_proto.solution)), work
+    return None, work
 
 
 def _data_phase_bound(
