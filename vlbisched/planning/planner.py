@@ -1960,13 +1960,19 @@ def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> 
     return _solve_fixed(m, models, settings)[1] in ("OPTIMAL", "FEASIBLE")
 
 
+#: bins beyond the longest slew that the edge search frees on either side of a stretch
+#: where plan and bound differ (2, against the minimum scan: the same proofs on 12 season
+#: days, 0.30 s a day rather than 0.46 s)
+EDGE_MARGIN_BINS = 2
+
+
 def _edge_search(
     m: cp_model.CpModel, models: list[_Model], expr: Any, start: int, settings: Any, limit_s: float
 ) -> tuple[dict[int, int] | None, dict[str, Any]] | None:
     """The second phase re-optimised where the model's hint (a plan worth ``start``) and
     the best runs of weighted data (:meth:`_Model.data_bound`) do not scan alike, every
-    other bin's decisions fixed: each such stretch widened by the minimum scan and the
-    longest slew (a scan's edge moves with the slew before it), all of them in one model,
+    other bin's decisions fixed: each such stretch widened by the longest slew and
+    :data:`EDGE_MARGIN_BINS` (a scan's edge moves with the slew before it), all in one model,
     so that a bin of the day's budget may move from one scan to another. On the days whose
     greedy start stops short of the bound, the search that the whole model's tree search
     did not finish in its share (2025-03-14: one bin of data, the slew before a scan a
@@ -1983,7 +1989,7 @@ def _edge_search(
         found: list[Any] = []
         scan_runs_bound(p, mod.data_weights(), runs_out=found)
         assert p.slew_matrix is not None  # filled in by __post_init__
-        pad = max(p.min_scan_bins, 1) + int(np.max(p.slew_matrix, initial=0))
+        pad = int(np.max(p.slew_matrix, initial=0)) + EDGE_MARGIN_BINS
         for a, b in runs(plan.scan != found[0].any(axis=0)):
             free[max(0, a - pad) : b + pad] = True
     if not free.any():
