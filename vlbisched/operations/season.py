@@ -178,7 +178,12 @@ def _field_by_source(plan: Plan) -> dict[str, dict[str, float | None]]:
 
 def _day_metrics(plan: Plan) -> dict[str, float | None]:
     """Filling fraction, largest gap and beam of every (u,v) point a day of one source
-    takes: space-ground of each spacecraft, and space-space where both take data (mid-bin)."""
+    takes: space-ground of each spacecraft, and space-space where both take data (mid-bin).
+    One spacecraft alone: its schedule's own, which are those points."""
+    if len(plan.schedules) == 1 and not plan.couplings:
+        mt = plan.schedules[0].metrics
+        if all(k in mt for k in FIELD_COLUMNS):
+            return {k: mt[k] for k in FIELD_COLUMNS}
     us, vs = [], []
     for p, d in zip(plan.problems, plan.result.plans, strict=True):
         assert p.u_glambda is not None and p.v_glambda is not None
