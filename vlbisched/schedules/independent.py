@@ -474,11 +474,15 @@ def _unit(v: FloatArray) -> FloatArray:
 
 
 def _angle_deg(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Angle between vectors along axis 0; atan2 keeps it exact near 0 and 180 deg."""
-    a, b = np.broadcast_arrays(a, b)
-    sin = np.linalg.norm(np.cross(a, b, axis=0), axis=0)
-    cos = np.sum(a * b, axis=0)
-    return np.degrees(np.arctan2(sin, cos))
+    """Angle between vectors along axis 0; atan2 keeps it exact near 0 and 180 deg. The
+    cross and dot products written out by component (``np.cross`` along axis 0 copies both
+    arrays twice: a third of the check's geometry)."""
+    a0, a1, a2 = a[0], a[1], a[2]
+    b0, b1, b2 = b[0], b[1], b[2]
+    cx, cy, cz = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    sin = np.sqrt(cx * cx + cy * cy + cz * cz)
+    cos = a0 * b0 + a1 * b1 + a2 * b2
+    return np.asarray(np.degrees(np.arctan2(sin, cos)))
 
 
 def _fixed_angle_deg(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
