@@ -733,6 +733,23 @@ class _Model:
             current = both
         return changes
 
+    @cached_property
+    def data_runs(self) -> tuple[int, list[Any], np.ndarray]:
+        """The best runs of scan bins at :meth:`data_weights` (:func:`scan_runs_bound`):
+        their value, the best value with each bin not scanned (per budget used), and their
+        bins (sources, bins). Read by the second phase's bound and the edge search."""
+        idle: list[Any] = []
+        found: list[Any] = []
+        value = scan_runs_bound(self.p, self.data_weights(), runs_out=found, idle_out=idle)
+        return value, idle, found[0]
+
+    @cached_property
+    def forced_scans(self) -> np.ndarray:
+        """The bins every choice of :attr:`data_runs` reaching their value scans
+        (:func:`forced_scan_bins`)."""
+        value, idle, _ = self.data_runs
+        return forced_scan_bins(self.p, self.data_weights(), (value, idle))[1]
+
     def data_weights(self) -> np.ndarray:
         """(sources, bins): what a scan bin on each source can be worth in weighted data:
         the most a data literal holds there, where a legal scan can reach it."""
@@ -750,7 +767,7 @@ class _Model:
         """An upper bound on :meth:`time_expr`: the best runs of scan bins within each
         day's budget (:func:`scan_runs_bound`) at :meth:`data_weights` (at most one source
         a bin carries data, and only scan bins do)."""
-        return scan_runs_bound(self.p, self.data_weights())
+        return self.data_runs[0]
 
 
 # Only the deterministic limit should end a search, so that a plan does not depend on the
@@ -1986,11 +2003,9 @@ def _edge_search(
             plan = _extract(mod, Solution(values))
         except KeyError:
             return None
-        found: list[Any] = []
-        scan_runs_bound(p, mod.data_weights(), runs_out=found)
         assert p.slew_matrix is not None  # filled in by __post_init__
         pad = int(np.max(p.slew_matrix, initial=0)) + EDGE_MARGIN_BINS
-        for a, b in runs(plan.scan != found[0].any(axis=0)):
+        for a, b in runs(plan.scan != mod.data_runs[2].any(axis=0)):
             free[max(0, a - pad) : b + pad] = True
     if not free.any():
         return None
@@ -2048,11 +2063,7 @@ def _data_phase_bound(
         return None
     data_value = sum(data_values)
     weights = [mod.data_weights() for mod in models]
-    idles: list[list[Any]] = [[] for _ in models]
-    most = [
-        scan_runs_bound(mod.p, w, idle_out=idle)
-        for mod, w, idle in zip(models, weights, idles, strict=True)
-    ]
+    most = [mod.data_runs[0] for mod in models]
     data = plain = sum(most)
     if cover and data_value < plain:
         # What the cells cost: the best runs leave out cells the first phase keeps.
@@ -2065,8 +2076,8 @@ def _data_phase_bound(
         slews, desats = 0, sum(mod.fewest_desats() for mod in models)
     else:
         slews, desats = 0, 0
-        for mod, w, v, idle in zip(models, weights, most, idles, strict=True):
-            scanned = forced_scan_bins(mod.p, w, (v, idle))[1]
+        for mod in models:
+            scanned = mod.forced_scans
             slews += mod.fewest_slews(scanned)
             desats += mod.fewest_desats(scanned)
     bound = scale * data - slews - desats
