@@ -142,19 +142,21 @@ class _Model:
         return [self.families[family]]
 
     def _variables(self) -> None:
+        # Variables are unnamed (but for the families, which explain reads): naming some
+        # 20,000 a day cost 40 ms of each day's build, and nothing reads the names.
         p, m = self.p, self.m
         nr, ns, nb = len(p.roll_states), len(p.stations), p.n_bins
-        self.att = [[m.new_bool_var(f"att_r{r}_b{b}") for b in range(nb)] for r in range(nr)]
-        self.slew = [m.new_bool_var(f"slew_b{b}") for b in range(nb)]
-        self.scan = [[m.new_bool_var(f"scan_r{r}_b{b}") for b in range(nb)] for r in range(nr)]
+        self.att = [[m.new_bool_var("") for _ in range(nb)] for _ in range(nr)]
+        self.slew = [m.new_bool_var("") for _ in range(nb)]
+        self.scan = [[m.new_bool_var("") for _ in range(nb)] for _ in range(nr)]
         self.link: dict[tuple[int, int, int], cp_model.IntVar] = {}
         for r in range(nr):
             for s in range(ns):
                 for b in np.flatnonzero(p.link_ok[r, s]).tolist():
-                    self.link[(r, s, b)] = m.new_bool_var(f"link_r{r}_s{s}_b{b}")
-        self.desat = [m.new_bool_var(f"desat_b{b}") for b in range(nb)]
+                    self.link[(r, s, b)] = m.new_bool_var("")
+        self.desat = [m.new_bool_var("") for _ in range(nb)]
         self.pointing = [sum(self.scan[r][b] for r in range(nr)) for b in range(nb)]
-        self.on = [m.new_bool_var(f"pointing_b{b}") for b in range(nb)]
+        self.on = [m.new_bool_var("") for _ in range(nb)]
         for b in range(nb):
             m.add(self.pointing[b] == self.on[b])
         by_bin: dict[int, list[cp_model.IntVar]] = {b: [] for b in range(nb)}
@@ -184,7 +186,7 @@ class _Model:
             m.add_exactly_one([*(self.att[r][b] for r in range(nr)), self.slew[b]])
             for r in range(nr):
                 m.add_implication(self.scan[r][b], self.att[r][b])
-        starts = [m.new_bool_var(f"slew_start_b{b}") for b in range(nb)]
+        starts = [m.new_bool_var("") for _ in range(nb)]
         self.last: list[list[cp_model.IntVar]] = []
         self.slew_run: list[cp_model.IntVar] = []
         if p.uniform_slews:
@@ -239,8 +241,8 @@ class _Model:
         p, m = self.p, self.m
         nr, nb = len(p.roll_states), p.n_bins
         dmax = int(p.slew_matrix.max()) if p.slew_matrix is not None else p.slew_bins
-        last = [[m.new_bool_var(f"last_r{r}_b{b}") for b in range(nb)] for r in range(nr)]
-        run = [m.new_int_var(0, dmax, f"slew_run_b{b}") for b in range(nb)]
+        last = [[m.new_bool_var("") for _ in range(nb)] for _ in range(nr)]
+        run = [m.new_int_var(0, dmax, "") for _ in range(nb)]
         r0 = p.initial_state()
         for b in range(nb):
             if b == 0:
@@ -287,7 +289,7 @@ class _Model:
         charging: list[Any] = [0] * nb
         if p.charge_home:
             for b in range(nb):
-                c = m.new_bool_var(f"charging_b{b}")
+                c = m.new_bool_var("")
                 m.add(c == sum(self.att[r][b] for r in p.charge_states))
                 charging[b] = c
             # A horizon starts pointing unless it carries a charge in (then it starts in
@@ -309,7 +311,7 @@ class _Model:
         # No back-to-back slews: a slew joins two rolls a scan uses, so between two slews
         # there is a scan. ``scanned[b]`` may hold only if a scan bin came after the last
         # slew, up to bin b; a slew may start only where it holds (the horizon start counts).
-        scanned = [m.new_bool_var(f"scanned_since_slew_b{b}") for b in range(nb)]
+        scanned = [m.new_bool_var("") for _ in range(nb)]
         for b in range(nb):
             m.add_implication(scanned[b], self.slew[b].Not())
             if b >= 1:
@@ -331,7 +333,7 @@ class _Model:
         on = self.on
         starts = []
         for b in range(nb):
-            st = m.new_bool_var(f"scan_start_b{b}")
+            st = m.new_bool_var("")
             # st == on[b] and not on[b - 1]
             if b == 0:
                 m.add(st == on[0])
@@ -340,7 +342,7 @@ class _Model:
                 m.add_implication(st, on[b - 1].Not())
                 m.add_bool_or([on[b].Not(), on[b - 1], st])
             starts.append(st)
-        count = [m.new_int_var(0, nb, f"scan_count_b{b}") for b in range(nb + 1)]
+        count = [m.new_int_var(0, nb, "") for _ in range(nb + 1)]
         m.add(count[0] == 0)
         for b in range(nb):
             m.add(count[b + 1] == count[b] + on[b])
@@ -396,7 +398,7 @@ class _Model:
             if not self.data_lits[b] and not p.record_block_bins:
                 _when(m.add(self.on[b] == 0), lits)
                 continue
-            gap_bin = m.new_bool_var(f"no_data_b{b}")
+            gap_bin = m.new_bool_var("")
             m.add(nodata[b] == gap_bin)
             self.gap_bins[b] = gap_bin
             if b == 0 or b == nb - 1 or (g == 0 and not p.record_block_bins):
@@ -430,7 +432,7 @@ class _Model:
         if not block:
             return
         lits = self.lits("record_blocks")
-        rest = [m.new_bool_var(f"rest_b{b}") for b in range(nb)]
+        rest = [m.new_bool_var("") for _ in range(nb)]
         for b in range(nb):
             if self.data_lits[b]:
                 _when(m.add(rest[b] + sum(self.data_lits[b]) <= 1), lits)
@@ -445,7 +447,7 @@ class _Model:
         for b in range(nb - block):
             _when(m.add(sum(rest[b : b + block + 1]) >= 1), lits)
         for b, gap_bin in self.gap_bins.items():
-            c = m.new_bool_var(f"calibration_b{b}")
+            c = m.new_bool_var("")
             m.add_implication(c, gap_bin)
             m.add_implication(c, rest[b])
             m.add_bool_or([gap_bin.Not(), rest[b].Not(), c])
@@ -459,7 +461,7 @@ class _Model:
         p, m = self.p, self.m
         nb, d, gap = p.n_bins, p.desat_bins, p.desat_max_bins
         lits = self.lits("desats")
-        starts = [m.new_bool_var(f"desat_start_b{b}") for b in range(nb)]
+        starts = [m.new_bool_var("") for _ in range(nb)]
         for b in range(nb):
             window = [starts[b - i] for i in range(d) if b - i >= 0]
             m.add(self.desat[b] == sum(window))
@@ -470,7 +472,7 @@ class _Model:
         # -since) included; a deadline at or after the horizon end is the next horizon's,
         # which carries the clock. Written with prefix counts (count[b] = starts before b),
         # so each window is a two-term constraint with the same relaxation as the sliding sum.
-        count = [m.new_int_var(0, nb, f"desat_count_b{b}") for b in range(nb + 1)]
+        count = [m.new_int_var(0, nb, "") for _ in range(nb + 1)]
         m.add(count[0] == 0)
         for b in range(nb):
             m.add(count[b + 1] == count[b] + starts[b])
@@ -524,7 +526,7 @@ class _Model:
             self.soc = None
             return
         lits = self.lits("power")
-        soc = [m.new_int_var(0, e.cap, f"soc_b{b}") for b in range(nb + 1)]
+        soc = [m.new_int_var(0, e.cap, "") for _ in range(nb + 1)]
         self.soc_steps: list[list[int]] = []  # each bin's charge update, by constraint index
         m.add(soc[0] == e.soc0)
         # Python integers, not numpy scalars read bin by bin: the same coefficients.
@@ -588,7 +590,7 @@ class _Model:
                     _when(m.add(total >= need), lits)
 
         def prefix(expr: list[Any], name: str) -> list[cp_model.IntVar]:
-            count = [m.new_int_var(0, nb, f"{name}_b{b}") for b in range(nb + 1)]
+            count = [m.new_int_var(0, nb, "") for _ in range(nb + 1)]
             m.add(count[0] == 0)
             for b in range(nb):
                 m.add(count[b + 1] == count[b] + expr[b])
@@ -652,7 +654,7 @@ class _Model:
                 data = [v for b in bins for v in lits[b]]
                 if not data:
                     continue
-                y = m.new_bool_var(f"cell_c{c}_t{k}")
+                y = m.new_bool_var("")
                 m.add_bool_or(data).only_enforce_if(y)
                 per_cell.setdefault(c, []).append(y)
                 terms.append((int(p.weights[k]), y))
@@ -834,7 +836,7 @@ class _Couplings:
                 da, db = ma.data_lits[b], mb.data_lits[b]
                 if c.cell[b] < 0 or not da or not db:
                     continue
-                z = m.new_bool_var(f"both_s{c.a}_s{c.b}_b{b}")
+                z = m.new_bool_var("")
                 m.add(z <= sum(da))
                 m.add(z <= sum(db))
                 both[b] = z
@@ -842,7 +844,7 @@ class _Couplings:
             for cell in np.unique(c.cell[c.cell >= 0]).tolist():
                 lits = [both[b] for b in np.flatnonzero(c.cell == cell).tolist() if b in both]
                 if lits:
-                    y = m.new_bool_var(f"ss_cell_s{c.a}_s{c.b}_c{cell}")
+                    y = m.new_bool_var("")
                     m.add_bool_or(lits).only_enforce_if(y)
                     self.cells.append(y)
                     self.cell_bins.append(
