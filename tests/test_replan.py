@@ -89,6 +89,14 @@ def test_repair_keeps_the_prefix_byte_for_byte(outage_replan) -> None:  # type: 
     assert validate(new) == []
 
 
+def test_a_repair_does_not_search_the_scan_edges(outage_replan) -> None:  # type: ignore[no-untyped-def]
+    # The reference day's repair stops its tie-break within the gap: the edge search, which
+    # proves it, cost 2 s of a repair that must take about 1 s.
+    _, _, done = outage_replan
+    tie = done.schedule.solver.phases[-1]
+    assert done.method == "repair" and "proof" in tie and "edge_search" not in tie
+
+
 def test_repair_reaches_the_from_scratch_objective(outage_replan, scratch_replan) -> None:  # type: ignore[no-untyped-def]
     """The day's weighted cells, counted once over the whole day: the repair knows the
     cells the kept part took, from scratch counts them again in the rest."""

@@ -1001,8 +1001,9 @@ def solve(
             # (on most days: greedy takes each day's best data bins), none is needed.
             cover = floor is not None and floor >= every + SPACE_SPACE_WEIGHT * len(pairs.cells)
             known = _data_phase_bound(m, models, cover)
-            if known is not None and known[0] < known[1] and not windows:
-                # Short of the bound: first re-optimise where the bound's runs leave the plan.
+            if known is not None and known[0] < known[1] and not windows and not fixed:
+                # Short of the bound: first re-optimise where the bound's runs leave the plan
+                # (not in a repair, which must be quick: 2 s of the reference day's).
                 t1 = time.perf_counter()
                 edges = _edge_search(m, models, expr, known[0], settings, limit / 3)
                 if edges is not None:
