@@ -122,6 +122,20 @@ def test_a_day_a_bin_of_data_short_is_proven_after_the_edge_search(bhex) -> None
     )
 
 
+def test_the_edge_search_leaves_no_desaturation_the_clock_does_not_need(bhex) -> None:  # type: ignore[no-untyped-def]
+    # Sgr A* on 2025-03-26: greedy desaturates at 11:59, just before the slew to the 12:25
+    # scan, so the clock needs a second at 23:45. Its scans are the best runs of data, so
+    # the edge search frees its slews and desaturations: the slew goes first and the one
+    # desaturation at 12:00 lasts the day, both phases proven, valid (at the season's 4 s
+    # limit: the edge search takes 0.17 of its 0.33 deterministic seconds).
+    plan = plan_horizon(PlanRequest(bhex, "SgrA", "2025-03-26", 1.0, time_limit_s=4.0))
+    cells, tie = plan.result.phases
+    assert cells["status"] == tie["status"] == "OPTIMAL" and plan.valid
+    assert tie["edge_search"]["status"] == "OPTIMAL"
+    assert plan.greedy.plans[0].desat.sum() == 2 * plan.problems[0].desat_bins
+    assert plan.schedules[0].metrics["desaturations"] == 1
+
+
 def test_a_horizon_proven_without_a_search_reads_no_window_structure(  # type: ignore[no-untyped-def]
     bhex, monkeypatch
 ) -> None:

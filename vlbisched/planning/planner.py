@@ -1005,7 +1005,9 @@ def solve(
                 # Short of the bound: first re-optimise where the bound's runs leave the plan
                 # (not in a repair, which must be quick: 2 s of the reference day's).
                 t1 = time.perf_counter()
-                edges = _edge_search(m, models, expr, known[0], settings, limit / 3)
+                edges = _edge_search(
+                    m, models, expr, known[0], settings, EDGE_LIMIT_SHARE * limit / 3
+                )
                 if edges is not None:
                     polished, edge_search = edges
                     edge_search["solve_time_s"] = round(time.perf_counter() - t1, 3)
@@ -1984,6 +1986,11 @@ def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> 
 #: where plan and bound differ (2, against the minimum scan: the same proofs on 12 season
 #: days, 0.30 s a day rather than 0.46 s)
 EDGE_MARGIN_BINS = 2
+#: the largest share of the horizon the edge search frees; more is no neighbourhood (Sgr A*
+#: on 2025-03-20, its 13 slews and charge turns: 927 of 1440 bins, 14 s unproven)
+EDGE_MAX_SHARE = 0.25
+#: the edge search's share of the second phase's deterministic limit
+EDGE_LIMIT_SHARE = 0.25
 
 
 def _edge_search(
@@ -1993,11 +2000,15 @@ def _edge_search(
     the best runs of weighted data (:meth:`_Model.data_bound`) do not scan alike, every
     other bin's decisions fixed: each such stretch widened by the longest slew and
     :data:`EDGE_MARGIN_BINS` (a scan's edge moves with the slew before it), all in one model,
-    so that a bin of the day's budget may move from one scan to another. On the days whose
-    greedy start stops short of the bound, the search that the whole model's tree search
-    did not finish in its share (2025-03-14: one bin of data, the slew before a scan a
-    minute early). Returns the plan found (by proto index; None if no better one) and the
-    search's figures; None where plan and runs agree or the hint is not complete."""
+    so that a bin of the day's budget may move from one scan to another. Where they scan
+    alike (only the tie-break falls short), the stretches are the plan's slews and
+    desaturations, widened by a desaturation more (Sgr A* on 2025-03-26: the slew before
+    the 12:25 scan earlier, one desaturation rather than two). On the days whose greedy
+    start stops short of the bound, the search that the whole model's tree search did not
+    finish in its share (2025-03-14: one bin of data, the slew before a scan a minute
+    early). Returns the plan found (by proto index; None if no better one) and the search's
+    figures; None where nothing differs, where that is more than :data:`EDGE_MAX_SHARE` of
+    the horizon, or where the hint is not complete."""
     values = hint_values(m)
     free = np.zeros(models[0].p.n_bins, bool)
     for mod in models:
@@ -2008,9 +2019,13 @@ def _edge_search(
             return None
         assert p.slew_matrix is not None  # filled in by __post_init__
         pad = int(np.max(p.slew_matrix, initial=0)) + EDGE_MARGIN_BINS
-        for a, b in runs(plan.scan != mod.data_runs[2].any(axis=0)):
+        differ = plan.scan != mod.data_runs[2].any(axis=0)
+        if not differ.any():
+            differ = plan.desat | plan.slew
+            pad += p.desat_bins
+        for a, b in runs(differ):
             free[max(0, a - pad) : b + pad] = True
-    if not free.any():
+    if not free.any() or free.sum() > EDGE_MAX_SHARE * free.size:
         return None
     sub = m.clone()
     sub.maximize(expr)
