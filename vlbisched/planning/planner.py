@@ -1986,9 +1986,9 @@ def _hint_feasible(m: cp_model.CpModel, models: list[_Model], settings: Any) -> 
 #: where plan and bound differ (2, against the minimum scan: the same proofs on 12 season
 #: days, 0.30 s a day rather than 0.46 s)
 EDGE_MARGIN_BINS = 2
-#: the largest share of the horizon the edge search frees; more is no neighbourhood (Sgr A*
-#: on 2025-03-20, its 13 slews and charge turns: 927 of 1440 bins, 14 s unproven)
-EDGE_MAX_SHARE = 0.25
+#: the most time the edge search frees; more is no neighbourhood (Sgr A* on 2025-03-20, its
+#: 13 slews and charge turns: 15.5 h, 14 s unproven; the days it proves free 1.3 to 4.3 h)
+EDGE_MAX_HOURS = 6.0
 #: the edge search's share of the second phase's deterministic limit
 EDGE_LIMIT_SHARE = 0.25
 
@@ -2007,8 +2007,8 @@ def _edge_search(
     start stops short of the bound, the search that the whole model's tree search did not
     finish in its share (2025-03-14: one bin of data, the slew before a scan a minute
     early). Returns the plan found (by proto index; None if no better one) and the search's
-    figures; None where nothing differs, where that is more than :data:`EDGE_MAX_SHARE` of
-    the horizon, or where the hint is not complete."""
+    figures; None where nothing differs, where that is more than :data:`EDGE_MAX_HOURS`, or
+    where the hint is not complete."""
     values = hint_values(m)
     free = np.zeros(models[0].p.n_bins, bool)
     for mod in models:
@@ -2025,7 +2025,7 @@ def _edge_search(
             pad += p.desat_bins
         for a, b in runs(differ):
             free[max(0, a - pad) : b + pad] = True
-    if not free.any() or free.sum() > EDGE_MAX_SHARE * free.size:
+    if not free.any() or free.sum() * models[0].p.resolution_s > EDGE_MAX_HOURS * 3600.0:
         return None
     sub = m.clone()
     sub.maximize(expr)
