@@ -927,3 +927,67 @@ def test_a_window_model_holds_what_the_whole_model_holds_with_the_outside_fixed(
         for i, x in found.items():
             check.proto.variables[i].domain[0] = check.proto.variables[i].domain[1] = x
         assert solved(check)[1] == got
+
+
+def test_the_edge_search_starts_from_the_most_charge_its_decisions_allow() -> None:
+    # From a solution that holds less charge than its decisions allow (a first phase's may),
+    # the edge search fixes the charge before its free bins: at the most, or it would start
+    # them short. Random battery days from such starts: the same result as from the start
+    # with its charge raised first (seed 0 had one a bin of data short, 72,985 against
+    # 80,283, before the charge was raised).
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning import planner as pl
+
+    rng = np.random.default_rng(0)
+    compared = 0
+    for _ in range(40):
+        gen = rng.integers(0, 25, (3, NB))
+        e = units(gen=gen, bus=8, observing=6, floor=20, soc0=60, cap=120, max_in=14)
+        p = _two_source_day(rng, PlanState(), day=DAY, energy=e, soc0_wh=1.0)
+        mod = pl._Model(p)
+        mod.build()
+        m = mod.m
+        if mod.soc is None:
+            continue
+        expr = pl.tidy_scale([p]) * mod.time_expr() + mod.tidy_expr()
+        m.maximize(sum(int(w) * v for w, v in zip(rng.integers(-1, 3, NB), mod.on, strict=True)))
+        s = cp_model.CpSolver()
+        s.parameters.num_workers = 1
+        if s.solve(m) != cp_model.OPTIMAL:
+            continue
+        sol = list(s.response_proto.solution)
+        m.clear_hints()
+        pl._write_hint(m, range(len(sol)), sol)
+        known = pl._data_phase_bound(m, [mod])
+        if known is None:
+            continue
+        got = pl._edge_search(m, [mod], expr, known[0], p.settings, 5.0)
+        raised = pl.hint_values(m)
+        pl._set_charge(mod, raised)
+        m2 = m.clone()
+        m2.clear_hints()
+        pl._write_hint(m2, list(raised), list(raised.values()))
+        want = pl._edge_search(m2, [mod], expr, known[0], p.settings, 5.0)
+        if got is None or want is None:
+            assert got is None and want is None
+            continue
+        compared += 1
+        assert got[1].get("value", known[0]) == want[1].get("value", known[0])
+    assert compared >= 10
+
+
+def test_a_charge_below_zero_keeps_the_battery_rows() -> None:
+    # The worst path from a negative start may keep the floor (a generous array), but the
+    # charge's domain refuses the start: the model keeps its rows and is infeasible.
+    from ortools.sat.python import cp_model
+
+    from vlbisched.planning import planner as pl
+
+    a = arrays()
+    a.scan_ok[0, 2:12] = a.link_ok[0, 0, 2:12] = True
+    e = units(gen=np.full((1, NB), 50), soc0=-5, floor=0, cap=1000)
+    mod = pl._Model(tiny(a, energy=e))
+    mod.build()
+    assert mod.soc is not None
+    assert cp_model.CpSolver().solve(mod.m) == cp_model.INFEASIBLE

@@ -520,7 +520,7 @@ class _Model:
         if e.eff_out < e.eff_in:
             raise ValueError("the battery model needs eff_out >= eff_in (efficiencies at most 1)")
         nb, nr = p.n_bins, len(p.roll_states)
-        if _battery_holds(self, e.soc0, range(nb), e.floor):
+        if e.soc0 >= 0 and _battery_holds(self, e.soc0, range(nb), e.floor):
             # No plan can take the battery to its floor (most days pointed at M87): its
             # rows would only cost building and presolve.
             self.soc = None
@@ -736,21 +736,26 @@ class _Model:
         return changes
 
     @cached_property
-    def data_runs(self) -> tuple[int, list[Any], np.ndarray]:
+    def data_runs(self) -> tuple[int, list[Any]]:
         """The best runs of scan bins at :meth:`data_weights` (:func:`scan_runs_bound`):
-        their value, the best value with each bin not scanned (per budget used), and their
-        bins (sources, bins). Read by the second phase's bound and the edge search."""
+        their value and the best value with each bin not scanned (per budget used). Read by
+        the second phase's bound, once however often it is asked."""
         idle: list[Any] = []
+        return scan_runs_bound(self.p, self.data_weights(), idle_out=idle), idle
+
+    @cached_property
+    def data_run_bins(self) -> np.ndarray:
+        """(sources, bins): the bins of one choice of the best runs of :attr:`data_runs`
+        (traced only where asked: the edge search)."""
         found: list[Any] = []
-        value = scan_runs_bound(self.p, self.data_weights(), runs_out=found, idle_out=idle)
-        return value, idle, found[0]
+        scan_runs_bound(self.p, self.data_weights(), runs_out=found)
+        return np.asarray(found[0], bool)
 
     @cached_property
     def forced_scans(self) -> np.ndarray:
         """The bins every choice of :attr:`data_runs` reaching their value scans
         (:func:`forced_scan_bins`)."""
-        value, idle, _ = self.data_runs
-        return forced_scan_bins(self.p, self.data_weights(), (value, idle))[1]
+        return forced_scan_bins(self.p, self.data_weights(), self.data_runs)[1]
 
     def data_weights(self) -> np.ndarray:
         """(sources, bins): what a scan bin on each source can be worth in weighted data:
@@ -1150,6 +1155,8 @@ def solve(
                 assert hints is not None
                 phases[-1]["note"] = "no solution within the limit; the hint is kept"
                 best = list(hints)
+            elif k > 0 and filled is not None:
+                best = filled  # the start the search had (filled or edge-searched)
             break
         best = [_extract(mod, solver) for mod in models]
         if k + 1 < len(objectives):
@@ -1989,7 +1996,8 @@ EDGE_MARGIN_BINS = 2
 #: the most time the edge search frees; more is no neighbourhood (Sgr A* on 2025-03-20, its
 #: 13 slews and charge turns: 15.5 h, 14 s unproven; the days it proves free 1.3 to 4.3 h)
 EDGE_MAX_HOURS = 6.0
-#: the edge search's share of the second phase's deterministic limit
+#: the edge search's deterministic limit, as a share of the second phase's (spent before
+#: it and beside it: a phase still short of its gap afterwards searches its whole share)
 EDGE_LIMIT_SHARE = 0.25
 
 
@@ -2019,7 +2027,7 @@ def _edge_search(
             return None
         assert p.slew_matrix is not None  # filled in by __post_init__
         pad = int(np.max(p.slew_matrix, initial=0)) + EDGE_MARGIN_BINS
-        differ = plan.scan != mod.data_runs[2].any(axis=0)
+        differ = plan.scan != mod.data_run_bins.any(axis=0)
         if not differ.any():
             differ = plan.desat | plan.slew
             pad += p.desat_bins
@@ -2027,10 +2035,16 @@ def _edge_search(
             free[max(0, a - pad) : b + pad] = True
     if not free.any() or free.sum() * models[0].p.resolution_s > EDGE_MAX_HOURS * 3600.0:
         return None
+    # The charge the most the decisions allow (a phase's solution may hold less), so that
+    # the charge before the first free bin, which fixed decisions settle, is fixed there.
+    for mod in models:
+        if mod.soc is not None:
+            _set_charge(mod, values)
     sub = m.clone()
     sub.maximize(expr)
+    sub.clear_hints()
+    _write_hint(sub, list(values), list(values.values()))
     _fix_bins(sub, [_bin_variables(mod) for mod in models], values, np.flatnonzero(~free).tolist())
-    # The charge before the first free bin follows from fixed decisions: the most they allow.
     first = int(np.argmax(free))
     before = [v.index for mod in models if mod.soc is not None for v in mod.soc[: first + 1]]
     _fix(sub, values, before)
