@@ -2013,9 +2013,11 @@ def _edge_search(
     other bin's decisions fixed: each such stretch widened by the longest slew and
     :data:`EDGE_MARGIN_BINS` (a scan's edge moves with the slew before it), all in one model,
     so that a bin of the day's budget may move from one scan to another. Where they scan
-    alike (only the tie-break falls short), the stretches are the plan's slews and
-    desaturations, widened by a desaturation more (Sgr A* on 2025-03-26: the slew before
-    the 12:25 scan earlier, one desaturation rather than two). On the days whose greedy
+    alike (only the tie-break falls short), the stretches are the plan's desaturations,
+    widened by a desaturation more, so that the slews next to them move too (Sgr A* on
+    2025-03-26: the slew before the 12:25 scan earlier, one desaturation rather than two;
+    every slew as well freed 259 bins rather than 114, and on 90 deg gimbal days 3 s of
+    search for no proof). On the days whose greedy
     start stops short of the bound, the search that the whole model's tree search did not
     finish in its share (2025-03-14: one bin of data, the slew before a scan a minute
     early). Returns the plan found (by proto index; None if no better one) and the search's
@@ -2033,7 +2035,7 @@ def _edge_search(
         pad = int(np.max(p.slew_matrix, initial=0)) + EDGE_MARGIN_BINS
         differ = plan.scan != mod.data_run_bins.any(axis=0)
         if not differ.any():
-            differ = plan.desat | plan.slew
+            differ = plan.desat.copy()
             pad += p.desat_bins
         for a, b in runs(differ):
             free[max(0, a - pad) : b + pad] = True
