@@ -307,3 +307,4 @@ def test_the_validators_battery_is_the_step_by_step_balance() -> None:
                 level += x / 0.9 * 60.0 / 3600.0
             out.append(level)
         np.testing.assert_allclose(battery_levels(net, level0, bat, 60.0), out, rtol=0, atol=1e-9)
+    assert battery_levels(np.zeros(0), 1500.0, bat, 60.0).tolist() == [1500.0]

@@ -542,3 +542,17 @@ def test_a_charge_is_carried_from_day_to_day(bhex, tmp_path: Path) -> None:  # t
     assert not [a for a in day2.of_kind("slew") if a.label == "to sun-pointing"]
     assert day2.of_kind("charge")[0].start_s == 0.0
     assert day2.state_out.charging
+
+
+def test_a_season_rows_field_metrics_are_those_of_the_points_it_takes(bhex) -> None:  # type: ignore[no-untyped-def]
+    # One spacecraft, one source: the row takes the schedule's figures rather than pooling
+    # the points again; they must be the field metrics of exactly the points the plan takes.
+    from vlbisched.core.uv import field_metrics
+    from vlbisched.operations.season import FIELD_COLUMNS, plan_day
+
+    plan, row, _ = plan_day(bhex, bhex.source("M87"), DAY0, {}, SHORT_LIMIT_S, validate=False)
+    (p,), (d,) = plan.problems, plan.result.plans
+    taken = p.taken(d)
+    ref = field_metrics(p.u_glambda[taken], p.v_glambda[taken], bhex.mission.field_of_view_uas)
+    got = row.model_dump()
+    assert {k: got[k] for k in FIELD_COLUMNS} == {k: ref[k] for k in FIELD_COLUMNS}
