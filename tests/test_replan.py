@@ -200,37 +200,53 @@ def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: igno
     assert turns == []
 
 
+def _charge_cut_by_a_blackout(  # type: ignore[no-untyped-def]
+    bhex, source: str, day: datetime, blackout_utc: tuple[str, str], known_hour: int
+):
+    """A day of ``source`` planned, and repaired for a blackout (``blackout_utc``, ISO
+    times) known at ``known_hour`` that falls inside a charge: the schedule, the old charge
+    and its turn back, the repair, and the repaired charge (the same start) and its turn
+    back. The repair is checked to be one and valid."""
+    request = PlanRequest(
+        bhex, source, day, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
+    )
+    planned = plan_horizon(request)
+    s = planned.schedules[0]
+    h = s.horizon()
+    t0 = h.seconds_since_start(datetime.fromisoformat(blackout_utc[0]))
+    (old,) = [a for a in s.of_kind("charge") if a.start_s < t0 < a.end_s]
+
+    def turn_back(x, charge):  # type: ignore[no-untyped-def]
+        (turn,) = [
+            a
+            for a in x.of_kind("slew")
+            if a.label == "from sun-pointing" and a.start_s == charge.end_s
+        ]
+        return turn
+
+    event = f'{{kind="blackout", start_utc={blackout_utc[0]}, end_utc={blackout_utc[1]}}}'
+    blackout = parse_event(event, s.scenario, (h.start_utc, h.end_utc))
+    done = replan(s, [blackout], day.replace(hour=known_hour), 600, time_limit_s=SHORT_LIMIT_S)
+    assert done.method == "repair", done.why
+    assert validate(done.schedule) == []
+    (new,) = [a for a in done.schedule.of_kind("charge") if a.start_s == old.start_s]
+    return planned, old, turn_back(s, old), done, new, turn_back(done.schedule, new)
+
+
 def test_a_repair_ends_a_charge_early_to_turn_back_before_a_blackout(bhex) -> None:  # type: ignore[no-untyped-def]
     """Sgr A* on 21 March charges between scans: from 02:15 to 04:24, then turns back from
     the Sun for the 04:32 scan. A blackout from 04:20 to 04:45, known at 03:00: the repair
     keeps the charge's start, ends it sooner, turns back before the blackout and scans after
     it, and the day stays valid."""
-    start = datetime(2025, 3, 21, tzinfo=UTC)
-    request = PlanRequest(
-        bhex, "SgrA", start, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
-    )
-    s = plan_horizon(request).schedules[0]
     t0, t1 = 4 * 3600 + 20 * 60, 4 * 3600 + 45 * 60
-    (old,) = [a for a in s.of_kind("charge") if a.start_s < t0 < a.end_s]
-    (back,) = [
-        a for a in s.of_kind("slew") if a.label == "from sun-pointing" and a.start_s == old.end_s
-    ]
-    assert back.end_s > t0  # the old turn back runs into the blackout
-    h = s.horizon()
-    blackout = parse_event(
-        '{kind="blackout", start_utc=2025-03-21T04:20:00Z, end_utc=2025-03-21T04:45:00Z}',
-        s.scenario,
-        (h.start_utc, h.end_utc),
+    _, old, back, done, new, turn = _charge_cut_by_a_blackout(
+        bhex,
+        "SgrA",
+        datetime(2025, 3, 21, tzinfo=UTC),
+        ("2025-03-21T04:20:00Z", "2025-03-21T04:45:00Z"),
+        3,
     )
-    done = replan(s, [blackout], start.replace(hour=3), 600, time_limit_s=SHORT_LIMIT_S)
-    assert done.method == "repair", done.why
-    assert validate(done.schedule) == []
-    (new,) = [a for a in done.schedule.of_kind("charge") if a.start_s == old.start_s]
-    (turn,) = [
-        a
-        for a in done.schedule.of_kind("slew")
-        if a.label == "from sun-pointing" and a.start_s == new.end_s
-    ]
+    assert back.end_s > t0  # the old turn back runs into the blackout
     assert 3 * 3600 < new.end_s < old.end_s and turn.end_s <= t0
     assert not [a for a in done.schedule.of_kind("scan") if a.start_s < t1 and a.end_s > t0]
 
@@ -241,37 +257,20 @@ def test_a_repair_keeps_a_charge_that_turns_back_to_the_other_roll(bhex) -> None
     keeps the charge's start and home roll, ends it sooner, turns back to roll 0 before the
     blackout (the state the turn reaches, read back from the schedule) and keeps the 14:58
     scan at roll 0; the day stays valid."""
-    start = datetime(2025, 1, 10, tzinfo=UTC)
-    request = PlanRequest(
-        bhex, "3C279", start, 1.0, time_limit_s=SHORT_LIMIT_S, validate=False, power_cost=False
+    t0, t1 = 14 * 3600 + 20 * 60, 14 * 3600 + 45 * 60
+    planned, old, turn, done, new, new_turn = _charge_cut_by_a_blackout(
+        bhex,
+        "3C279",
+        datetime(2025, 1, 10, tzinfo=UTC),
+        ("2025-01-10T14:20:00Z", "2025-01-10T14:45:00Z"),
+        13,
     )
-    planned = plan_horizon(request)
     s, p, plan = planned.schedules[0], planned.problems[0], planned.result.plans[0]
     back = decisions_of(s, p)
     for name in ("roll", "scan", "station", "desat", "slew"):
         np.testing.assert_array_equal(getattr(back, name), getattr(plan, name), err_msg=name)
-    t0, t1 = 14 * 3600 + 20 * 60, 14 * 3600 + 45 * 60
-    (old,) = [a for a in s.of_kind("charge") if a.start_s < t0 < a.end_s]
-    (turn,) = [
-        a for a in s.of_kind("slew") if a.label == "from sun-pointing" and a.start_s == old.end_s
-    ]
     assert (old.roll_deg, turn.roll_deg) == (180.0, 0.0) and turn.end_s > t1
     (next_scan,) = [a for a in s.of_kind("scan") if a.start_s == turn.end_s]
-    h = s.horizon()
-    blackout = parse_event(
-        '{kind="blackout", start_utc=2025-01-10T14:20:00Z, end_utc=2025-01-10T14:45:00Z}',
-        s.scenario,
-        (h.start_utc, h.end_utc),
-    )
-    done = replan(s, [blackout], start.replace(hour=13), 600, time_limit_s=SHORT_LIMIT_S)
-    assert done.method == "repair", done.why
-    assert validate(done.schedule) == []
-    (new,) = [a for a in done.schedule.of_kind("charge") if a.start_s == old.start_s]
-    (new_turn,) = [
-        a
-        for a in done.schedule.of_kind("slew")
-        if a.label == "from sun-pointing" and a.start_s == new.end_s
-    ]
     assert new.roll_deg == 180.0 and new.end_s < old.end_s
     assert (new_turn.from_roll_deg, new_turn.roll_deg) == (180.0, 0.0) and new_turn.end_s <= t0
     assert next_scan in done.schedule.of_kind("scan")

@@ -1006,9 +1006,8 @@ def solve(
             # (on most days: greedy takes each day's best data bins), none is needed.
             cover = floor is not None and floor >= every + SPACE_SPACE_WEIGHT * len(pairs.cells)
             known = _data_phase_bound(m, models, cover)
-            short = known is not None and known[0] < known[1]
-            within = known is not None and known[1] - known[0] <= gap * max(abs(known[1]), 1)
-            if known is not None and short and within and not windows and not fixed:
+            within = known is not None and 0 < known[1] - known[0] <= gap * max(abs(known[1]), 1)
+            if known is not None and within and not windows and not fixed:
                 # Short of the bound but within the gap, where the whole model is not
                 # searched: re-optimise where the bound's runs leave the plan. (Not in a
                 # repair, which must be quick: 2 s of the reference day's; nor where the
