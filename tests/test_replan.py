@@ -170,6 +170,59 @@ def test_a_repair_that_cannot_hold_falls_back_to_from_scratch() -> None:
     assert frozen(done.schedule, until) == frozen(s, until)
 
 
+def _at_ten(event: str) -> tuple:  # type: ignore[type-arg]
+    """The reference day replanned at 10:00, frozen for an hour (the 09:39 to 12:41 scan,
+    under way, is committed), for one event."""
+    s = load_schedule(REFERENCE)
+    e = parse_event(event, s.scenario, (s.horizon().start_utc, s.horizon().end_utc))
+    return s, replan(s, [e], datetime(2025, 1, 1, 10, tzinfo=UTC), 3600)
+
+
+@pytest.mark.parametrize(
+    "event",
+    [
+        '{kind="safe_mode", start_utc=2025-01-01T12:00:00Z, end_utc=2025-01-01T13:00:00Z}',
+        '{kind="station_outage", station="LaSilla", start_utc=2025-01-01T12:00:00Z, '
+        "end_utc=2025-01-01T13:00:00Z}",
+    ],
+)
+def test_an_event_inside_a_committed_scan_ends_it_there(event: str) -> None:
+    """The freeze keeps commands, not what an event stops: the committed scan (and its
+    LaSilla link) ends at 12:00, and the rest is replanned from there."""
+    old, done = _at_ten(event)
+    assert validate(done.schedule) == []
+    h = old.horizon()
+    noon = h.seconds_since_start(datetime(2025, 1, 1, 12, tzinfo=UTC))
+    scan = next(a for a in done.schedule.of_kind("scan") if a.start_s == 9 * 3600 + 39 * 60)
+    assert scan.end_s == noon
+    assert not any(
+        a.station == "LaSilla" and a.start_s < noon + 3600 and a.end_s > noon
+        for a in done.schedule.of_kind("link")
+    )
+    assert any("ends at 2025-01-01T12:00:00Z" in line for line in done.log)
+    assert done.schedule.solver.replanned_from_utc == datetime(2025, 1, 1, 12, tzinfo=UTC)
+
+
+def test_a_committed_scan_an_event_leaves_too_short_is_dropped() -> None:
+    _, done = _at_ten(
+        '{kind="safe_mode", start_utc=2025-01-01T09:50:00Z, end_utc=2025-01-01T13:00:00Z}'
+    )
+    assert validate(done.schedule) == []
+    assert not any(9 * 3600 < a.end_s <= 13 * 3600 for a in done.schedule.of_kind("scan"))
+    assert any("dropped" in line for line in done.log)
+
+
+def test_a_safe_mode_inside_a_committed_slew_is_refused() -> None:
+    s = load_schedule(REFERENCE)
+    e = parse_event(
+        '{kind="safe_mode", start_utc=2025-01-01T09:30:00Z, end_utc=2025-01-01T10:30:00Z}',
+        s.scenario,
+        (s.horizon().start_utc, s.horizon().end_utc),
+    )
+    with pytest.raises(VlbischedError, match=r"meets the slew 2025-01-01T09:28:00Z.*--freeze"):
+        replan(s, [e], datetime(2025, 1, 1, 9, tzinfo=UTC), 3600)
+
+
 def test_a_charging_day_is_repaired_with_its_charge(bhex) -> None:  # type: ignore[no-untyped-def]
     """M87 on 1 July: the battery needs the array at the Sun all day. The schedule reads
     back as the planned decisions, charge states included, so a repair pins the charge
@@ -481,6 +534,10 @@ def test_replan_command_writes_the_diff_and_log(
     assert typed.model_dump(mode="json") == report
     manifest, (replanned,) = load_plan(tmp_path / "out")
     assert manifest is not None and replanned.solver.replanned_from_utc is not None
+    # The outage is on record for the validator (the embedded scenario cannot hold it).
+    assert [(o.station, o.start_utc.hour, o.end_utc.hour) for o in manifest.outages] == [
+        ("Achaea", 14, 16)
+    ]
     assert report["changes"] and report["log"]
     assert report["version"] == 2 and report["method"] == "repair" and report["why"] is None
     assert (tmp_path / "out" / "diff.csv").is_file() and (tmp_path / "out" / "events.log").is_file()

@@ -730,6 +730,30 @@ def test_a_replan_may_move_the_geometry_start_to_its_instant(raw: dict[str, Any]
     assert validate(file_edit(raw, replanned)) == []
 
 
+def test_a_link_through_a_station_out_in_plan_json_is_refused(
+    plan: tuple[Any, Schedule],
+) -> None:
+    # The 09:39 to 12:41 scan links through LaSilla; an outage from 12:00 meets it, one that
+    # ends at 09:39 and another station's do not.
+    from vlbisched.schedules.files import OutageRecord
+
+    manifest, s = plan
+    h = s.horizon()
+
+    def out(station: str, lo_h: float, hi_h: float) -> OutageRecord:
+        return OutageRecord(
+            station=station,
+            start_utc=h.start_utc + timedelta(hours=lo_h),
+            end_utc=h.start_utc + timedelta(hours=hi_h),
+        )
+
+    clear = [out("LaSilla", 8.0, 9.65), out("Perth", 9.0, 13.0)]
+    assert validate_plan(manifest.model_copy(update={"outages": clear}), [s]) == []
+    told = manifest.model_copy(update={"outages": [*clear, out("LaSilla", 12.0, 13.0)]})
+    ((_, v),) = validate_plan(told, [s])
+    assert v.rule == "link" and v.t_s == 12 * hour and "LaSilla" in v.message
+
+
 def test_a_wrong_manifest_is_refused(plan: tuple[Any, Schedule]) -> None:
     manifest, s = plan
     assert validate_plan(manifest, [s]) == []

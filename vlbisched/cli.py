@@ -1126,6 +1126,7 @@ def cmd_replan(args: argparse.Namespace) -> int:
         PlanManifest,
         Provenance,
         ReplanFile,
+        outage_records,
         package_version,
         scenario_sha256,
     )
@@ -1169,6 +1170,7 @@ def cmd_replan(args: argparse.Namespace) -> int:
         # What the plan went through before (an earlier replan's new orbit, its outages),
         # then this replan's log.
         events=[*(manifest.events if manifest else []), *log],
+        outages=[*(manifest.outages if manifest else []), *outage_records(done.events)],
         provenance=Provenance(
             vlbisched_version=package_version(),
             scenario_sha256=scenario_sha256(new.scenario.model_dump(mode="json")),

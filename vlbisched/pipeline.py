@@ -44,6 +44,7 @@ from vlbisched.schedules.files import (
     PairRecord,
     PlanManifest,
     Provenance,
+    outage_records,
     package_version,
     scenario_sha256,
 )
@@ -135,6 +136,7 @@ class Plan:
             pairs=[PairRecord(**vars(f)) for f in self.result.pairs],
             losses_percent={k: round(v, 3) for k, v in self.losses_percent.items()},
             events=self.event_log,
+            outages=outage_records(self.request.events),
             verdict=checked,
             provenance=Provenance(
                 vlbisched_version=package_version(),

@@ -19,6 +19,7 @@ the state carried, and the result says which was used and why.
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from collections.abc import Iterator
@@ -34,6 +35,7 @@ from vlbisched.core.times import TimeLike, utc_datetime
 from vlbisched.errors import OrbitDataError, ScenarioError, UsageError
 from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import (
+    applies_to,
     apply_events,
     describe,
     event_end,
@@ -80,7 +82,8 @@ class Change:
 @dataclass(frozen=True)
 class Replanned:
     """A replan: the new schedule, its changes and log, and how the rest was planned
-    (``method``: repair, from scratch or unchanged; ``why``: why not a repair). Unpacks as
+    (``method``: repair, from scratch or unchanged; ``why``: why not a repair; ``events``:
+    those that matter after the freeze point, which it was replanned for). Unpacks as
     ``schedule, changes, log``."""
 
     schedule: Schedule
@@ -88,6 +91,7 @@ class Replanned:
     log: list[str]
     method: Method
     why: str | None = None
+    events: tuple[Any, ...] = ()
 
     def __iter__(self) -> Iterator[Any]:
         return iter((self.schedule, self.changes, self.log))
@@ -218,6 +222,7 @@ def replan(
 
     kept = []
     scans_kept = []
+    original = schedule
     for a in schedule.activities:
         if a.kind in TOP and (a.start_s < t_freeze or a.end_s <= first):
             kept.append(a)
@@ -228,6 +233,7 @@ def replan(
             s.start_s - 1e-3 <= a.start_s and a.end_s <= s.end_s + 1e-3 for s in scans_kept
         ):
             kept.append(a)
+    kept, schedule = _interrupted(schedule, kept, relevant, log)
     # Replan from the end of what is kept: the time between it and the first event is free
     # to use again, for activities the events displaced.
     t_replan = max([t_freeze, *(a.end_s for a in kept)])
@@ -247,10 +253,91 @@ def replan(
             repaired.solver = repaired.solver.model_copy(
                 update={"replanned_from_utc": h.start_utc + timedelta(seconds=t_replan)}
             )
-            return Replanned(repaired, diff(schedule, repaired, relevant, t_freeze), log, "repair")
+            changes = diff(original, repaired, relevant, t_freeze)
+            return Replanned(repaired, changes, log, "repair", events=tuple(relevant))
     log.append(f"planned from scratch: {why}")
     new = _from_scratch(schedule, relevant, scenario, kept, t_replan, time_limit_s, log)
-    return Replanned(new, diff(schedule, new, relevant, t_freeze), log, "from scratch", why)
+    changes = diff(original, new, relevant, t_freeze)
+    return Replanned(new, changes, log, "from scratch", why, tuple(relevant))
+
+
+def _interrupted(
+    schedule: Schedule, kept: list[Activity], events: list[Any], log: list[str]
+) -> tuple[list[Activity], Schedule]:
+    """The kept activities as the events leave them, and the schedule with them.
+
+    A freeze keeps commands, not what an event stops: a safe mode or blackout ends the scan
+    under way at its start (the bin it starts in), an outage the scan whose data flow
+    through that station then. The scan keeps its data up to there, and is dropped when
+    that is shorter than the minimum scan; a scan that would begin inside the event is
+    dropped. A slew or desaturation under way cannot be cut (the attitude it would leave is
+    not known): that is refused, naming it."""
+    h = schedule.horizon()
+    res = schedule.resolution_s
+    ops = schedule.scenario.craft(schedule.spacecraft).operations
+    stops = []  # (from, to, station or None for everything, event)
+    for e in events:
+        if e.kind in ("safe_mode", "blackout") and applies_to(e, schedule.spacecraft):
+            station = None
+        elif e.kind == "station_outage":
+            station = e.station
+        else:
+            continue
+        lo = math.floor(h.seconds_since_start(e.start_utc) / res + 1e-6) * res
+        stops.append((lo, h.seconds_since_start(e.end_utc), station, e))
+    if not stops:
+        return kept, schedule
+    for a in kept:
+        for lo, hi, station, e in stops:
+            if station is None and a.kind in ("slew", "desaturation") and a.start_s < hi:
+                if a.end_s > lo + 1e-3:
+                    raise ScenarioError(
+                        f"{describe(e)} meets the {a.kind} {h.iso(a.start_s)} to "
+                        f"{h.iso(a.end_s)}, which the freeze keeps, and the attitude an "
+                        "interrupted one leaves is not known: replan with a freeze point "
+                        "before it (a shorter --freeze) if it has not begun, or from the "
+                        "end of the event"
+                    )
+    out = [a for a in kept if a.kind not in ("scan", "link", "handover", "calibration")]
+    changed = False
+    for scan in (a for a in kept if a.kind == "scan"):
+        inside = [
+            a
+            for a in kept
+            if a.kind in ("link", "handover", "calibration")
+            and scan.start_s - 1e-3 <= a.start_s
+            and a.end_s <= scan.end_s + 1e-3
+        ]
+        cut, why = scan.end_s, None
+        for lo, hi, station, e in stops:
+            for a in [scan] if station is None else [x for x in inside if x.kind == "link"]:
+                if (station is None or a.station == station) and a.start_s < hi and a.end_s > lo:
+                    if max(lo, a.start_s) < cut:
+                        cut, why = max(lo, a.start_s), e
+        if why is None:
+            out += [scan, *inside]
+            continue
+        changed = True
+        # It closes on its last data before the cut.
+        data = [min(a.end_s, cut) for a in inside if a.kind == "link" and a.start_s < cut]
+        end = max(data, default=scan.start_s)
+        what = f"{describe(why)}: the scan {h.iso(scan.start_s)} to {h.iso(scan.end_s)}"
+        if end - scan.start_s < ops.min_scan_min * 60 - 1e-3:
+            log.append(f"{what} dropped (its data before the event are shorter than a scan)")
+            continue
+        log.append(f"{what} ends at {h.iso(end)}")
+        out.append(replace(scan, end_s=end))
+        out += [replace(a, end_s=min(a.end_s, end)) for a in inside if a.start_s < end - 1e-3]
+    if not changed:
+        return kept, schedule
+    out.sort(key=lambda a: (a.start_s, KINDS.index(a.kind)))
+    ids = {id(a) for a in kept}
+    cut_schedule = copy.copy(schedule)
+    cut_schedule.activities = sorted(
+        [a for a in schedule.activities if id(a) not in ids] + out,
+        key=lambda a: (a.start_s, KINDS.index(a.kind)),
+    )
+    return out, cut_schedule
 
 
 def _log_part(log: list[str], h: Any, t: float, solver: Any, how: str, whose: str = "") -> None:

@@ -19,6 +19,7 @@ inputs         inputs.json     what made a season or sweep folder, and its finge
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Annotated, Any, Literal, Self, TypeVar
 
@@ -32,6 +33,7 @@ __all__ = [
     "TIME_TOLERANCE_S",
     "ActivityRecord",
     "InputsFile",
+    "OutageRecord",
     "PairRecord",
     "PlanManifest",
     "Provenance",
@@ -42,6 +44,7 @@ __all__ = [
     "StateRecord",
     "SweepFile",
     "SweepPointFile",
+    "outage_records",
     "package_version",
     "read_model",
     "scenario_sha256",
@@ -176,6 +179,23 @@ class Verdict(Record):
     first: str | None = None
 
 
+class OutageRecord(Record):
+    """A station or telescope outage the plan was made (or replanned) for."""
+
+    station: str
+    start_utc: UtcDatetime
+    end_utc: UtcDatetime
+
+
+def outage_records(events: Iterable[Any]) -> list[OutageRecord]:
+    """The station outages among ``events`` (:mod:`~vlbisched.planning.events`)."""
+    return [
+        OutageRecord(station=e.station, start_utc=e.start_utc, end_utc=e.end_utc)
+        for e in events
+        if e.kind == "station_outage"
+    ]
+
+
 class Provenance(Record):
     """Where a plan came from: the vlbisched that made it, the scenario it was made with
     (:func:`scenario_sha256`), the command line (None from Python) and when, UTC."""
@@ -219,6 +239,8 @@ class PlanManifest(Record):
     pairs: list[PairRecord] = []
     losses_percent: dict[str, float] = {}
     events: list[str] = []
+    #: the outages among the events (the embedded scenario does not hold them)
+    outages: list[OutageRecord] = []
     verdict: Verdict | None = None
     provenance: Provenance | None = None
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from vlbisched.core.intervals import IntervalSet
 from vlbisched.errors import OrbitDataError, ScenarioError
-from vlbisched.schedules.files import PlanManifest, Verdict, scenario_sha256
+from vlbisched.schedules.files import OutageRecord, PlanManifest, Verdict, scenario_sha256
 from vlbisched.schedules.independent import (
     SkyGrid,
     array_power_w,
@@ -1416,16 +1416,41 @@ def verdict(violations: list[tuple[str, Violation]], plans: list[Schedule]) -> V
     return Verdict(valid=not violations, violations=len(violations), first=first)
 
 
+def _links_in_outages(schedule: Schedule, outages: list[OutageRecord]) -> list[Violation]:
+    """Links through a station while plan.json records it out."""
+    h = schedule.horizon()
+    out = []
+    for o in outages:
+        lo, hi = h.seconds_since_start(o.start_utc), h.seconds_since_start(o.end_utc)
+        for lk in schedule.of_kind("link"):
+            if lk.station == o.station and lk.start_s < hi - EPS_S and lk.end_s > lo + EPS_S:
+                t = max(lo, lk.start_s)
+                out.append(
+                    Violation(
+                        "link",
+                        t,
+                        f"link through {o.station} from {h.iso(t)} during its outage "
+                        f"{h.iso(lo)} to {h.iso(hi)} (plan.json's outages)",
+                    )
+                )
+    return out
+
+
 def validate_plan(
     manifest: PlanManifest | None, plans: list[Schedule]
 ) -> list[tuple[str, Violation]]:
     """A plan of N >= 1 spacecraft: each schedule, and the manifest's space-space figures
     recounted from the schedules' own link sessions (both must take data at once)."""
-    # Outages (the manifest's event lines name them) are not in the embedded scenario.
-    outages = manifest is not None and any(" outage " in line for line in manifest.events)
+    # Outages (the manifest records them, and its event lines name them) are not in the
+    # embedded scenario.
+    outages = manifest is not None and (
+        bool(manifest.outages) or any(" outage " in line for line in manifest.events)
+    )
     out = [(p.spacecraft, v) for p in plans for v in validate(p, outages=outages)]
     if manifest is None:
         return out
+    for p in plans:
+        out += [(p.spacecraft, v) for v in _links_in_outages(p, manifest.outages)]
     # What a schedule file says of itself, against what its plan recorded when it was made:
     # the scenario it embeds (its rules) and a new orbit (which moves the geometry's start).
     made_with = manifest.provenance.scenario_sha256 if manifest.provenance else None
