@@ -262,3 +262,26 @@ def test_the_validator_catches_a_planner_margin_broken_on_purpose(
     assert {v.rule for _, v in broken.violations} == {"geometry"}
     assert all("star_trackers" in v.message for _, v in broken.violations)
     assert broken.manifest().verdict is not None and not broken.manifest().verdict.valid
+
+
+def test_each_objective_wins_on_its_own_measure_where_the_budget_binds(
+    tmp_path: Path,
+) -> None:
+    """M87 on 1 January with 4 h of scans: the filled-area objective's plan fills more of
+    the (u,v) plane (the filling fraction, counted on the fine grid of the metric), the
+    cells objective's holds more weighted long-baseline cells. Neither is proven here, so
+    neither follows from the other."""
+    budget = "spacecraft.0.operations.daily_budget_h=4"
+    out = {}
+    for objective in ("cells", "filling"):
+        sc = load_scenario(BHEX, [f"planner.objective={objective}", budget])
+        plan = plan_horizon(PlanRequest(sc, "M87", "2025-01-01", 1.0, time_limit_s=1.0))
+        assert plan.valid
+        out[objective] = plan.schedules[0]
+    cells, filled = out["cells"], out["filling"]
+    assert filled.metrics["uv_filling_fraction"] > cells.metrics["uv_filling_fraction"]
+    assert cells.metrics["weighted_cells"] > filled.metrics["weighted_cells"]
+    assert filled.solver.objective_unit == "weighted filled (u,v) pixels"
+    filled.write(tmp_path / "f")
+    record = read_model(tmp_path / "f" / "schedule.json", ScheduleFile)
+    assert record.solver.objective_kind == "filling"

@@ -16,6 +16,7 @@ from vlbisched.planning.problem import (
     PlanProblem,
     PlanState,
     SolverSettings,
+    filling_view,
     runs,
     uv_cells,
 )
@@ -121,6 +122,31 @@ def test_two_cells_in_one_window() -> None:
     # Phase two: 4 long-baseline bins of weight 100 each, with no tie-break cost.
     assert r.phases[1]["value"] == tidy_scale([tiny(a)]) * 400
     assert np.flatnonzero(r.plans[0].scan).tolist() == [4, 5, 6, 7]
+
+
+def test_the_filling_objective_takes_the_spread_points_the_cells_objective_does_not() -> None:
+    """A budget of one 6-bin scan, two windows. A: six points 1 Glambda apart along one
+    radius, six radial cells, their filling discs (radius 1.46 Glambda) overlapping to
+    about 21 Glambda^2. B: six points 8 deg apart on a circle of 20 Glambda, one cell, the
+    discs nearly apart, about 39 Glambda^2. Cells take A, the filled area B."""
+    a = arrays()
+    window_a, window_b = list(range(2, 8)), list(range(14, 20))
+    for w in (window_a, window_b):
+        a.scan_ok[0, w] = a.link_ok[0, 0, w] = True
+    put_cells(a, 0, window_a, list(range(6)))
+    put_cells(a, 0, window_b, [6] * 6)
+    u, v = np.zeros((1, NB)), np.zeros((1, NB))
+    v[0, window_a] = 20.0 + np.arange(6)
+    angle = np.radians(30.0 + 8.0 * np.arange(6))
+    u[0, window_b], v[0, window_b] = 20.0 * np.sin(angle), 20.0 * np.cos(angle)
+    kw = dict(budget_bins=6, u_glambda=u, v_glambda=v)
+    cells = solve(tiny(a, **kw))
+    assert_optimal(cells, 6.0)
+    assert np.flatnonzero(cells.plans[0].scan).tolist() == window_a
+    p = tiny(a, settings=SolverSettings(objective="filling", time_limit_s=10.0), **kw)
+    filled = solve(filling_view(p, 100.0, [1.0]))
+    assert filled.status == "OPTIMAL" and filled.objective == filled.bound
+    assert np.flatnonzero(filled.plans[0].scan).tolist() == window_b
 
 
 def test_the_tie_break_is_proven_at_its_data_bound_with_no_search() -> None:

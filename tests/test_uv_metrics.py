@@ -11,6 +11,7 @@ import pytest
 from vlbisched.core.uv import (
     MICROARCSEC_RAD,
     field_metrics,
+    filling_cover,
     filling_fraction,
     largest_gap,
     natural_beam,
@@ -68,6 +69,41 @@ def test_filling_fraction_grows_with_the_field_of_view() -> None:
     # A wider image needs finer (u,v) sampling: each point fills less.
     u, v = ring()
     assert filling_fraction(u, v, fov_uas=200.0) < filling_fraction(u, v, fov_uas=100.0)
+
+
+def union_area(u: np.ndarray, v: np.ndarray, step: float) -> float:
+    """The area of the discs of radius R_CONV around the points and their conjugates, by
+    brute force on a fine grid (Glambda^2)."""
+    uu, vv = np.concatenate([u, -u]), np.concatenate([v, -v])
+    lo = min(uu.min(), vv.min()) - R_CONV - step
+    hi = max(uu.max(), vv.max()) + R_CONV + step
+    g = np.arange(lo, hi, step) + step / 2
+    x, y = np.meshgrid(g, g, indexing="ij")
+    filled = np.zeros(x.shape, bool)
+    for a, b in zip(uu, vv, strict=True):
+        filled |= (x - a) ** 2 + (y - b) ** 2 <= R_CONV**2
+    return float(filled.sum()) * step**2
+
+
+@pytest.mark.parametrize("per_radius", [2, 4])
+def test_the_filling_cover_counts_the_union_of_the_discs(per_radius: int) -> None:
+    """Two pixels per key (a pixel and its mirror): the keys' area is the union's, to the
+    grid's half-pixel edges; a point and its conjugate fill the same keys."""
+    rng = np.random.default_rng(7)
+    u, v = rng.uniform(-12, 12, 40), rng.uniform(-12, 12, 40)
+    keys = filling_cover(u, v, FOV_UAS, per_radius)
+    assert keys.shape[1:] == u.shape
+    h = R_CONV / per_radius
+    area = 2 * np.unique(keys[keys >= 0]).size * h**2
+    assert area == pytest.approx(union_area(u, v, R_CONV / 40), rel=2 * percent)
+    mirrored = filling_cover(-u, -v, FOV_UAS, per_radius)
+    assert all(
+        set(keys[:, i][keys[:, i] >= 0]) == set(mirrored[:, i][mirrored[:, i] >= 0])
+        for i in range(u.size)
+    )
+    # One point far from the origin fills its own disc twice over (with its conjugate).
+    one = filling_cover(np.array([15.0]), np.array([3.0]), FOV_UAS, per_radius)
+    assert 2 * (one >= 0).sum() * h**2 == pytest.approx(2 * math.pi * R_CONV**2, rel=10 * percent)
 
 
 def test_largest_gap_of_a_ring_is_its_whole_interior() -> None:

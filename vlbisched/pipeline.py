@@ -35,6 +35,7 @@ from vlbisched.planning.problem import (
     PlanState,
     build_coupling,
     build_problem,
+    filling_view,
     with_charge_states,
 )
 from vlbisched.planning.result import Decisions, PlanResult, power_ok
@@ -217,37 +218,55 @@ def _plan(
         build_coupling(i, j, timelines[i], timelines[j], problems[i])
         for i, j in combinations(range(len(problems)), 2)
     ]
+    # What the solvers plan on: the filling objective counts pixels of the filled (u,v)
+    # area; the schedules' metrics are counted on ``problems``.
+    solving = problems
+    if scenario.planner.objective == "filling":
+        worth = [s.weight for s in sources]
+        fov = scenario.mission.field_of_view_uas
+        solving = [filling_view(p, fov, worth) for p in problems]
 
-    greedy = greedy_result(problems, couplings)
+    greedy = greedy_result(solving, couplings)
     bar.step(f"greedy {greedy.objective:g} {greedy.objective_unit}")
     if request.planner == "greedy":
         result = greedy
     else:
         # Where the battery binds (pointing at the sources, it cannot carry the plan that
         # ignores it), CP-SAT and greedy may also turn the array to the Sun between scans.
-        charged = [
-            with_charge_states(p, tls)
-            if c.power is not None
+        charge = [
+            c.power is not None
             and c.power.charge_attitude == "when_needed"
             and (not power_ok(p, g) or _battery_binds(p))
-            else p
-            for p, tls, c, g in zip(problems, by_source, crafts, greedy.plans, strict=True)
+            for p, c, g in zip(solving, crafts, greedy.plans, strict=True)
         ]
-        if any(a is not b for a, b in zip(charged, problems, strict=True)):
-            problems = charged
-            greedy = greedy_result(problems, couplings)
+        if any(charge):
+
+            def charged(ps: list[PlanProblem]) -> list[PlanProblem]:
+                pairs = zip(ps, by_source, charge, strict=True)
+                return [with_charge_states(p, tls) if c else p for p, tls, c in pairs]
+
+            same = solving is problems
+            problems = charged(problems)
+            solving = problems if same else charged(solving)
+            greedy = greedy_result(solving, couplings)
         bar.note("CP-SAT")
         fixed = 0
         if request.hints:
-            hints = [request.hints[c.name](p) for c, p in zip(crafts, problems, strict=True)]
+            hints = [request.hints[c.name](p) for c, p in zip(crafts, solving, strict=True)]
             fixed = round(request.fixed_s / problems[0].resolution_s)
+            same = solving is problems
             problems = [
                 _end_pinned_scans(p, h, fixed) for p, h in zip(problems, hints, strict=True)
             ]
+            solving = (
+                problems
+                if same
+                else [_end_pinned_scans(p, h, fixed) for p, h in zip(solving, hints, strict=True)]
+            )
         else:
             # Greedy's plans, their charges included (a request's own hints replace them).
             hints = list(greedy.plans)
-        result = solve(problems, couplings, request.time_limit_s, hints=hints, fixed=fixed)
+        result = solve(solving, couplings, request.time_limit_s, hints=hints, fixed=fixed)
         bar.step(f"CP-SAT {result.status} {result.objective:g} {result.objective_unit}")
     schedules = []
     for i, (p, tl) in enumerate(zip(problems, timelines, strict=True)):
@@ -256,7 +275,7 @@ def _plan(
         schedules.append(s)
     if request.power_cost and request.planner == "cp-sat":
         bar.note("battery cost")
-        _price_battery(problems, schedules, result, request.time_limit_s)
+        _price_battery(problems, solving, schedules, result, request.time_limit_s)
         bar.step("battery priced")
     plan = Plan(
         request=request,
@@ -334,19 +353,21 @@ def _budget_left(p: PlanProblem, h: Horizon, used: Mapping[date, float]) -> dict
 
 def _price_battery(
     problems: Sequence[PlanProblem],
+    solving: Sequence[PlanProblem],
     schedules: Sequence[Schedule],
     result: PlanResult,
     time_limit_s: float | None,
 ) -> None:
-    """Where the battery comes within 1 % of its floor, what it costs in coverage."""
-    for i, (p, s) in enumerate(zip(problems, schedules, strict=True)):
+    """Where the battery comes within 1 % of its floor, what it costs in coverage (planned
+    on ``solving``, counted on ``problems``)."""
+    for i, (p, q, s) in enumerate(zip(problems, solving, schedules, strict=True)):
         craft = s.scenario.craft(s.spacecraft)
         if s.soc is None or craft.power is None:
             continue
         bat = craft.power.battery
         floor = bat.min_soc * bat.capacity_wh
         if s.soc[1].min() <= floor + 0.01 * bat.capacity_wh:
-            s.metrics.update(power_cost(p, result.plans[i], time_limit_s))
+            s.metrics.update(power_cost(p, result.plans[i], time_limit_s, q))
 
 
 def plan_losses(timelines: Sequence[Timeline], problems: Sequence[PlanProblem]) -> dict[str, float]:

@@ -673,8 +673,10 @@ class PlannerSettings(Model):
 
     ``objective``: ``cells`` maximises the weighted count of distinct long-baseline (u,v)
     cells (radial bins of ``cell_radial_glambda`` beyond the long-baseline threshold, times
-    position-angle bins of ``cell_angle_deg``), then weighted data time (below); ``time``
-    maximises weighted data time alone.
+    position-angle bins of ``cell_angle_deg``), then weighted data time (below); ``filling``
+    maximises instead the (u,v) area filled, the filling fraction's numerator
+    (:func:`~vlbisched.planning.problem.filling_view`); ``time`` maximises weighted data time
+    alone.
 
     ``uv_weight_curve``: what a minute of data on one baseline is worth against its (u,v)
     radius, ``[[radius_glambda, weight], ...]``, linear between points and constant beyond
@@ -688,7 +690,7 @@ class PlannerSettings(Model):
     minutes worth one long one.
     """
 
-    objective: Literal["cells", "time"] = "cells"
+    objective: Literal["cells", "filling", "time"] = "cells"
     resolution_s: Annotated[float, Field(ge=10, le=600)] = 60.0
     cell_radial_glambda: Annotated[float, Field(gt=0)] = 1.0
     cell_angle_deg: Annotated[float, Field(gt=0, le=90)] = 10.0

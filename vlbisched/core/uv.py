@@ -36,8 +36,10 @@ if TYPE_CHECKING:
 __all__ = [
     "Beam",
     "UVPoints",
+    "convolution_radius_glambda",
     "detection_snr",
     "field_metrics",
+    "filling_cover",
     "filling_fraction",
     "joint_uv_layers",
     "largest_gap",
@@ -257,7 +259,7 @@ def filling_fraction(
     rmax = float(np.hypot(u, v).max())
     if rmax <= 0.0:
         return 1.0
-    r_conv = 0.71 / (fov_uas * MICROARCSEC_RAD) / 1e9  # Glambda
+    r_conv = convolution_radius_glambda(fov_uas)
     h = r_conv / pixels_per_radius
     k = int(pixels_per_radius)
     n = math.ceil(rmax / h)
@@ -279,6 +281,46 @@ def filling_fraction(
     centre = (np.arange(size) + 0.5 - n - pad) * h
     inside = np.hypot(centre[:, None], centre[None, :]) <= rmax
     return float((filled & inside).sum() / inside.sum())
+
+
+def convolution_radius_glambda(fov_uas: float) -> float:
+    """The filling fraction's disc radius ``0.71 / FOV``, Glambda."""
+    return 0.71 / (fov_uas * MICROARCSEC_RAD) / 1e9
+
+
+#: pixel index offset of :func:`filling_cover`'s keys: columns and rows within 2**20 of 0
+_KEY_OFFSET = 1 << 20
+
+
+def filling_cover(
+    u_glambda: FloatArray, v_glambda: FloatArray, fov_uas: float, pixels_per_radius: int = 2
+) -> npt.NDArray[np.int64]:
+    """The pixels each point's filling-fraction disc fills, on :func:`filling_fraction`'s
+    grid rule at ``pixels_per_radius``: square pixels of side ``0.71 / FOV`` over
+    ``pixels_per_radius``, centred off the origin, a pixel filled when its centre lies
+    within the radius of the point. A pixel and its mirror through the origin are one key
+    (a point's conjugate fills the mirror of what the point fills), so distinct keys count
+    the union of the discs of points and conjugates, each key two pixels. Shape
+    ``(K, *u.shape)``: a point's keys in its first layers, -1 after them."""
+    u = np.asarray(u_glambda, np.float64)
+    v = np.asarray(v_glambda, np.float64)
+    k = int(pixels_per_radius)
+    h = convolution_radius_glambda(fov_uas) / k
+    fi, fj = (u / h - 0.5).ravel(), (v / h - 0.5).ravel()  # pixel i's centre at fi = i
+    bi, bj = np.rint(fi).astype(np.int64), np.rint(fj).astype(np.int64)
+    d = np.arange(-k - 1, k + 2)
+    di, dj = (x.ravel()[:, None] for x in np.meshgrid(d, d, indexing="ij"))
+    i, j = bi[None, :] + di, bj[None, :] + dj  # (offsets, points)
+    near = (i - fi[None, :]) ** 2 + (j - fj[None, :]) ** 2 <= k * k
+    key = (i + _KEY_OFFSET) * (1 << 21) + (j + _KEY_OFFSET)
+    mirror = (-i - 1 + _KEY_OFFSET) * (1 << 21) + (-j - 1 + _KEY_OFFSET)
+    key = np.where(near, np.minimum(key, mirror), np.iinfo(np.int64).max)
+    key.sort(axis=0)
+    key[1:][key[1:] == key[:-1]] = np.iinfo(np.int64).max  # a pixel and its mirror both near
+    key.sort(axis=0)
+    n = int((key < np.iinfo(np.int64).max).sum(axis=0).max(initial=0))
+    out = np.where(key[:n] < np.iinfo(np.int64).max, key[:n], -1)
+    return out.reshape((n, *u.shape))
 
 
 def largest_gap(

@@ -908,7 +908,7 @@ def solve(
         mod.build()
     pairs = _Couplings(m, models, couplings)
     _share_stations(m, models)
-    cells_phase = settings.objective == "cells"
+    cells_phase = settings.counts_cells
     # The tie-break may stop short of a proof; the main objective never does.
     gap = settings.tie_break_gap if cells_phase else 0.0
     objectives: list[tuple[str, Any]] = []
@@ -2194,13 +2194,17 @@ def explain(p: PlanProblem, time_limit_s: float = 10.0) -> list[str]:
 
 
 def power_cost(
-    p: PlanProblem, plan: Decisions, time_limit_s: float | None = None
+    p: PlanProblem,
+    plan: Decisions,
+    time_limit_s: float | None = None,
+    solving: PlanProblem | None = None,
 ) -> dict[str, Any]:
-    """What the battery costs: the same horizon planned with an unlimited battery, compared."""
-    free = replace(p, energy=None)
+    """What the battery costs: the same horizon planned with an unlimited battery (on
+    ``solving``, the problem the objective counts, default ``p``), compared on ``p``."""
+    free = replace(solving or p, energy=None)
     unlimited = solve(free, time_limit_s=time_limit_s, hints=[greedy_plan(free)])
     with_battery = score(p, plan)
-    without = score(free, unlimited.plans[0])
+    without = score(replace(p, energy=None), unlimited.plans[0])
     return {
         "power_limited": True,
         "unlimited_battery_weighted_cells": without["weighted_cells"],

@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +26,7 @@ import numpy.typing as npt
 from vlbisched.core.ephemeris import Horizon
 from vlbisched.core.intervals import IntervalSet
 from vlbisched.core.timeline import Timeline
-from vlbisched.core.uv import space_space_uv, uv_points
+from vlbisched.core.uv import filling_cover, space_space_uv, uv_points
 from vlbisched.errors import ScenarioError
 
 if TYPE_CHECKING:
@@ -46,6 +46,7 @@ __all__ = [
     "data_reach",
     "eigen_angle_deg",
     "empty_reasons",
+    "filling_view",
     "ground_rule",
     "legal_scan_bins",
     "rest_mask",
@@ -91,7 +92,7 @@ class PlanState:
 class SolverSettings:
     """How a problem is scored and solved (the scenario's ``[planner]`` minus the bins)."""
 
-    objective: str = "cells"  # "cells" or "time"
+    objective: Literal["cells", "filling", "time"] = "cells"
     time_limit_s: float = 30.0  # deterministic time, split over the phases
     workers: int = 1
     seed: int = 1
@@ -108,9 +109,17 @@ class SolverSettings:
         )
 
     @property
+    def counts_cells(self) -> bool:
+        """Whether the first phase counts distinct (u,v) cells: long-baseline cells, or the
+        pixels of the filled (u,v) area (:func:`filling_view`)."""
+        return self.objective in ("cells", "filling")
+
+    @property
     def objective_unit(self) -> str:
         if self.objective == "cells":
             return "weighted long-baseline cells"
+        if self.objective == "filling":
+            return "weighted filled (u,v) pixels"
         return "weighted data minutes"
 
 
@@ -647,6 +656,58 @@ def _source_block(
         cell=np.where(long, cells, -1),
         u=points.u_glambda,
         v=points.v_glambda,
+    )
+
+
+#: pixels per filling-fraction disc radius of the filling objective: the filled area to
+#: about 1 % of a fine grid's (:func:`~vlbisched.core.uv.filling_cover`)
+FILLING_PIXELS_PER_RADIUS = 2
+
+
+def filling_view(p: PlanProblem, fov_uas: float, source_weights: Sequence[float]) -> PlanProblem:
+    """The problem as the ``filling`` objective sees it: its cells are the pixels of the
+    filled (u,v) area, the union of the filling fraction's discs (radius 0.71 / FOV) around
+    every visible space-ground point of any length and its conjugate, each source's its
+    own and worth the source's weight, whichever telescope fills it. A point fills several
+    pixels, so the telescope rows repeat, one copy per layer of
+    :func:`~vlbisched.core.uv.filling_cover`, each with one pixel per bin; the copies add
+    no data weight (``uv_weight``), so the second phase is the plan's own. Plans are the
+    same decisions in both problems; metrics are counted on ``p``."""
+    assert p.u_glambda is not None and p.v_glambda is not None and p.row_source is not None
+    cover = filling_cover(p.u_glambda, p.v_glambda, fov_uas, FILLING_PIXELS_PER_RADIUS)
+    n_layers = max(1, cover.shape[0])
+    cover = cover if cover.shape[0] else np.full((1, *p.visible.shape), -1, np.int64)
+    cover = np.where(p.visible[None], cover, -1)
+    offset = 0
+    row_source = np.asarray(p.row_source)
+    cell = np.full(cover.shape, -1, np.int64)
+    for s in range(len(p.sources)):
+        mine = cover[:, row_source == s]
+        keys, index = np.unique(mine, return_inverse=True)
+        index = index.reshape(mine.shape) - int(keys.size > 0 and keys[0] < 0)
+        cell[:, row_source == s] = np.where(mine >= 0, index + offset, -1)
+        offset += int(keys.size) - int(keys.size > 0 and keys[0] < 0)
+    worth = np.array(
+        [round(source_weights[int(k)] * WEIGHT_SCALE) for k in row_source.tolist()], np.int64
+    )
+
+    def tile(a: Any) -> Any:
+        return None if a is None else np.concatenate([np.asarray(a)] * n_layers)
+
+    uv = np.asarray(p.uv_weight)
+    return replace(
+        p,
+        telescopes=p.telescopes * n_layers,
+        weights=tile(worth),
+        visible=tile(p.visible),
+        long=tile(p.visible),
+        cell=cell.reshape(n_layers * len(p.telescopes), p.n_bins),
+        n_cells=offset,
+        u_glambda=tile(p.u_glambda),
+        v_glambda=tile(p.v_glambda),
+        noise_weight=tile(p.noise_weight),
+        row_source=tile(row_source),
+        uv_weight=np.concatenate([uv, np.zeros(((n_layers - 1) * len(uv), p.n_bins), uv.dtype)]),
     )
 
 

@@ -126,7 +126,7 @@ def evaluate(
         )
     figures = [score(p, d) for p, d in zip(problems, plans, strict=True)]
     weight = SPACE_SPACE_WEIGHT / WEIGHT_SCALE
-    if settings.objective == "cells":
+    if settings.counts_cells:
         value = sum(f["weighted_cells"] for f in figures)
         value += weight * sum(f.space_space_cells for f in pairs)
     else:

@@ -127,7 +127,7 @@ class SolverRecord(Record):
     solve_time_s: float
     seed: int
     workers: int
-    objective_kind: Literal["cells", "time"]
+    objective_kind: Literal["cells", "filling", "time"]
     phases: list[dict[str, Any]]
     wall_clock_stop: bool = False
     replanned_from_utc: UtcDatetime | None = None

@@ -347,7 +347,7 @@ def solver_record(result: PlanResult, problem: PlanProblem) -> SolverRecord:
         solve_time_s=round(result.solve_time_s, 3),
         seed=problem.settings.seed,
         workers=problem.settings.workers,
-        objective_kind="time" if problem.settings.objective == "time" else "cells",
+        objective_kind=problem.settings.objective,
         phases=result.phases,
         wall_clock_stop=result.wall_clock_stop,
     )
