@@ -610,6 +610,25 @@ def test_file_fields_that_would_switch_checks_off(raw: dict[str, Any]) -> None:
         assert family in families(file_edit(raw, edit)), edit.__name__
 
 
+def test_a_battery_record_of_unpaired_times_and_charges_is_refused(
+    raw: dict[str, Any], tmp_path: Path
+) -> None:
+    from vlbisched.errors import ScheduleFileError
+    from vlbisched.schedules.schedule import load_schedule
+
+    for edit in (
+        lambda soc: soc["wh"].pop(),
+        lambda soc: soc["times_utc"].reverse(),
+        lambda soc: soc["wh"].__setitem__(0, "12.5"),
+    ):
+        data = copy.deepcopy(raw)
+        edit(data["state_of_charge"])
+        path = tmp_path / "schedule.json"
+        path.write_text(json.dumps(data))
+        with pytest.raises(ScheduleFileError, match="state_of_charge"):
+            load_schedule(path)
+
+
 def test_a_minimum_asks_as_far_as_the_budget_and_the_legal_scans_reach(
     plan: tuple[Any, Schedule], base: Schedule
 ) -> None:

@@ -134,10 +134,23 @@ class SolverRecord(Record):
 
 
 class SocRecord(Record):
+    """The battery's charge at each time (Wh), as planned."""
+
     times_utc: list[UtcDatetime]
-    wh: list[float]
-    min_wh: float
-    floor_wh: float
+    wh: list[Real]
+    min_wh: Real
+    floor_wh: Real
+
+    @model_validator(mode="after")
+    def _paired(self) -> Self:
+        if not self.wh or len(self.wh) != len(self.times_utc):
+            raise ValueError(
+                f"times_utc holds {len(self.times_utc)} times and wh {len(self.wh)} charges; "
+                "give one charge per time"
+            )
+        if any(b <= a for a, b in zip(self.times_utc, self.times_utc[1:], strict=False)):
+            raise ValueError("times_utc must increase")
+        return self
 
 
 class ScheduleFile(Record):
