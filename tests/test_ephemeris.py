@@ -131,3 +131,12 @@ def test_planner_sun_is_skyfields_apparent_place_from_the_spacecraft(bhex) -> No
         horizon,
     )
     assert angle_deg(flat.at(t).sun.direction, ref).min() > 15 * arcsecond
+
+
+def test_a_whole_second_is_a_whole_number_of_horizon_seconds() -> None:
+    # The TT day fractions put 10:15:00 at 36899.99999999999 s; a blackout from there blocked
+    # the minute before it.
+    h = Horizon(datetime(2025, 1, 1, tzinfo=UTC), 86400.0)
+    for hour, minute in ((10, 15), (3, 7), (23, 59)):
+        t = datetime(2025, 1, 1, hour, minute, tzinfo=UTC)
+        assert h.seconds_since_start(t) == 3600.0 * hour + 60.0 * minute

@@ -279,9 +279,26 @@ def test_each_objective_wins_on_its_own_measure_where_the_budget_binds(
         assert plan.valid
         out[objective] = plan.schedules[0]
     cells, filled = out["cells"], out["filling"]
+    # The objective is the pixels the plan's own points fill, recounted from them: a key of
+    # the cover is a pixel and its mirror.
+    from vlbisched.core.uv import filling_cover
+
+    p = plan.problems[0]
+    taken = p.taken(plan.result.plans[0])
+    keys = filling_cover(p.u_glambda[taken], p.v_glambda[taken], 100.0)
+    assert plan.result.objective == 2 * np.unique(keys[keys >= 0]).size
     assert filled.metrics["uv_filling_fraction"] > cells.metrics["uv_filling_fraction"]
     assert cells.metrics["weighted_cells"] > filled.metrics["weighted_cells"]
     assert filled.solver.objective_unit == "weighted filled (u,v) pixels"
     filled.write(tmp_path / "f")
     record = read_model(tmp_path / "f" / "schedule.json", ScheduleFile)
     assert record.solver.objective_kind == "filling"
+
+
+def test_a_blackout_from_a_bin_edge_blocks_its_own_bins_only(bhex) -> None:  # type: ignore[no-untyped-def]
+    from vlbisched.planning.events import with_blackouts
+
+    lo, hi = datetime(2025, 1, 1, 10, 15, tzinfo=UTC), datetime(2025, 1, 1, 10, 45, tzinfo=UTC)
+    sc = with_blackouts(bhex, [(lo, hi)])
+    plan = plan_horizon(PlanRequest(sc, "M87", "2025-01-01", 1.0, planner="greedy", validate=False))
+    assert np.flatnonzero(plan.problems[0].blocked).tolist() == list(range(615, 645))

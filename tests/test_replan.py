@@ -203,6 +203,49 @@ def test_an_event_inside_a_committed_scan_ends_it_there(event: str) -> None:
     assert done.schedule.solver.replanned_from_utc == datetime(2025, 1, 1, 12, tzinfo=UTC)
 
 
+def test_an_event_over_before_the_freeze_point_still_ends_the_committed_scan() -> None:
+    """A safe mode from 10:15 to 10:45, inside the frozen hour: the committed scan stops at
+    10:15, is recorded so (moved, not removed), and the rest takes up the pass again at the
+    freeze point, as a repair (the second phase's fill may not touch the pinned bins)."""
+    _, done = _at_ten(
+        '{kind="safe_mode", start_utc=2025-01-01T10:15:00Z, end_utc=2025-01-01T10:45:00Z}'
+    )
+    assert done.method == "repair", done.why
+    assert validate(done.schedule) == []
+    assert done.events and done.events[0].kind == "safe_mode"
+    scans = [(a.start_s / 3600, a.end_s / 3600) for a in done.schedule.of_kind("scan")]
+    assert (9.65, 10.25) in scans and any(lo == 11.0 for lo, _ in scans)
+    assert any(b.label == "safe mode" for b in done.schedule.of_kind("blackout"))
+    moved = [c for c in done.changes if c.kind == "scan" and c.change == "moved"]
+    assert moved and moved[0].new == (9.65 * 3600, 10.25 * 3600)
+
+
+def test_a_repair_takes_up_the_pass_an_event_stopped() -> None:
+    # Stopped at 10:30 by an hour's safe mode, the LaSilla pass goes on after it.
+    _, done = _at_ten(
+        '{kind="safe_mode", start_utc=2025-01-01T10:30:00Z, end_utc=2025-01-01T11:30:00Z}'
+    )
+    assert done.method == "repair" and validate(done.schedule) == []
+    assert any(
+        a.station == "LaSilla" and a.start_s == 11.5 * 3600 for a in done.schedule.of_kind("link")
+    )
+
+
+def test_a_cut_that_reaches_the_end_of_the_horizon_is_its_own_plan() -> None:
+    s = load_schedule(REFERENCE)
+    e = parse_event(
+        '{kind="station_outage", station="Achaea", start_utc=2025-01-01T16:00:00Z, '
+        "end_utc=2025-01-02T00:00:00Z}",
+        s.scenario,
+        (s.horizon().start_utc, s.horizon().end_utc),
+    )
+    done = replan(s, [e], datetime(2025, 1, 1, 15, 40, tzinfo=UTC), 9 * 3600)
+    assert validate(done.schedule) == []
+    assert not any(a.start_s > 15 * 3600 for a in done.schedule.of_kind("scan"))
+    assert {c.change for c in done.changes} == {"removed"} and done.events == (e,)
+    assert done.schedule.metrics["scan_hours"] < s.metrics["scan_hours"]
+
+
 def test_a_committed_scan_an_event_leaves_too_short_is_dropped() -> None:
     _, done = _at_ten(
         '{kind="safe_mode", start_utc=2025-01-01T09:50:00Z, end_utc=2025-01-01T13:00:00Z}'

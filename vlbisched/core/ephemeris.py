@@ -147,10 +147,12 @@ class Horizon:
         return ((whole - 2451545.0) + frac) * SECONDS_PER_DAY
 
     def seconds_since_start(self, when: TimeLike) -> float:
-        """TT seconds from the start to an instant (anything ``utc_datetime`` takes)."""
+        """TT seconds from the start to an instant (anything ``utc_datetime`` takes), to the
+        microsecond: the day fractions put 10:15:00 at 36899.99999999999 s, and an edge a
+        hair before a bin's would take that bin (a blackout from 10:15 blocked 10:14)."""
         tt = timescale().from_datetime(utc_datetime(when, "when"))
         whole, frac = self._jd_tt
-        return float(((tt.whole - whole) + (tt.tt_fraction - frac)) * SECONDS_PER_DAY)
+        return round(float(((tt.whole - whole) + (tt.tt_fraction - frac)) * SECONDS_PER_DAY), 6)
 
     def _jd_tt_pair(self, t: FloatArray) -> tuple[float, FloatArray]:
         whole, frac = self._jd_tt

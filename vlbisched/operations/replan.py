@@ -43,7 +43,7 @@ from vlbisched.planning.events import (
     with_events,
 )
 from vlbisched.planning.problem import PlanProblem, PlanState, build_problem, earth_exits, runs
-from vlbisched.planning.result import Decisions
+from vlbisched.planning.result import Decisions, as_pinned
 from vlbisched.schedules.schedule import KINDS, Activity, Schedule, plan_metrics
 
 __all__ = ["Change", "Replanned", "decisions_of", "parse_duration", "repair_hint", "replan"]
@@ -209,9 +209,15 @@ def replan(
         raise UsageError(f"repair_limit_s = {repair_limit_s!r}: give a positive number of seconds")
     t_freeze = min(h.duration_s, math.ceil((t_now + freeze_s) / res - 1e-9) * res)
     log = [f"now {h.iso(t_now)}, frozen until {h.iso(t_freeze)}"]
-    relevant = [e for e in events if h.seconds_since_start(event_end(e)) >= t_freeze]
+    after = [e for e in events if h.seconds_since_start(event_end(e)) >= t_freeze]
+    # An event over before the freeze point matters still if it stops what is committed.
+    inside = [e for e in events if t_now <= h.seconds_since_start(event_end(e)) < t_freeze]
+    stopping = _interrupted(schedule, _kept(schedule, t_freeze, t_freeze), inside, [])[2]
+    relevant = sorted([*after, *stopping], key=event_time)
     for e in events:
-        if e not in relevant:
+        if e in inside and e not in relevant:
+            log.append(f"{describe(e)}: inside the frozen part and stops nothing in it")
+        elif e not in relevant:
             log.append(f"{describe(e)}: before the freeze point, nothing to do")
     if not relevant:
         log.append("no event matters after the freeze point: the schedule is unchanged")
@@ -219,52 +225,85 @@ def replan(
     first = max(
         t_freeze, math.floor(h.seconds_since_start(event_time(relevant[0])) / res + 1e-6) * res
     )
-
-    kept = []
-    scans_kept = []
     original = schedule
-    for a in schedule.activities:
-        if a.kind in TOP and (a.start_s < t_freeze or a.end_s <= first):
-            kept.append(a)
-            if a.kind == "scan":
-                scans_kept.append(a)
-    for a in schedule.activities:
-        if a.kind in ("link", "handover", "calibration") and any(
-            s.start_s - 1e-3 <= a.start_s and a.end_s <= s.end_s + 1e-3 for s in scans_kept
-        ):
-            kept.append(a)
-    kept, schedule = _interrupted(schedule, kept, relevant, log)
+    kept, schedule, _ = _interrupted(schedule, _kept(schedule, t_freeze, first), relevant, log)
     # Replan from the end of what is kept: the time between it and the first event is free
     # to use again, for activities the events displaced.
     t_replan = max([t_freeze, *(a.end_s for a in kept)])
     t_replan = math.ceil(t_replan / res - 1e-9) * res
+    scenario = with_events(schedule.scenario, relevant)
     if t_replan >= h.duration_s - res:
         log.append("the kept activities reach the end of the horizon: nothing to replan")
-        return Replanned(schedule, [], log, "unchanged")
+        if schedule is original:
+            return Replanned(schedule, [], log, "unchanged")
+        new = _kept_only(schedule, scenario, kept, relevant, t_replan)
+        changes = diff(original, new, relevant)
+        return Replanned(new, changes, log, "unchanged", events=tuple(relevant))
 
-    scenario = with_events(schedule.scenario, relevant)
     why: str | None = "not asked for (repair off)"
     if repair:
         why = _no_repair(relevant)
     if repair and why is None:
-        repaired, why = _repair(schedule, relevant, kept, t_replan, repair_limit_s, log)
+        repaired, why = _repair(schedule, original, relevant, kept, t_replan, repair_limit_s, log)
         if repaired is not None:
             _log_part(log, h, t_replan, repaired.solver, "repaired", "the day's ")
             repaired.solver = repaired.solver.model_copy(
                 update={"replanned_from_utc": h.start_utc + timedelta(seconds=t_replan)}
             )
-            changes = diff(original, repaired, relevant, t_freeze)
+            changes = diff(original, repaired, relevant)
             return Replanned(repaired, changes, log, "repair", events=tuple(relevant))
     log.append(f"planned from scratch: {why}")
     new = _from_scratch(schedule, relevant, scenario, kept, t_replan, time_limit_s, log)
-    changes = diff(original, new, relevant, t_freeze)
+    changes = diff(original, new, relevant)
     return Replanned(new, changes, log, "from scratch", why, tuple(relevant))
+
+
+def _kept(schedule: Schedule, t_freeze: float, first: float) -> list[Activity]:
+    """What a replan keeps: every scan, slew and desaturation that starts before the freeze
+    point or ends before ``first`` (the first event's bin), with the links, handovers and
+    calibration gaps of the scans kept."""
+    kept = [
+        a
+        for a in schedule.activities
+        if a.kind in TOP and (a.start_s < t_freeze or a.end_s <= first)
+    ]
+    scans = [a for a in kept if a.kind == "scan"]
+    kept += [
+        a
+        for a in schedule.activities
+        if a.kind in ("link", "handover", "calibration")
+        and any(s.start_s - 1e-3 <= a.start_s and a.end_s <= s.end_s + 1e-3 for s in scans)
+    ]
+    return kept
+
+
+def _kept_only(
+    schedule: Schedule, scenario: Any, kept: list[Activity], events: list[Any], t_replan: float
+) -> Schedule:
+    """The schedule of what is kept alone (the rest of the horizon left empty), with the
+    events' blackouts and its own metrics and battery: a replan whose cut reaches the end."""
+    h = schedule.horizon()
+    end = max(a.end_s for a in kept) if kept else 0.0
+    charges = [a for a in schedule.of_kind("charge") if a.start_s < end]
+    new = copy.copy(schedule)
+    new.scenario = scenario
+    new.activities = sorted(
+        kept + charges + _blackouts(schedule, scenario, h),
+        key=lambda a: (a.start_s, KINDS.index(a.kind)),
+    )
+    new.solver = schedule.solver.model_copy(
+        update={"replanned_from_utc": h.start_utc + timedelta(seconds=t_replan)}
+    )
+    new.state_out = _state_at(schedule, kept, h.duration_s)
+    _finish(new, events)
+    return new
 
 
 def _interrupted(
     schedule: Schedule, kept: list[Activity], events: list[Any], log: list[str]
-) -> tuple[list[Activity], Schedule]:
-    """The kept activities as the events leave them, and the schedule with them.
+) -> tuple[list[Activity], Schedule, list[Any]]:
+    """The kept activities as the events leave them, the schedule with them, and the events
+    that stopped something.
 
     A freeze keeps commands, not what an event stops: a safe mode or blackout ends the scan
     under way at its start (the bin it starts in), an outage the scan whose data flow
@@ -286,7 +325,7 @@ def _interrupted(
         lo = math.floor(h.seconds_since_start(e.start_utc) / res + 1e-6) * res
         stops.append((lo, h.seconds_since_start(e.end_utc), station, e))
     if not stops:
-        return kept, schedule
+        return kept, schedule, []
     for a in kept:
         for lo, hi, station, e in stops:
             if station is None and a.kind in ("slew", "desaturation") and a.start_s < hi:
@@ -299,7 +338,7 @@ def _interrupted(
                         "end of the event"
                     )
     out = [a for a in kept if a.kind not in ("scan", "link", "handover", "calibration")]
-    changed = False
+    used: list[Any] = []
     for scan in (a for a in kept if a.kind == "scan"):
         inside = [
             a
@@ -317,7 +356,7 @@ def _interrupted(
         if why is None:
             out += [scan, *inside]
             continue
-        changed = True
+        used += [why] if why not in used else []
         # It closes on its last data before the cut.
         data = [min(a.end_s, cut) for a in inside if a.kind == "link" and a.start_s < cut]
         end = max(data, default=scan.start_s)
@@ -328,8 +367,8 @@ def _interrupted(
         log.append(f"{what} ends at {h.iso(end)}")
         out.append(replace(scan, end_s=end))
         out += [replace(a, end_s=min(a.end_s, end)) for a in inside if a.start_s < end - 1e-3]
-    if not changed:
-        return kept, schedule
+    if not used:
+        return kept, schedule, []
     out.sort(key=lambda a: (a.start_s, KINDS.index(a.kind)))
     ids = {id(a) for a in kept}
     cut_schedule = copy.copy(schedule)
@@ -337,7 +376,7 @@ def _interrupted(
         [a for a in schedule.activities if id(a) not in ids] + out,
         key=lambda a: (a.start_s, KINDS.index(a.kind)),
     )
-    return out, cut_schedule
+    return out, cut_schedule, used
 
 
 def _log_part(log: list[str], h: Any, t: float, solver: Any, how: str, whose: str = "") -> None:
@@ -360,6 +399,7 @@ def _no_repair(events: list[Any]) -> str | None:
 
 def _repair(
     schedule: Schedule,
+    original: Schedule,
     events: list[Any],
     kept: list[Activity],
     t_replan: float,
@@ -374,7 +414,10 @@ def _repair(
     n_fixed = round(t_replan / schedule.resolution_s)
 
     def hint(p: PlanProblem) -> Decisions:
-        return repair_hint(p, decisions_of(schedule, p), n_fixed)
+        # The kept part as the events left it, then the old plan as it was: the rest of a
+        # pass an event stopped is still there to take up again.
+        old = as_pinned(decisions_of(original, p), decisions_of(schedule, p), n_fixed)
+        return repair_hint(p, old, n_fixed)
 
     request = PlanRequest(
         scenario=schedule.scenario,
@@ -852,14 +895,15 @@ def _finish(new: Schedule, events: list[Any]) -> None:
     )
 
 
-def diff(old: Schedule, new: Schedule, events: list[Any], t_freeze: float) -> list[Change]:
-    """What changed at or after the freeze point, and which events explain it (a charge
-    under way at the freeze point may end elsewhere: a change too)."""
+def diff(old: Schedule, new: Schedule, events: list[Any]) -> list[Change]:
+    """What changed, and which events explain it: after the freeze point, and before it
+    what an event stopped (a charge under way at the freeze point may end elsewhere: a
+    change too)."""
 
-    def later(s: Schedule) -> list[Activity]:
-        return [a for a in s.activities if a.kind != "blackout" and a.end_s > t_freeze]
+    def acts(s: Schedule) -> list[Activity]:
+        return [a for a in s.activities if a.kind != "blackout"]
 
-    olds, news = later(old), later(new)
+    olds, news = acts(old), acts(new)
 
     def ident(a: Activity) -> tuple[Any, ...]:
         return (*_key(a), a.start_s, a.end_s)  # a change of source is a change

@@ -65,6 +65,7 @@ from vlbisched.planning.problem import (
 from vlbisched.planning.result import (
     Decisions,
     PlanResult,
+    as_pinned,
     evaluate,
     power_ok,
     source_rules_ok,
@@ -100,11 +101,16 @@ def _when(ct: cp_model.Constraint, lits: list[cp_model.IntVar]) -> None:
 
 class _Model:
     def __init__(
-        self, p: PlanProblem, explain: bool = False, model: cp_model.CpModel | None = None
+        self,
+        p: PlanProblem,
+        explain: bool = False,
+        model: cp_model.CpModel | None = None,
+        pinned: int = 0,
     ) -> None:
         self.p = p
         self.m = model if model is not None else cp_model.CpModel()
         self.explain = explain
+        self.pinned = pinned  # the first bins keep a plan already made (a repair)
         self.families: dict[str, cp_model.IntVar] = {}
         self.cells: dict[tuple[int, int], cp_model.IntVar] = {}
         self._variables()
@@ -300,8 +306,9 @@ class _Model:
                 m.add(charging[0] == 0)
         self.charging = charging
         # Slews as late as possible: a slew ends just before a scan, a desaturation or a
-        # blackout. Any plan can be shifted to this form, and it removes idle symmetry.
-        for b in range(nb - 1):
+        # blackout. Any plan can be shifted to this form, and it removes idle symmetry; the
+        # pinned bins are as flown (a scan an event stopped may leave its slew idle).
+        for b in range(max(0, self.pinned - 1), nb - 1):
             if p.charge_home:
                 break  # the turn back from a charge may end in an idle stretch
             if not p.blocked[b + 1]:
@@ -903,7 +910,7 @@ def solve(
     limit = time_limit_s if time_limit_s is not None else settings.time_limit_s
     t0 = time.perf_counter()
     m = cp_model.CpModel()
-    models = [_Model(p, model=m) for p in problems]
+    models = [_Model(p, model=m, pinned=fixed) for p in problems]
     for mod in models:
         mod.build()
     pairs = _Couplings(m, models, couplings)
@@ -937,7 +944,8 @@ def solve(
             cap += cap_p
         cap += SPACE_SPACE_WEIGHT * len(pairs.cells)
         cells = sum(ground) + sum(SPACE_SPACE_WEIGHT * y for y in pairs.cells)
-        objectives.append(("long-baseline cells (weighted)", cells))
+        label = "filled (u,v) pixels" if settings.objective == "filling" else "long-baseline cells"
+        objectives.append((f"{label} (weighted)", cells))
     time_expr = sum(mod.time_expr() for mod in models) + sum(
         SPACE_SPACE_WEIGHT * z for z in pairs.both
     )
@@ -1170,7 +1178,9 @@ def solve(
             m.clear_hints()
             _write_hint(m, range(len(values)), values)
             nxt = objectives[k + 1][1]
-            fill, filled = _fill_hint(m, models, pairs, best, nxt, solver.value(nxt), settings)
+            fill, filled = _fill_hint(
+                m, models, pairs, best, nxt, solver.value(nxt), settings, fixed
+            )
     elapsed = time.perf_counter() - t0
     for ph in phases:
         # Each phase's own gap, so a tie-break that did not finish shows as such.
@@ -1240,14 +1250,19 @@ def _fill_hint(
     expr: Any,
     current: float,
     settings: Any,
+    fixed: int = 0,
 ) -> tuple[dict[str, Any], list[Decisions] | None]:
     """Start the next phase from ``plans`` with every scan filled with the data it can take
     (:func:`fill_data`), when that obeys every rule and scores higher on ``expr``: the
     search alone, starting from a first phase that counted cells only, leaves most of a
     free budget unused on hard days. Checked by CP-SAT with every per-bin decision fixed,
     so a filled plan that breaks a rule (the battery, a shared station) is never used.
-    Returns what the fill did and the filled plans (empty and None when it was not used)."""
-    filled = [fill_data(mod.p, d) for mod, d in zip(models, plans, strict=True)]
+    The first ``fixed`` bins (pinned, a repair's) stay as they are: the check fixes every
+    decision to the filled plan's, over the pins. Returns what the fill did and the filled
+    plans (empty and None when it was not used)."""
+    filled = [
+        as_pinned(fill_data(mod.p, d), d, fixed) for mod, d in zip(models, plans, strict=True)
+    ]
     if all(np.array_equal(f.data, d.data) for f, d in zip(filled, plans, strict=True)):
         return {}, None
     kept = hint_values(m)

@@ -672,7 +672,8 @@ def filling_view(p: PlanProblem, fov_uas: float, source_weights: Sequence[float]
     pixels, so the telescope rows repeat, one copy per layer of
     :func:`~vlbisched.core.uv.filling_cover`, each with one pixel per bin; the copies add
     no data weight (``uv_weight``), so the second phase is the plan's own. Plans are the
-    same decisions in both problems; metrics are counted on ``p``."""
+    same decisions in both problems; metrics are counted on ``p``. A key of the cover is a
+    pixel and its mirror, so it counts two pixels (times the source's weight)."""
     assert p.u_glambda is not None and p.v_glambda is not None and p.row_source is not None
     cover = filling_cover(p.u_glambda, p.v_glambda, fov_uas, FILLING_PIXELS_PER_RADIUS)
     n_layers = max(1, cover.shape[0])
@@ -680,16 +681,18 @@ def filling_view(p: PlanProblem, fov_uas: float, source_weights: Sequence[float]
     cover = np.where(p.visible[None], cover, -1)
     offset = 0
     row_source = np.asarray(p.row_source)
-    cell = np.full(cover.shape, -1, np.int64)
+    layered = np.full(cover.shape, -1, np.int64)
     for s in range(len(p.sources)):
         mine = cover[:, row_source == s]
         keys, index = np.unique(mine, return_inverse=True)
         index = index.reshape(mine.shape) - int(keys.size > 0 and keys[0] < 0)
-        cell[:, row_source == s] = np.where(mine >= 0, index + offset, -1)
+        layered[:, row_source == s] = np.where(mine >= 0, index + offset, -1)
         offset += int(keys.size) - int(keys.size > 0 and keys[0] < 0)
+    # A key is a pixel and its mirror: two pixels.
     worth = np.array(
-        [round(source_weights[int(k)] * WEIGHT_SCALE) for k in row_source.tolist()], np.int64
+        [2 * round(source_weights[int(k)] * WEIGHT_SCALE) for k in row_source.tolist()], np.int64
     )
+    cell = layered.reshape(n_layers * len(p.telescopes), p.n_bins)
 
     def tile(a: Any) -> Any:
         return None if a is None else np.concatenate([np.asarray(a)] * n_layers)
@@ -700,8 +703,8 @@ def filling_view(p: PlanProblem, fov_uas: float, source_weights: Sequence[float]
         telescopes=p.telescopes * n_layers,
         weights=tile(worth),
         visible=tile(p.visible),
-        long=tile(p.visible),
-        cell=cell.reshape(n_layers * len(p.telescopes), p.n_bins),
+        long=cell >= 0,  # a point's unused layers count nothing
+        cell=cell,
         n_cells=offset,
         u_glambda=tile(p.u_glambda),
         v_glambda=tile(p.v_glambda),

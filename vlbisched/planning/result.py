@@ -28,6 +28,7 @@ __all__ = [
     "Decisions",
     "PairFigures",
     "PlanResult",
+    "as_pinned",
     "evaluate",
     "minimums_met",
     "power_ok",
@@ -61,6 +62,19 @@ class Decisions:
             desat=np.zeros(n_bins, bool),
             slew=np.zeros(n_bins, bool),
         )
+
+
+def as_pinned(plan: Decisions, pinned: Decisions, fixed: int) -> Decisions:
+    """``plan`` with its first ``fixed`` bins those of ``pinned`` (a repair's kept part)."""
+    if fixed <= 0:
+        return plan
+    fields = ("roll", "scan", "station", "desat", "slew")
+    return Decisions(
+        **{
+            f: np.concatenate([getattr(pinned, f)[:fixed], getattr(plan, f)[fixed:]])
+            for f in fields
+        }
+    )
 
 
 @dataclass(frozen=True)

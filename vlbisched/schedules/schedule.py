@@ -457,8 +457,18 @@ def from_plan(
     for a, b in runs(plan.desat):
         for k in range(a, b, problem.desat_bins):
             acts.append(Activity("desaturation", k * res, min(k + problem.desat_bins, b) * res))
+    # Each with its label (a safe mode says so), where it stands alone in the merged set.
+    h = tl.horizon
+    labels = {
+        (
+            round(max(0.0, h.seconds_since_start(x.start_utc)), 3),
+            round(min(h.duration_s, h.seconds_since_start(x.end_utc)), 3),
+        ): x.label
+        for x in tl.spacecraft.operations.blackouts
+    }
     for b_start, b_end in problem.blackouts:
-        acts.append(Activity("blackout", b_start, b_end, label="blackout"))
+        label = labels.get((round(b_start, 3), round(b_end, 3)), "blackout")
+        acts.append(Activity("blackout", b_start, b_end, label=label))
     acts.sort(key=lambda x: (x.start_s, KINDS.index(x.kind)))
 
     soc = None
