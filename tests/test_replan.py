@@ -20,7 +20,7 @@ from vlbisched.operations.replan import (
     replan,
 )
 from vlbisched.pipeline import PlanRequest, plan_horizon
-from vlbisched.planning.events import load_events, parse_event
+from vlbisched.planning.events import event_time, load_events, parse_event
 from vlbisched.schedules.files import PlanManifest, ReplanFile, read_model
 from vlbisched.schedules.schedule import load_plan, load_schedule
 from vlbisched.schedules.validate import validate, validate_plan
@@ -244,6 +244,88 @@ def test_a_cut_that_reaches_the_end_of_the_horizon_is_its_own_plan() -> None:
     assert not any(a.start_s > 15 * 3600 for a in done.schedule.of_kind("scan"))
     assert {c.change for c in done.changes} == {"removed"} and done.events == (e,)
     assert done.schedule.metrics["scan_hours"] < s.metrics["scan_hours"]
+
+
+def _replan_reference(events: list[str], now: str, freeze_h: float, **kw):  # type: ignore[no-untyped-def]
+    s = load_schedule(REFERENCE)
+    span = (s.horizon().start_utc, s.horizon().end_utc)
+    es = sorted((parse_event(e, s.scenario, span) for e in events), key=event_time)
+    at = datetime.fromisoformat(now).replace(tzinfo=UTC)
+    return replan(s, es, at, freeze_h * 3600, **kw)
+
+
+SAFE_0945 = '{kind="safe_mode", start_utc=2025-01-01T09:45:00Z, end_utc=2025-01-01T10:05:00Z}'
+LASILLA_1030 = (
+    '{kind="station_outage", station="LaSilla", start_utc=2025-01-01T10:30:00Z, '
+    "end_utc=2025-01-01T13:00:00Z}"
+)
+
+
+def test_a_safe_mode_between_two_committed_slews_drops_the_scan_between_them() -> None:
+    # The 04:09 scan, stopped at 04:15, is dropped; its slew and the 09:28 one stay, a
+    # blackout between them as the scan was.
+    done = _replan_reference(
+        ['{kind="safe_mode", start_utc=2025-01-01T04:15:00Z, end_utc=2025-01-01T04:40:00Z}'],
+        "2025-01-01T04:00",
+        6.0,
+    )
+    assert validate(done.schedule) == []
+    slews = [a.start_s / 3600 for a in done.schedule.of_kind("slew")]
+    assert 3.9 < slews[0] < 4.0 and any(9.4 < t < 9.5 for t in slews)
+    assert not any(4 < a.start_s / 3600 < 7.2 for a in done.schedule.of_kind("scan"))
+
+
+def test_a_slew_whose_scan_was_dropped_leaves_later_slews_free() -> None:
+    """The 09:28 slew's scan goes (a safe mode at 09:45), LaSilla then goes out: the repair
+    still flies the Achaea pass after 15:00, as planning the rest from scratch does."""
+    done = _replan_reference([SAFE_0945, LASILLA_1030], "2025-01-01T10:00", 1.0)
+    assert done.method == "repair" and validate(done.schedule) == []
+    assert any(
+        a.start_s > 15 * 3600 and a.station == "Achaea" for a in done.schedule.of_kind("link")
+    )
+    scratch = _replan_reference([SAFE_0945, LASILLA_1030], "2025-01-01T10:00", 1.0, repair=False)
+    assert done.schedule.metrics["weighted_cells"] >= scratch.schedule.metrics["weighted_cells"]
+
+
+def test_a_repair_may_follow_a_committed_slew_with_idle_time() -> None:
+    # The 15:22 slew ends at the replan instant, its scan's station out until 17:00.
+    done = _replan_reference(
+        [
+            '{kind="station_outage", station="Achaea", start_utc=2025-01-01T15:30:00Z, '
+            "end_utc=2025-01-01T17:00:00Z}"
+        ],
+        "2025-01-01T15:00",
+        0.5,
+    )
+    assert done.method == "repair", done.why
+    assert validate(done.schedule) == []
+
+
+def test_a_replan_of_a_replan_keeps_the_first_replans_instant(tmp_path: Path) -> None:
+    first = _replan_reference([SAFE_0945, LASILLA_1030], "2025-01-01T10:00", 1.0, repair=False)
+    s = first.schedule
+    span = (s.horizon().start_utc, s.horizon().end_utc)
+    perth = parse_event(
+        '{kind="station_outage", station="Perth", start_utc=2025-01-01T22:00:00Z, '
+        "end_utc=2025-01-01T22:30:00Z}",
+        s.scenario,
+        span,
+    )
+    again = replan(s, [perth], datetime(2025, 1, 1, 16, tzinfo=UTC), 3600)
+    assert again.schedule.solver.earlier_replans_utc == [s.solver.replanned_from_utc]
+    assert validate(again.schedule) == []
+
+
+def test_new_weights_from_now_apply_to_the_rest() -> None:
+    weights = (
+        '{kind="weights", from_utc=2025-01-01T10:00:00Z, '
+        "weights={ALMA=0.0, APEX=0.0, SMA=5.0, JCMT=5.0}}"
+    )
+    safe = '{kind="safe_mode", start_utc=2025-01-01T10:15:00Z, end_utc=2025-01-01T10:45:00Z}'
+    with_weights = _replan_reference([safe, weights], "2025-01-01T10:00", 1.0)
+    assert any(e.kind == "weights" for e in with_weights.events)
+    without = _replan_reference([safe], "2025-01-01T10:00", 1.0)
+    assert with_weights.schedule.solver.objective != without.schedule.solver.objective
 
 
 def test_a_committed_scan_an_event_leaves_too_short_is_dropped() -> None:

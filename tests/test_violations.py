@@ -707,7 +707,7 @@ def test_the_geometry_start_moves_only_with_a_new_orbit_in_the_plan(
     assert validate_plan(manifest.model_copy(update={"events": lines}), [s]) == []
     # Nor is a replan instant a plan.json without a replan's log sets.
     (v,) = [v for _, v in validate_plan(manifest.model_copy(update={"events": lines[1:]}), [s])]
-    assert "hold no replan" in v.message
+    assert "records 1 replan(s)" in v.message
     # Scan lengths are no geometry: checked whatever those fields say.
     scan = of(s, "scan")
     short = swap(s, scan, replace(scan, end_s=scan.start_s + 10 * minute))

@@ -209,7 +209,12 @@ def replan(
         raise UsageError(f"repair_limit_s = {repair_limit_s!r}: give a positive number of seconds")
     t_freeze = min(h.duration_s, math.ceil((t_now + freeze_s) / res - 1e-9) * res)
     log = [f"now {h.iso(t_now)}, frozen until {h.iso(t_freeze)}"]
-    after = [e for e in events if h.seconds_since_start(event_end(e)) >= t_freeze]
+    # New weights and a new orbit hold from their time on: they matter to any rest.
+    after = [
+        e
+        for e in events
+        if e.kind in ("weights", "new_orbit") or h.seconds_since_start(event_end(e)) >= t_freeze
+    ]
     # An event over before the freeze point matters still if it stops what is committed.
     inside = [e for e in events if t_now <= h.seconds_since_start(event_end(e)) < t_freeze]
     stopping = _interrupted(schedule, _kept(schedule, t_freeze, t_freeze), inside, [])[2]
@@ -238,7 +243,8 @@ def replan(
             return Replanned(schedule, [], log, "unchanged")
         new = _kept_only(schedule, scenario, kept, relevant, t_replan)
         changes = diff(original, new, relevant)
-        return Replanned(new, changes, log, "unchanged", events=tuple(relevant))
+        only = "the events only cut what is kept, and it reaches the end of the horizon"
+        return Replanned(new, changes, log, "unchanged", only, tuple(relevant))
 
     why: str | None = "not asked for (repair off)"
     if repair:
@@ -247,15 +253,23 @@ def replan(
         repaired, why = _repair(schedule, original, relevant, kept, t_replan, repair_limit_s, log)
         if repaired is not None:
             _log_part(log, h, t_replan, repaired.solver, "repaired", "the day's ")
-            repaired.solver = repaired.solver.model_copy(
-                update={"replanned_from_utc": h.start_utc + timedelta(seconds=t_replan)}
-            )
+            repaired.solver = _replanned(repaired.solver, original, t_replan)
             changes = diff(original, repaired, relevant)
             return Replanned(repaired, changes, log, "repair", events=tuple(relevant))
     log.append(f"planned from scratch: {why}")
     new = _from_scratch(schedule, relevant, scenario, kept, t_replan, time_limit_s, log)
     changes = diff(original, new, relevant)
     return Replanned(new, changes, log, "from scratch", why, tuple(relevant))
+
+
+def _replanned(solver: Any, old: Schedule, t_replan: float) -> Any:
+    """``solver`` as a replan of ``old`` from ``t_replan`` records it, with the instants of
+    the replans ``old`` went through before."""
+    before = list(old.solver.earlier_replans_utc)
+    if old.solver.replanned_from_utc is not None:
+        before.append(old.solver.replanned_from_utc)
+    instant = old.horizon().start_utc + timedelta(seconds=t_replan)
+    return solver.model_copy(update={"replanned_from_utc": instant, "earlier_replans_utc": before})
 
 
 def _kept(schedule: Schedule, t_freeze: float, first: float) -> list[Activity]:
@@ -291,9 +305,7 @@ def _kept_only(
         kept + charges + _blackouts(schedule, scenario, h),
         key=lambda a: (a.start_s, KINDS.index(a.kind)),
     )
-    new.solver = schedule.solver.model_copy(
-        update={"replanned_from_utc": h.start_utc + timedelta(seconds=t_replan)}
-    )
+    new.solver = _replanned(schedule.solver, schedule, t_replan)
     new.state_out = _state_at(schedule, kept, h.duration_s)
     _finish(new, events)
     return new
@@ -540,7 +552,7 @@ def _from_scratch(
         days=schedule.days,
         resolution_s=schedule.resolution_s,
         activities=merged,
-        solver=part.solver.model_copy(update={"replanned_from_utc": start}),
+        solver=_replanned(part.solver, schedule, t_replan),
         metrics={},
         state_in=schedule.state_in,
         state_out=part.state_out,

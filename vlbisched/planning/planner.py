@@ -308,7 +308,7 @@ class _Model:
         # Slews as late as possible: a slew ends just before a scan, a desaturation or a
         # blackout. Any plan can be shifted to this form, and it removes idle symmetry; the
         # pinned bins are as flown (a scan an event stopped may leave its slew idle).
-        for b in range(max(0, self.pinned - 1), nb - 1):
+        for b in range(self.pinned, nb - 1):
             if p.charge_home:
                 break  # the turn back from a charge may end in an idle stretch
             if not p.blocked[b + 1]:
@@ -317,11 +317,13 @@ class _Model:
         m.add(self.slew[nb - 1] == 0)  # a slew ends inside the horizon
         # No back-to-back slews: a slew joins two rolls a scan uses, so between two slews
         # there is a scan. ``scanned[b]`` may hold only if a scan bin came after the last
-        # slew, up to bin b; a slew may start only where it holds (the horizon start counts).
+        # slew, up to bin b; a slew may start only where it holds. The horizon start counts,
+        # and so do a blackout (a safe mode may stop the scan a slew was for) and a repair's
+        # first free bin (as for the rest planned on its own).
         scanned = [m.new_bool_var("") for _ in range(nb)]
         for b in range(nb):
             m.add_implication(scanned[b], self.slew[b].Not())
-            if b >= 1:
+            if b >= 1 and not p.blocked[b] and b != self.pinned:
                 since = [self.on[b], scanned[b - 1]]
                 if p.charge_home:
                     since.append(charging[b])
@@ -1452,7 +1454,8 @@ def _hint(model: _Model, plan: Decisions) -> None:
             out.add(v, charge[b])
     since_slew = True
     for b in range(nb):
-        since_slew = bool(scan[b] or charge[b]) or (since_slew and not slew[b])
+        reset = bool(scan[b] or charge[b] or p.blocked[b]) or b == model.pinned > 0
+        since_slew = not slew[b] and (reset or since_slew)
         out.add(model.scanned[b], since_slew)
     roll_source = np.asarray(p.state_source)[np.maximum(plan.roll, 0)]
     for role, counts in model.role_counts:

@@ -131,6 +131,9 @@ class SolverRecord(Record):
     phases: list[dict[str, Any]]
     wall_clock_stop: bool = False
     replanned_from_utc: UtcDatetime | None = None
+    #: the instants of the replans before the latest, oldest first: the validator lets the
+    #: first slew after each follow one flown before it, as after the latest
+    earlier_replans_utc: list[UtcDatetime] = []
 
 
 class SocRecord(Record):

@@ -737,15 +737,20 @@ def validate(
 
     # A slew joins two states a scan uses: after the first, each waits for a scan or a
     # charge since the one before (turns to and from the Sun included), so none is back to
-    # back. The rest of a replan is a horizon of its own: its first slew may follow one
-    # flown before the replan instant (towards a scan the events took away).
-    t_rest = None if replanned is None else horizon.seconds_since_start(replanned)
+    # back. A blackout between them counts (a safe mode may stop the scan the first was
+    # for), and so does a replan instant: the rest of a replan is a horizon of its own, its
+    # first slew may follow one flown before (towards a scan the events took away).
+    instants = [*schedule.solver.earlier_replans_utc, *([replanned] if replanned else [])]
+    t_rests = [horizon.seconds_since_start(t) for t in instants]
+    between = [
+        *scans,
+        *charges,
+        *(Activity("blackout", lo, hi) for lo, hi, _ in scenario_blackouts),
+    ]
     for x, y in itertools.pairwise(every_slew):
-        if t_rest is not None and x.end_s <= t_rest + EPS_S and y.start_s >= t_rest - EPS_S:
+        if any(x.end_s <= t + EPS_S and y.start_s >= t - EPS_S for t in t_rests):
             continue
-        if not any(
-            a.start_s < y.start_s - EPS_S and a.end_s > x.end_s + EPS_S for a in [*scans, *charges]
-        ):
+        if not any(a.start_s < y.start_s - EPS_S and a.end_s > x.end_s + EPS_S for a in between):
             report(
                 "slew",
                 y.start_s,
@@ -1469,17 +1474,16 @@ def validate_plan(
                     ),
                 )
             )
-        if p.solver.replanned_from_utc is not None and not any(
-            REPLANNED.match(line) for line in manifest.events
-        ):
+        replans = len(p.solver.earlier_replans_utc) + (p.solver.replanned_from_utc is not None)
+        if replans > sum(bool(REPLANNED.match(line)) for line in manifest.events):
             out.append(
                 (
                     p.spacecraft,
                     Violation(
                         "steering",
                         0.0,
-                        "solver.replanned_from_utc is set, but plan.json's events hold no "
-                        "replan: only vlbisched replan sets it",
+                        f"solver records {replans} replan(s), but plan.json's events hold "
+                        "fewer: only vlbisched replan sets them",
                     ),
                 )
             )
