@@ -428,7 +428,9 @@ def _repair(
     def hint(p: PlanProblem) -> Decisions:
         # The kept part as the events left it, then the old plan as it was: the rest of a
         # pass an event stopped is still there to take up again.
-        old = as_pinned(decisions_of(original, p), decisions_of(schedule, p), n_fixed)
+        old = decisions_of(original, p)
+        if schedule is not original:
+            old = as_pinned(old, decisions_of(schedule, p), n_fixed)
         return repair_hint(p, old, n_fixed)
 
     request = PlanRequest(
