@@ -1,12 +1,14 @@
 """Replanning: react to events without touching what is executed or committed.
 
 ``replan(schedule, events, now, freeze_s)`` keeps every activity that starts before
-``now + freeze``, and every later one that ends before the first event that matters. From the
-end of what is kept it rebuilds the timeline with the events applied (outages, safe mode,
-blackouts, a forced desaturation, a new orbit, new weights), carries the state there
-(battery, roll, desaturation clock, link, the day's budget already used) and replans the rest.
-Without events that matter after the freeze point nothing changes. The result comes with a
-diff (added, removed, moved, each with the events behind it) and an event log.
+``now + freeze``, and every later one that ends before the first event that matters; a safe
+mode, blackout or station outage from ``now`` on still stops the kept scan it meets (the
+freeze keeps commands, not what an event stops). From the end of what is kept it rebuilds
+the timeline with the events applied (outages, safe mode, blackouts, a forced desaturation,
+a new orbit, new weights), carries the state there (battery, roll, desaturation clock,
+link, the day's budget already used) and replans the rest. Without events that matter
+nothing changes. The result comes with a diff (added, removed, moved, each with the events
+behind it) and an event log.
 
 The rest is replanned as a repair: the whole horizon is planned again with every decision
 before the replan instant pinned to the old plan, and the old plan, cut where the events
@@ -83,8 +85,8 @@ class Change:
 class Replanned:
     """A replan: the new schedule, its changes and log, and how the rest was planned
     (``method``: repair, from scratch or unchanged; ``why``: why not a repair; ``events``:
-    those that matter after the freeze point, which it was replanned for). Unpacks as
-    ``schedule, changes, log``."""
+    those it was replanned for: after the freeze point, or stopping what is kept). Unpacks
+    as ``schedule, changes, log``."""
 
     schedule: Schedule
     changes: list[Change]
