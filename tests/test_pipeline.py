@@ -302,3 +302,14 @@ def test_a_blackout_from_a_bin_edge_blocks_its_own_bins_only(bhex) -> None:  # t
     sc = with_blackouts(bhex, [(lo, hi)])
     plan = plan_horizon(PlanRequest(sc, "M87", "2025-01-01", 1.0, planner="greedy", validate=False))
     assert np.flatnonzero(plan.problems[0].blocked).tolist() == list(range(615, 645))
+
+
+def test_a_search_that_finds_nothing_keeps_the_hint_that_holds() -> None:
+    # M87 with 4 h of scans is not proven without search; with no time for any, the greedy
+    # start (checked against the model) is the plan, not an empty day.
+    sc = load_scenario(BHEX, ["spacecraft.0.operations.daily_budget_h=4"])
+    request = PlanRequest(sc, "M87", "2025-01-01", 1.0, planner="greedy", validate=False)
+    plan = plan_horizon(request)
+    result = solve(plan.problems[0], time_limit_s=1e-9, hints=plan.greedy.plans)
+    assert result.phases[0]["status"] == "UNKNOWN"
+    assert result.status == "FEASIBLE" and result.objective == plan.greedy.objective > 0

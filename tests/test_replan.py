@@ -715,3 +715,22 @@ def test_the_calibrator_clock_is_carried_into_the_rest() -> None:
     assert _state_at(s, [], t).since_calibrator_s is None
     held = replace(s, state_in=replace(s.state_in, since_calibrator_s=100.0))
     assert _state_at(held, [], t).since_calibrator_s == pytest.approx(100.0 + t)
+
+
+def test_a_rest_that_carries_a_charge_in_plans_at_a_short_limit(bhex, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Sgr A* on 20 March, a new orbit from 14:00, replanned at noon: the rest starts at the
+    Sun. Its greedy start turned back from the Sun to the other roll in the time of a turn
+    back home, which the model refused, so at half a second nothing was found and the
+    turn out was left bare."""
+    start = datetime(2025, 3, 20, tzinfo=UTC)
+    request = PlanRequest(
+        bhex, "SgrA", start, 1.0, time_limit_s=4.0, validate=False, power_cost=False
+    )
+    s = plan_horizon(request).schedules[0]
+    ev = tmp_path / "orbit.toml"
+    new_orbit_file(ev, "2025-03-20", "14:00")
+    h = s.horizon()
+    events = load_events(ev, s.scenario, (h.start_utc, h.end_utc))
+    done = replan(s, events, start.replace(hour=12), 0.0, time_limit_s=SHORT_LIMIT_S)
+    assert done.method == "from scratch" and done.schedule.solver.status != "UNKNOWN"
+    assert validate(done.schedule) == []

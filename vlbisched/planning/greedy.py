@@ -777,7 +777,8 @@ def _clear_turn(
 
 def _without_charges(p: PlanProblem, plan: Decisions) -> Decisions:
     """``plan`` holding the pointing attitude where it charges, its turns out and back
-    removed (undoes :func:`add_charges`)."""
+    removed (undoes :func:`add_charges`); a turn back to another state of the source
+    becomes the slew there, ending where the turn did."""
     if not p.charge_home:
         return plan
     roll, slew = plan.roll.copy(), plan.slew.copy()
@@ -789,8 +790,12 @@ def _without_charges(p: PlanProblem, plan: Decisions) -> Decisions:
             lo -= 1
         while hi < p.n_bins and slew[hi]:
             hi += 1
+        reach = int(roll[hi]) if hi < p.n_bins and roll[hi] >= 0 else home
+        d = p.slew_between(home, reach) if reach != home else 0
         roll[lo:hi] = home
         slew[lo:hi] = False
+        roll[hi - d : hi] = -1
+        slew[hi - d : hi] = True
     return replace(plan, roll=roll, slew=slew)
 
 
