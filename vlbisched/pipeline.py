@@ -218,13 +218,16 @@ def _plan(
         build_coupling(i, j, timelines[i], timelines[j], problems[i])
         for i, j in combinations(range(len(problems)), 2)
     ]
+
     # What the solvers plan on: the filling objective counts pixels of the filled (u,v)
     # area; the schedules' metrics are counted on ``problems``.
-    solving = problems
-    if scenario.planner.objective == "filling":
+    def objective_view(ps: list[PlanProblem]) -> list[PlanProblem]:
+        if scenario.planner.objective != "filling":
+            return ps
         worth = [s.weight for s in sources]
-        fov = scenario.mission.field_of_view_uas
-        solving = [filling_view(p, fov, worth) for p in problems]
+        return [filling_view(p, scenario.mission.field_of_view_uas, worth) for p in ps]
+
+    solving = objective_view(problems)
 
     greedy = greedy_result(solving, couplings)
     bar.step(f"greedy {greedy.objective:g} {greedy.objective_unit}")
@@ -240,29 +243,19 @@ def _plan(
             for p, c, g in zip(solving, crafts, greedy.plans, strict=True)
         ]
         if any(charge):
-
-            def charged(ps: list[PlanProblem]) -> list[PlanProblem]:
-                pairs = zip(ps, by_source, charge, strict=True)
-                return [with_charge_states(p, tls) if c else p for p, tls, c in pairs]
-
-            same = solving is problems
-            problems = charged(problems)
-            solving = problems if same else charged(solving)
+            pairs = zip(problems, by_source, charge, strict=True)
+            problems = [with_charge_states(p, tls) if c else p for p, tls, c in pairs]
+            solving = objective_view(problems)
             greedy = greedy_result(solving, couplings)
         bar.note("CP-SAT")
         fixed = 0
         if request.hints:
-            hints = [request.hints[c.name](p) for c, p in zip(crafts, solving, strict=True)]
+            hints = [request.hints[c.name](p) for c, p in zip(crafts, problems, strict=True)]
             fixed = round(request.fixed_s / problems[0].resolution_s)
-            same = solving is problems
             problems = [
                 _end_pinned_scans(p, h, fixed) for p, h in zip(problems, hints, strict=True)
             ]
-            solving = (
-                problems
-                if same
-                else [_end_pinned_scans(p, h, fixed) for p, h in zip(solving, hints, strict=True)]
-            )
+            solving = objective_view(problems)
         else:
             # Greedy's plans, their charges included (a request's own hints replace them).
             hints = list(greedy.plans)

@@ -1454,54 +1454,35 @@ def validate_plan(
     out = [(p.spacecraft, v) for p in plans for v in validate(p, outages=outages)]
     if manifest is None:
         return out
-    for p in plans:
-        out += [(p.spacecraft, v) for v in _links_in_outages(p, manifest.outages)]
     # What a schedule file says of itself, against what its plan recorded when it was made:
-    # the scenario it embeds (its rules) and a new orbit (which moves the geometry's start).
+    # the outages, the scenario it embeds (its rules), its replans and a new orbit (which
+    # moves the geometry's start).
     made_with = manifest.provenance.scenario_sha256 if manifest.provenance else None
     for p in plans:
+        out += [(p.spacecraft, v) for v in _links_in_outages(p, manifest.outages)]
+        steering: list[str] = []
         digest = scenario_sha256(p.scenario.model_dump(mode="json"))
         if made_with is not None and digest != made_with:
-            out.append(
-                (
-                    p.spacecraft,
-                    Violation(
-                        "steering",
-                        0.0,
-                        f"the schedule's embedded scenario hashes to {digest[:12]}..., "
-                        f"plan.json's provenance to {made_with[:12]}...: the rules it would "
-                        "be checked against are not those it was planned with; plan again",
-                    ),
-                )
+            steering.append(
+                f"the schedule's embedded scenario hashes to {digest[:12]}..., "
+                f"plan.json's provenance to {made_with[:12]}...: the rules it would "
+                "be checked against are not those it was planned with; plan again"
             )
         replans = len(p.solver.earlier_replans_utc) + (p.solver.replanned_from_utc is not None)
         if replans > sum(bool(REPLANNED.match(line)) for line in manifest.events):
-            out.append(
-                (
-                    p.spacecraft,
-                    Violation(
-                        "steering",
-                        0.0,
-                        f"solver records {replans} replan(s), but plan.json's events hold "
-                        "fewer: only vlbisched replan sets them",
-                    ),
-                )
+            steering.append(
+                f"solver records {replans} replan(s), but plan.json's events hold "
+                "fewer: only vlbisched replan sets them"
             )
         if p.geometry_valid_from_s > EPS_S and not any(
             NEW_ORBIT.search(line) for line in manifest.events
         ):
-            out.append(
-                (
-                    p.spacecraft,
-                    Violation(
-                        "steering",
-                        0.0,
-                        f"geometry_valid_from_utc is {p.horizon().iso_ms(p.geometry_valid_from_s)}"
-                        ", but plan.json's events hold no new orbit: only a replan after one "
-                        "moves it",
-                    ),
-                )
+            steering.append(
+                f"geometry_valid_from_utc is {p.horizon().iso_ms(p.geometry_valid_from_s)}"
+                ", but plan.json's events hold no new orbit: only a replan after one "
+                "moves it"
             )
+        out += [(p.spacecraft, Violation("steering", 0.0, text)) for text in steering]
     names = [p.spacecraft for p in plans]
     if manifest.spacecraft != names:
         out.append(
