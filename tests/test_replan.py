@@ -231,6 +231,27 @@ def test_a_repair_takes_up_the_pass_an_event_stopped() -> None:
     )
 
 
+@pytest.mark.parametrize("repair", [True, False])
+def test_overlapping_safe_modes_make_one_blackout_as_in_a_plan(repair: bool) -> None:
+    """Two safe modes that overlap (12:00 to 13:00 and 12:30 to 13:30) are one blackout,
+    12:00 to 13:30, in the replanned schedule, repaired or planned from scratch, as in a
+    plan of the same scenario."""
+    done = _replan_reference(
+        [
+            '{kind="safe_mode", start_utc=2025-01-01T12:00:00Z, end_utc=2025-01-01T13:00:00Z}',
+            '{kind="safe_mode", start_utc=2025-01-01T12:30:00Z, end_utc=2025-01-01T13:30:00Z}',
+        ],
+        "2025-01-01T10:00:00",
+        1.0,
+        repair=repair,
+        time_limit_s=SHORT_LIMIT_S,
+    )
+    assert done.method == ("repair" if repair else "from scratch"), done.why
+    spans = [(b.start_s / 3600, b.end_s / 3600) for b in done.schedule.of_kind("blackout")]
+    assert spans == [(12.0, 13.5)], spans
+    assert validate(done.schedule) == []
+
+
 def test_a_cut_that_reaches_the_end_of_the_horizon_is_its_own_plan() -> None:
     s = load_schedule(REFERENCE)
     e = parse_event(

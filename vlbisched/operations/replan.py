@@ -46,7 +46,13 @@ from vlbisched.planning.events import (
 )
 from vlbisched.planning.problem import PlanProblem, PlanState, build_problem, earth_exits, runs
 from vlbisched.planning.result import Decisions, as_pinned
-from vlbisched.schedules.schedule import KINDS, Activity, Schedule, plan_metrics
+from vlbisched.schedules.schedule import (
+    KINDS,
+    Activity,
+    Schedule,
+    blackout_activities,
+    plan_metrics,
+)
 
 __all__ = ["Change", "Replanned", "decisions_of", "parse_duration", "repair_hint", "replan"]
 
@@ -852,14 +858,7 @@ def _scan_seconds_by_date(kept: list[Activity], h: Any) -> dict[date, float]:
 
 def _blackouts(schedule: Schedule, scenario: Any, h: Any) -> list[Activity]:
     """The blackout activities of the scenario's blackouts (the events' are in it)."""
-    craft = scenario.craft(schedule.spacecraft)
-    spans = [(b.start_utc, b.end_utc, b.label) for b in craft.operations.blackouts]
-    out = []
-    for a, b, label in spans:
-        lo, hi = max(0.0, h.seconds_since_start(a)), min(h.duration_s, h.seconds_since_start(b))
-        if hi > lo:
-            out.append(Activity("blackout", lo, hi, label=label))
-    return out
+    return blackout_activities(scenario.craft(schedule.spacecraft).operations.blackouts, h)
 
 
 def _finish(new: Schedule, events: list[Any]) -> None:

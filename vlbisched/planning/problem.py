@@ -39,6 +39,7 @@ __all__ = [
     "PlanState",
     "SolverSettings",
     "add_charge_states",
+    "blackout_spans",
     "block_bins",
     "build_coupling",
     "build_problem",
@@ -450,8 +451,15 @@ def uv_cells(
 
 def blackout_set(tl: Timeline, extra: list[tuple[datetime, datetime]] | None = None) -> IntervalSet:
     """The scenario's blackouts and any extra ones, in seconds of the horizon."""
-    h = tl.horizon
-    spans = [(b.start_utc, b.end_utc) for b in tl.spacecraft.operations.blackouts]
+    return blackout_spans(tl.spacecraft.operations.blackouts, tl.horizon, extra)
+
+
+def blackout_spans(
+    blackouts: Sequence[Any], h: Horizon, extra: list[tuple[datetime, datetime]] | None = None
+) -> IntervalSet:
+    """Blackouts (scenario entries) and extra (start, end) pairs, merged, in seconds of the
+    horizon ``h``."""
+    spans = [(b.start_utc, b.end_utc) for b in blackouts]
     spans += list(extra or [])
     starts = [h.seconds_since_start(a) for a, _ in spans]
     ends = [h.seconds_since_start(b) for _, b in spans]

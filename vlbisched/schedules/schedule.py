@@ -26,10 +26,18 @@ import numpy as np
 import pandas as pd
 
 from vlbisched.core.ephemeris import Horizon, parse_iso_utc
+from vlbisched.core.intervals import IntervalSet
 from vlbisched.core.uv import field_metrics
 from vlbisched.errors import ScenarioError, ScheduleFileError, VlbischedError
 from vlbisched.io import write_csv, write_json
-from vlbisched.planning.problem import PlanProblem, PlanState, calibration_mask, runs, score
+from vlbisched.planning.problem import (
+    PlanProblem,
+    PlanState,
+    blackout_spans,
+    calibration_mask,
+    runs,
+    score,
+)
 from vlbisched.planning.result import Decisions, PlanResult
 from vlbisched.scenario import Scenario, scenario_from_dict
 from vlbisched.schedules.files import (
@@ -46,6 +54,7 @@ from vlbisched.schedules.files import (
 __all__ = [
     "Activity",
     "Schedule",
+    "blackout_activities",
     "from_plan",
     "load_plan",
     "load_schedule",
@@ -353,6 +362,26 @@ def solver_record(result: PlanResult, problem: PlanProblem) -> SolverRecord:
     )
 
 
+def blackout_activities(
+    blackouts: Sequence[Any], h: Horizon, spans: IntervalSet | None = None
+) -> list[Activity]:
+    """The blackout activities of ``spans`` (default: the scenario entries ``blackouts``,
+    merged, over the horizon ``h``), each with its entry's label where it stands alone in
+    the merged set (a safe mode says so)."""
+    spans = blackout_spans(blackouts, h) if spans is None else spans
+    labels = {
+        (
+            round(max(0.0, h.seconds_since_start(x.start_utc)), 3),
+            round(min(h.duration_s, h.seconds_since_start(x.end_utc)), 3),
+        ): x.label
+        for x in blackouts
+    }
+    return [
+        Activity("blackout", lo, hi, label=labels.get((round(lo, 3), round(hi, 3)), "blackout"))
+        for lo, hi in spans
+    ]
+
+
 def from_plan(
     problem: PlanProblem,
     timeline: Any,
@@ -457,18 +486,7 @@ def from_plan(
     for a, b in runs(plan.desat):
         for k in range(a, b, problem.desat_bins):
             acts.append(Activity("desaturation", k * res, min(k + problem.desat_bins, b) * res))
-    # Each with its label (a safe mode says so), where it stands alone in the merged set.
-    h = tl.horizon
-    labels = {
-        (
-            round(max(0.0, h.seconds_since_start(x.start_utc)), 3),
-            round(min(h.duration_s, h.seconds_since_start(x.end_utc)), 3),
-        ): x.label
-        for x in tl.spacecraft.operations.blackouts
-    }
-    for b_start, b_end in problem.blackouts:
-        label = labels.get((round(b_start, 3), round(b_end, 3)), "blackout")
-        acts.append(Activity("blackout", b_start, b_end, label=label))
+    acts += blackout_activities(tl.spacecraft.operations.blackouts, tl.horizon, problem.blackouts)
     acts.sort(key=lambda x: (x.start_s, KINDS.index(x.kind)))
 
     soc = None
