@@ -16,6 +16,7 @@ from vlbisched.operations.replan import (
     REPAIR_LIMIT_S,
     _state_at,
     decisions_of,
+    diff,
     parse_duration,
     replan,
 )
@@ -74,6 +75,25 @@ def test_outage_moves_the_link_and_the_plan_stays_valid(outage_replan) -> None: 
     assert validate(new) == []
     assert any(c.kind == "link" and "Achaea outage" in c.reason for c in changes)
     assert any("masked" in line for line in log)
+
+
+def test_a_change_names_only_the_events_that_met_the_old_plan(outage_replan) -> None:  # type: ignore[no-untyped-def]
+    """A Perth outage at the time of the Achaea one met nothing the old plan did (it linked
+    through Achaea then), so no change names it; a safe mode then names itself."""
+    old, events, (new, _, _) = outage_replan
+    span = (old.horizon().start_utc, old.horizon().end_utc)
+    at_two = "start_utc=2025-01-01T14:00:00Z, end_utc=2025-01-01T16:00:00Z"
+    others = [
+        parse_event(text, old.scenario, span)
+        for text in (
+            f'{{kind="station_outage", station="Perth", {at_two}}}',
+            f'{{kind="safe_mode", {at_two}}}',
+        )
+    ]
+    reasons = [c.reason for c in diff(old, new, events + others)]
+    assert any("Achaea outage" in r for r in reasons)
+    assert not any("Perth outage" in r for r in reasons), reasons
+    assert any("safe mode" in r for r in reasons)
 
 
 def test_frozen_activities_are_kept_exactly(outage_replan) -> None:  # type: ignore[no-untyped-def]

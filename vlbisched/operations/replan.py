@@ -913,7 +913,8 @@ def _finish(new: Schedule, events: list[Any]) -> None:
 def diff(old: Schedule, new: Schedule, events: list[Any]) -> list[Change]:
     """What changed, and which events explain it: after the freeze point, and before it
     what an event stopped (a charge under way at the freeze point may end elsewhere: a
-    change too)."""
+    change too). A change's reasons are the events that met the old plan and overlap the
+    activity's old span (its new one, if added)."""
 
     def acts(s: Schedule) -> list[Activity]:
         return [a for a in s.activities if a.kind != "blackout"]
@@ -929,13 +930,27 @@ def diff(old: Schedule, new: Schedule, events: list[Any]) -> list[Change]:
     fresh = [a for a in news if ident(a) not in same]
     h = old.horizon()
 
+    def span(e: Any) -> tuple[float, float]:
+        return h.seconds_since_start(event_time(e)), h.seconds_since_start(event_end(e))
+
+    def touched(e: Any) -> bool:
+        """Whether the event met the old plan: an outage of a downlink station only where
+        the old plan linked through it, of a telescope only where it scanned."""
+        if e.kind != "station_outage":
+            return True
+        lo, hi = span(e)
+        optical = {st.name for st in old.scenario.optical_stations}
+        hit = (
+            [a for a in olds if e.station in (a.station, a.from_station)]
+            if e.station in optical
+            else old.of_kind("scan")
+        )
+        return any(a.start_s < hi and lo < a.end_s for a in hit)
+
+    causes = [e for e in events if touched(e)]
+
     def reason(a: Activity) -> str:
-        hits = [
-            describe(e)
-            for e in events
-            if h.seconds_since_start(event_time(e)) < a.end_s
-            and h.seconds_since_start(event_end(e)) >= a.start_s
-        ]
+        hits = [describe(e) for e in causes if span(e)[0] < a.end_s and span(e)[1] >= a.start_s]
         return "; ".join(hits) or "replanned around the events"
 
     changes = []
