@@ -183,6 +183,28 @@ def small_battery(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def test_a_filling_plan_prices_the_battery_in_its_own_pixels(tmp_path: Path) -> None:
+    """Planned for the filled (u,v) area, the battery's cost is also given in that
+    objective's weighted pixels: the unlimited battery's plan, planned for pixels too, less
+    the plan's own objective."""
+    out = tmp_path / "filling"
+    args = ["plan", str(BHEX), "--source", "M87", "--date", "2025-01-01", "--out", str(out)]
+    args += [
+        "--time-limit",
+        str(SHORT_LIMIT_S),
+        "--set",
+        "spacecraft.0.power.battery.capacity_wh=600",
+    ]
+    assert main([*args, "--set", "planner.objective=filling"]) == 0
+    data = json.loads((out / "BHEX" / "schedule.json").read_text())
+    mt = data["metrics"]
+    assert mt["power_limited"] is True
+    assert mt["power_loss_filled_pixels"] > 0
+    assert mt["power_loss_filled_pixels"] == pytest.approx(
+        mt["unlimited_battery_filled_pixels"] - data["solver"]["objective"], abs=1e-3
+    )
+
+
 def test_a_small_battery_shortens_scans_and_reports_the_loss(small_battery: Path) -> None:
     data = json.loads((small_battery / "BHEX" / "schedule.json").read_text())
     reference = Path(BHEX).parents[1] / "schedules" / "bhex" / "M87-2025-01-01"

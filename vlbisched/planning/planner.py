@@ -2218,12 +2218,14 @@ def power_cost(
     solving: PlanProblem | None = None,
 ) -> dict[str, Any]:
     """What the battery costs: the same horizon planned with an unlimited battery (on
-    ``solving``, the problem the objective counts, default ``p``), compared on ``p``."""
-    free = replace(solving or p, energy=None)
+    ``solving``, the problem the objective counts, default ``p``), compared on ``p``; and,
+    where the objective is the filled (u,v) area, in that objective's own pixels."""
+    q = solving or p
+    free = replace(q, energy=None)
     unlimited = solve(free, time_limit_s=time_limit_s, hints=[greedy_plan(free)])
     with_battery = score(p, plan)
     without = score(replace(p, energy=None), unlimited.plans[0])
-    return {
+    out = {
         "power_limited": True,
         "unlimited_battery_weighted_cells": without["weighted_cells"],
         "power_loss_weighted_cells": round(
@@ -2233,3 +2235,8 @@ def power_cost(
             without["long_baseline_minutes"] - with_battery["long_baseline_minutes"], 3
         ),
     }
+    if q.settings.objective == "filling":
+        pixels = evaluate([free], [unlimited.plans[0]])[0]
+        out["unlimited_battery_filled_pixels"] = pixels
+        out["power_loss_filled_pixels"] = round(pixels - evaluate([q], [plan])[0], 3)
+    return out
