@@ -725,6 +725,15 @@ def test_season_replays_outages(bhex, m87_season, tmp_path: Path) -> None:  # ty
         "start_utc=2025-01-01T00:00:00Z, end_utc=2025-01-02T00:00:00Z}",
         bhex,
     )
+    # Another season's events: not this day's, so not in its files.
+    later = [
+        parse_event(
+            f'{{kind="{kind}", {station}start_utc=2025-01-05T00:00:00Z, '
+            "end_utc=2025-01-05T06:00:00Z}",
+            bhex,
+        )
+        for kind, station in (("station_outage", 'station="Perth", '), ("safe_mode", ""))
+    ]
     _, clear = m87_season  # its first day, planned with no events at the same limit
     cloudy = run_season(
         bhex,
@@ -734,12 +743,16 @@ def test_season_replays_outages(bhex, m87_season, tmp_path: Path) -> None:  # ty
         tmp_path / "b",
         SHORT_LIMIT_S,
         progress=False,
-        events=[outage],
+        events=[outage, *later],
     )
     assert "Achaea outage" in cloudy.events[0]
+    manifest = json.loads((tmp_path / "b" / "days" / "2025-01-01" / "plan.json").read_text())
+    assert [o["station"] for o in manifest["outages"]] == ["Achaea"]
     assert cloudy.weighted_cells[0] <= clear.weighted_cells[0]
     plan = load_schedule(tmp_path / "b" / "days" / "2025-01-01")
     assert not [a for a in plan.of_kind("link") if a.station == "Achaea"]
+    held = plan.scenario.craft(plan.spacecraft).operations.blackouts
+    assert not [b for b in held if b.start_utc >= datetime(2025, 1, 2, tzinfo=UTC)]
 
 
 def test_the_calibrator_clock_is_carried_into_the_rest() -> None:

@@ -45,6 +45,7 @@ from vlbisched.errors import ScenarioError, TimeInputError
 from vlbisched.io import holds_output, write_atomic, write_csv, write_json
 from vlbisched.operations.fingerprint import base_record, check_folder, date_text, scenario_record
 from vlbisched.pipeline import Plan, PlanRequest, plan_horizon
+from vlbisched.planning.events import event_end, event_time
 from vlbisched.planning.problem import PlanState
 from vlbisched.progress import Progress
 from vlbisched.scenario import Scenario, Source, Spacecraft
@@ -100,7 +101,15 @@ def plan_day(
     Without ``validate`` the row's verdict is the caller's to fill in (it says valid False,
     0 violations)."""
     day = utc_datetime(day, "day")
-    todays = tuple(e for e in events or [] if e.kind in DAY_EVENTS)
+    end = day + timedelta(days=1)
+    # The day's own: a span that overlaps it, an instant in it (its files list no others).
+    todays = tuple(
+        e
+        for e in events or []
+        if e.kind in DAY_EVENTS
+        and event_time(e) < end
+        and (event_end(e) > day or event_time(e) >= day)
+    )
     request = PlanRequest(
         scenario=scenario,
         source=source_names(source),
