@@ -248,6 +248,20 @@ def test_the_cell_bound_of_two_sources_counts_the_slew_between_them() -> None:
     assert cell_runs_bound(p, legal_scan_bins(p)) == 100
 
 
+def test_runs_of_a_cell_closer_than_the_minimum_scan_count_once() -> None:
+    # A may scan bins 0-4 only, as one scan (the minimum), and sees its cell in 0-1 and
+    # 3-4; B's cell is in bins 10-14. The budget takes one of the two scans: 100 at best.
+    # Counted as two runs, the scan on A enters its cell twice and the Lagrangian rounds
+    # stop at 150 (credit 50 on A's cell); as one run they reach 100.
+    a = arrays(n_rolls=2, n_tel=2)
+    a.scan_ok[0, :5] = a.link_ok[0, 0, :5] = True
+    a.scan_ok[1, 10:15] = a.link_ok[1, 0, 10:15] = True
+    put_cells(a, 0, [0, 1, 3, 4], [0, 0, 0, 0])
+    put_cells(a, 1, [10, 11, 12, 13, 14], [0, 0, 0, 0, 0])
+    p = _sources_a_and_b(a, 1, min_scan_bins=5, budget_bins=5)
+    assert cell_runs_bound(p, legal_scan_bins(p), target=100) == 100
+
+
 def test_a_slew_longer_than_the_counted_idle_bins_still_bounds() -> None:
     # 300 bins, a 290-bin slew between the sources, A's cell in bins 0-9, B's in 50-59:
     # a plan takes one. The programme counts idle bins up to MAX_IDLE_BINS only, which

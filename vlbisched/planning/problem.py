@@ -1600,6 +1600,10 @@ def _cell_runs(
     state_source = np.asarray(p.state_source)
     row_source = np.asarray(p.row_source)
     weights = np.asarray(p.weights, np.int64)
+    # Runs of a key fewer bins apart than the minimum scan are one: a scan that holds a
+    # bin between them holds a bin of one of them, and one that goes on through both
+    # fills the key once.
+    join = max(0, p.min_scan_bins - 1)
     src, first, last, key, worth = [], [], [], [], []
     n_keys = 0
     for s in range(ns):
@@ -1624,7 +1628,7 @@ def _cell_runs(
                 continue
             pairs = np.unique(np.stack([cc[seen], bb[seen]], axis=1), axis=0)  # cell, bin
             c, b = pairs[:, 0], pairs[:, 1]
-            opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] != b[:-1] + 1)]
+            opens = np.r_[True, (c[1:] != c[:-1]) | (b[1:] > b[:-1] + 1 + join)]
             closes = np.r_[opens[1:], True]
             used, index = np.unique(c, return_inverse=True)
             src.append(np.full(int(opens.sum()), s))
