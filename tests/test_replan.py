@@ -78,22 +78,29 @@ def test_outage_moves_the_link_and_the_plan_stays_valid(outage_replan) -> None: 
 
 
 def test_a_change_names_only_the_events_that_met_the_old_plan(outage_replan) -> None:  # type: ignore[no-untyped-def]
-    """A Perth outage at the time of the Achaea one met nothing the old plan did (it linked
-    through Achaea then), so no change names it; a safe mode then names itself."""
+    """At the time of the Achaea outage (14:00 to 16:00), other events: a Perth outage
+    (the old plan linked through Achaea then), outages of SPT (never sees M87 that day) and
+    ALMA (sees it only while the old plan did not scan), and another spacecraft's safe
+    mode met nothing the old plan did, so no change names them. LMT, seeing M87 in the
+    scan from 15:33, and this spacecraft's safe mode are named."""
     old, events, (new, _, _) = outage_replan
     span = (old.horizon().start_utc, old.horizon().end_utc)
     at_two = "start_utc=2025-01-01T14:00:00Z, end_utc=2025-01-01T16:00:00Z"
     others = [
         parse_event(text, old.scenario, span)
         for text in (
-            f'{{kind="station_outage", station="Perth", {at_two}}}',
+            *(
+                f'{{kind="station_outage", station="{name}", {at_two}}}'
+                for name in ("Perth", "SPT", "ALMA", "LMT")
+            ),
             f'{{kind="safe_mode", {at_two}}}',
         )
     ]
-    reasons = [c.reason for c in diff(old, new, events + others)]
-    assert any("Achaea outage" in r for r in reasons)
-    assert not any("Perth outage" in r for r in reasons), reasons
-    assert any("safe mode" in r for r in reasons)
+    theirs = others[-1].model_copy(update={"spacecraft": "BHEX-2"})
+    reasons = " ".join(c.reason for c in diff(old, new, [*events, *others, theirs]))
+    assert "Achaea outage" in reasons and "LMT outage" in reasons
+    assert not any(f"{name} outage" in reasons for name in ("Perth", "SPT", "ALMA")), reasons
+    assert reasons.count("safe mode") == len(diff(old, new, [*events, *others]))
 
 
 def test_frozen_activities_are_kept_exactly(outage_replan) -> None:  # type: ignore[no-untyped-def]
@@ -267,8 +274,8 @@ def test_overlapping_safe_modes_make_one_blackout_as_in_a_plan(repair: bool) -> 
         time_limit_s=SHORT_LIMIT_S,
     )
     assert done.method == ("repair" if repair else "from scratch"), done.why
-    spans = [(b.start_s / 3600, b.end_s / 3600) for b in done.schedule.of_kind("blackout")]
-    assert spans == [(12.0, 13.5)], spans
+    spans = [(b.start_s / 3600, b.end_s / 3600, b.label) for b in done.schedule.of_kind("blackout")]
+    assert spans == [(12.0, 13.5, "safe mode")], spans
     assert validate(done.schedule) == []
 
 
@@ -644,6 +651,22 @@ def test_a_replan_from_scratch_keeps_the_charges_flown_before_it(bhex, tmp_path:
     assert validate(done.schedule) == []
 
 
+def test_event_names_are_taken_as_the_scenario_spells_them(outage_replan) -> None:  # type: ignore[no-untyped-def]
+    # Matched case aside, then used as spelt there: else the outage masked nothing.
+    old = outage_replan[0]
+    e = parse_event(OUTAGE.replace('"Achaea"', '"achaea"'), old.scenario)
+    assert e.station == "Achaea"
+    safe = parse_event(
+        '{kind="safe_mode", spacecraft="bhex", start_utc=2025-01-01T20:00:00Z, '
+        "end_utc=2025-01-01T20:30:00Z}",
+        old.scenario,
+    )
+    assert safe.spacecraft == "BHEX"
+    done = replan(old, [e], NOW, 2 * 3600, time_limit_s=SHORT_LIMIT_S)
+    assert not any("no effect" in line for line in done.log)
+    assert any(c.kind == "link" and "Achaea outage" in c.reason for c in done.changes)
+
+
 def test_bad_events_are_clear_errors(tmp_path: Path) -> None:
     s = load_schedule(REFERENCE)
     span = (s.horizon().start_utc, s.horizon().end_utc)
@@ -753,6 +776,20 @@ def test_season_replays_outages(bhex, m87_season, tmp_path: Path) -> None:  # ty
     assert not [a for a in plan.of_kind("link") if a.station == "Achaea"]
     held = plan.scenario.craft(plan.spacecraft).operations.blackouts
     assert not [b for b in held if b.start_utc >= datetime(2025, 1, 2, tzinfo=UTC)]
+
+
+def test_a_season_day_takes_the_desaturation_forced_in_the_last_minute_before_it(bhex) -> None:  # type: ignore[no-untyped-def]
+    """Forced at 23:59:30, a desaturation starts at the next bin: 00:00 the next day, which
+    plans it; the day before does not list it."""
+    from vlbisched.operations.season import plan_day
+
+    e = parse_event('{kind="forced_desaturation", time_utc=2025-01-01T23:59:30Z}', bhex)
+    m87, days = bhex.source("M87"), {}
+    for day in (datetime(2025, 1, 1, tzinfo=UTC), datetime(2025, 1, 2, tzinfo=UTC)):
+        days[day.day] = plan_day(bhex, m87, day, {}, SHORT_LIMIT_S, events=[e], planner="greedy")[0]
+    assert not days[1].event_log
+    assert any("desaturation at bin 0" in line for line in days[2].event_log)
+    assert days[2].schedules[0].of_kind("desaturation")[0].start_s == 0.0
 
 
 def test_the_calibrator_clock_is_carried_into_the_rest() -> None:

@@ -217,6 +217,10 @@ def replan(
         raise UsageError(f"repair_limit_s = {repair_limit_s!r}: give a positive number of seconds")
     t_freeze = min(h.duration_s, math.ceil((t_now + freeze_s) / res - 1e-9) * res)
     log = [f"now {h.iso(t_now)}, frozen until {h.iso(t_freeze)}"]
+    for e in events:
+        if not applies_to(e, schedule.spacecraft):
+            log.append(f"{describe(e)}: for {e.spacecraft}, not {schedule.spacecraft}")
+    events = [e for e in events if applies_to(e, schedule.spacecraft)]
     # New weights and a new orbit hold from their time on: they matter to any rest.
     after = [
         e
@@ -910,6 +914,22 @@ def _finish(new: Schedule, events: list[Any]) -> None:
     )
 
 
+def _telescopes_seen(s: Schedule) -> dict[str, np.ndarray]:
+    """Per telescope observing at the plan's frequency: the bins where it sees a source
+    of the plan (before any event)."""
+    craft = s.scenario.craft(s.spacecraft)
+    start = parse_iso_utc(s.start_utc)
+    tls = [
+        compute_timeline(s.scenario, s.scenario.source(n), start, s.days, spacecraft=craft)
+        for n in s.sources
+    ]
+    p = build_problem(tls, state=s.state_in)
+    out: dict[str, np.ndarray] = {}
+    for k, name in enumerate(p.telescopes):
+        out[name] = out.get(name, np.zeros(p.n_bins, bool)) | p.visible[k]
+    return out
+
+
 def diff(old: Schedule, new: Schedule, events: list[Any]) -> list[Change]:
     """What changed, and which events explain it: after the freeze point, and before it
     what an event stopped (a charge under way at the freeze point may end elsewhere: a
@@ -933,19 +953,31 @@ def diff(old: Schedule, new: Schedule, events: list[Any]) -> list[Change]:
     def span(e: Any) -> tuple[float, float]:
         return h.seconds_since_start(event_time(e)), h.seconds_since_start(event_end(e))
 
+    optical = {st.name for st in old.scenario.optical_stations}
+    seen = (
+        _telescopes_seen(old)
+        if any(e.kind == "station_outage" and e.station not in optical for e in events)
+        else {}
+    )
+
     def touched(e: Any) -> bool:
-        """Whether the event met the old plan: an outage of a downlink station only where
-        the old plan linked through it, of a telescope only where it scanned."""
+        """Whether the event met the old plan: one of its spacecraft's; an outage of a
+        downlink station only where the old plan linked through it, of a telescope only
+        where the old plan scanned while the telescope saw its source."""
+        if not applies_to(e, old.spacecraft):
+            return False
         if e.kind != "station_outage":
             return True
         lo, hi = span(e)
-        optical = {st.name for st in old.scenario.optical_stations}
-        hit = (
-            [a for a in olds if e.station in (a.station, a.from_station)]
-            if e.station in optical
-            else old.of_kind("scan")
-        )
-        return any(a.start_s < hi and lo < a.end_s for a in hit)
+        if e.station in optical:
+            links = [a for a in olds if e.station in (a.station, a.from_station)]
+            return any(a.start_s < hi and lo < a.end_s for a in links)
+        on = seen.get(e.station)
+        if on is None:
+            return False  # not observing at the plan's frequency
+        mid = (np.arange(on.size) + 0.5) * old.resolution_s
+        during = on & (mid >= lo) & (mid < hi)
+        return any(during[(mid >= a.start_s) & (mid < a.end_s)].any() for a in old.of_kind("scan"))
 
     causes = [e for e in events if touched(e)]
 

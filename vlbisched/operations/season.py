@@ -102,14 +102,15 @@ def plan_day(
     0 violations)."""
     day = utc_datetime(day, "day")
     end = day + timedelta(days=1)
-    # The day's own: a span that overlaps it, an instant in it (its files list no others).
-    todays = tuple(
-        e
-        for e in events or []
-        if e.kind in DAY_EVENTS
-        and event_time(e) < end
-        and (event_end(e) > day or event_time(e) >= day)
-    )
+    res = timedelta(seconds=scenario.planner.resolution_s)
+
+    def todays(e: Any) -> bool:
+        """A span that overlaps the day; a desaturation forced at the next bin's start, in
+        the day (its files list no other day's)."""
+        if e.kind == "forced_desaturation":
+            return day - res < e.time_utc <= end - res
+        return event_time(e) < end and event_end(e) > day
+
     request = PlanRequest(
         scenario=scenario,
         source=source_names(source),
@@ -117,7 +118,7 @@ def plan_day(
         days=1.0,
         spacecraft=(spacecraft.name,) if spacecraft is not None else None,
         states=states,
-        events=todays,
+        events=tuple(e for e in events or [] if e.kind in DAY_EVENTS and todays(e)),
         planner=planner,
         time_limit_s=time_limit_s,
         validate=validate,

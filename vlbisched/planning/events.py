@@ -139,7 +139,8 @@ def _validate(
         name = getattr(e, "spacecraft", None)
         if name is not None:
             try:
-                scenario.craft(name)
+                # Names are matched case aside, then used as the scenario spells them.
+                e = events[i] = e.model_copy(update={"spacecraft": scenario.craft(name).name})
             except ScenarioError as exc:
                 raise EventsError(f"{where}.spacecraft: {exc}") from None
         elif e.kind == "new_orbit" and len(scenario.spacecraft) > 1:
@@ -150,7 +151,7 @@ def _validate(
             )
         if e.kind == "station_outage":
             try:
-                scenario.station(e.station)
+                e = events[i] = e.model_copy(update={"station": scenario.station(e.station).name})
             except ScenarioError as exc:
                 raise EventsError(f"{where}.station: {exc}") from None
         if e.kind == "weights":
@@ -316,6 +317,11 @@ def apply_events(p: PlanProblem, events: list[Any]) -> tuple[PlanProblem, list[s
             if 0 <= b <= p.n_bins - p.desat_bins:
                 forced.append(int(b))
                 log.append(f"{describe(e)}: desaturation at bin {b}")
+            elif 0 <= b < p.n_bins:
+                log.append(
+                    f"{describe(e)}: not done, {p.desat_bins} bins of desaturation from bin {b} "
+                    "do not fit before the horizon ends"
+                )
     new = replace(
         p,
         link_ok=link_ok,

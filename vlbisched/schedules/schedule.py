@@ -366,20 +366,20 @@ def blackout_activities(
     blackouts: Sequence[Any], h: Horizon, spans: IntervalSet | None = None
 ) -> list[Activity]:
     """The blackout activities of ``spans`` (default: the scenario entries ``blackouts``,
-    merged, over the horizon ``h``), each with its entry's label where it stands alone in
-    the merged set (a safe mode says so)."""
+    merged, over the horizon ``h``), each with the label of the entries it is made of
+    where they share one (two overlapping safe modes are one safe mode)."""
     spans = blackout_spans(blackouts, h) if spans is None else spans
-    labels = {
-        (
-            round(max(0.0, h.seconds_since_start(x.start_utc)), 3),
-            round(min(h.duration_s, h.seconds_since_start(x.end_utc)), 3),
-        ): x.label
+    entries = [
+        (h.seconds_since_start(x.start_utc), h.seconds_since_start(x.end_utc), x.label)
         for x in blackouts
-    }
-    return [
-        Activity("blackout", lo, hi, label=labels.get((round(lo, 3), round(hi, 3)), "blackout"))
-        for lo, hi in spans
     ]
+    out = []
+    for lo, hi in spans:
+        labels = {label for a, b, label in entries if a < hi and lo < b}
+        out.append(
+            Activity("blackout", lo, hi, label=labels.pop() if len(labels) == 1 else "blackout")
+        )
+    return out
 
 
 def from_plan(
