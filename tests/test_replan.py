@@ -3,6 +3,7 @@ against from scratch, the thermal state carried."""
 
 from __future__ import annotations
 
+import copy
 import json
 from datetime import UTC, datetime
 from pathlib import Path
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from vlbisched.cli import main
-from vlbisched.errors import VlbischedError
+from vlbisched.errors import OrbitDataError, VlbischedError
 from vlbisched.operations.replan import (
     REPAIR_LIMIT_S,
     _state_at,
@@ -22,11 +23,12 @@ from vlbisched.operations.replan import (
 )
 from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import event_time, load_events, parse_event
+from vlbisched.scenario import load_scenario
 from vlbisched.schedules.files import PlanManifest, ReplanFile, read_model
 from vlbisched.schedules.schedule import load_plan, load_schedule
 from vlbisched.schedules.validate import validate, validate_plan
 
-from .conftest import REFERENCE, SHORT_LIMIT_S
+from .conftest import BHEX, REFERENCE, SHORT_LIMIT_S
 
 NOW = datetime(2025, 1, 1, 8, 0, tzinfo=UTC)
 OUTAGE = (
@@ -101,6 +103,73 @@ def test_a_change_names_only_the_events_that_met_the_old_plan(outage_replan) -> 
     assert "Achaea outage" in reasons and "LMT outage" in reasons
     assert not any(f"{name} outage" in reasons for name in ("Perth", "SPT", "ALMA")), reasons
     assert reasons.count("safe mode") == len(diff(old, new, [*events, *others]))
+
+
+def _without(schedule, scan):  # type: ignore[no-untyped-def]
+    """The schedule with ``scan`` removed, as a replan that dropped it would leave it."""
+    new = copy.copy(schedule)
+    new.activities = [a for a in schedule.activities if a is not scan]
+    return new
+
+
+def test_a_telescope_outage_is_named_where_the_old_plan_saw_through_it(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """On the reference day, without its 15:33 scan: an LMT outage of one minute off the bin
+    grid (15:33:31 to 15:34:29) masks two bins of that scan, so it is named; where the
+    geometry cannot be computed again, any scan the outage overlaps names it."""
+    old = load_schedule(REFERENCE)
+    scan = next(a for a in old.of_kind("scan") if a.start_s == 15 * 3600 + 33 * 60)
+    new = _without(old, scan)
+    span = (old.horizon().start_utc, old.horizon().end_utc)
+    times = "start_utc=2025-01-01T15:33:31Z, end_utc=2025-01-01T15:34:29Z"
+    short = [
+        parse_event(f'{{kind="station_outage", station="{n}", {times}}}', old.scenario, span)
+        for n in ("LMT", "SPT")
+    ]
+    reasons = " ".join(c.reason for c in diff(old, new, short))
+    assert "LMT outage" in reasons and "SPT outage" not in reasons
+    import vlbisched.operations.replan as rp
+
+    def gone(*a, **k):  # type: ignore[no-untyped-def]
+        raise OrbitDataError("no such OEM file")
+
+    monkeypatch.setattr(rp, "compute_timeline", gone)
+    assert "SPT outage" in " ".join(c.reason for c in diff(old, new, short))
+
+
+def test_a_telescope_outage_counts_for_the_source_it_sees(bhex) -> None:  # type: ignore[no-untyped-def]
+    """With two sources, an outage of a telescope that sees only the other source during a
+    scan does not explain that scan's change; one that sees the scan's own source does."""
+    from vlbisched.operations.replan import _telescopes_seen
+
+    plan = plan_horizon(PlanRequest(bhex, "M87,SgrA", "2025-03-20", 1.0, planner="greedy"))
+    old = plan.schedules[0]
+    seen = _telescopes_seen(old)
+    assert seen is not None
+    res, h = old.resolution_s, old.horizon()
+    for scan in old.of_kind("scan"):
+        inside = slice(round(scan.start_s / res), round(scan.end_s / res))
+        other = next(n for n in old.sources if n != scan.source)
+        blind = [
+            t
+            for (n, t), v in seen.items()
+            if n == other
+            and v[inside].any()
+            and not seen.get((scan.source, t), np.zeros(1, bool))[inside].any()
+        ]
+        sighted = [t for (n, t), v in seen.items() if n == scan.source and v[inside].any()]
+        if blind and sighted:
+            break
+    else:
+        pytest.fail("no scan with a telescope of each kind")
+    span = (h.start_utc, h.end_utc)
+    times = f"start_utc={h.iso(scan.start_s)}, end_utc={h.iso(scan.end_s)}"
+    events = [
+        parse_event(f'{{kind="station_outage", station="{t}", {times}}}', old.scenario, span)
+        for t in (blind[0], sighted[0])
+    ]
+    reasons = [c.reason for c in diff(old, _without(old, scan), events) if c.kind == "scan"]
+    assert reasons and all(f"{sighted[0]} outage" in r for r in reasons)
+    assert not any(f"{blind[0]} outage" in r for r in reasons), reasons
 
 
 def test_frozen_activities_are_kept_exactly(outage_replan) -> None:  # type: ignore[no-untyped-def]
@@ -181,20 +250,20 @@ def test_a_repair_cuts_the_old_plan_to_fit_the_event(event: str, moved: str) -> 
     assert done.schedule.metrics["scan_hours"] >= s.metrics["scan_hours"] - (hi - lo) / 3600
 
 
-def test_a_repair_that_cannot_hold_falls_back_to_from_scratch() -> None:
-    """A forced desaturation inside a frozen scan: no plan keeps both, so the rest is
-    planned from scratch, and the replan says why."""
-    s = load_schedule(REFERENCE)
-    span = (s.horizon().start_utc, s.horizon().end_utc)
-    forced = parse_event(
-        '{kind="forced_desaturation", time_utc=2025-01-01T11:00:00Z}', s.scenario, span
-    )
-    done = replan(s, [forced], NOW, 2 * 3600, time_limit_s=2.0)
+def test_a_repair_that_cannot_hold_falls_back_to_from_scratch(monkeypatch, outage_replan) -> None:  # type: ignore[no-untyped-def]
+    """Where no repair holds, the rest is planned from scratch, and the replan says why;
+    what is frozen stays."""
+    import vlbisched.operations.replan as rp
+
+    s, events, _ = outage_replan
+    monkeypatch.setattr(rp, "_repair", lambda *a, **k: (None, "the repair found no plan (test)"))
+    done = replan(s, events, NOW, 2 * 3600, time_limit_s=SHORT_LIMIT_S)
     assert done.method == "from scratch"
-    assert done.why is not None and "repair found no plan" in done.why
+    assert done.why == "the repair found no plan (test)"
     assert any("planned from scratch" in line for line in done.log)
-    until = 12 * 3600.0
+    until = 10 * 3600.0
     assert frozen(done.schedule, until) == frozen(s, until)
+    assert validate(done.schedule) == []
 
 
 def _at_ten(event: str) -> tuple:  # type: ignore[type-arg]
@@ -383,6 +452,32 @@ def test_a_committed_scan_an_event_leaves_too_short_is_dropped() -> None:
     assert validate(done.schedule) == []
     assert not any(9 * 3600 < a.end_s <= 13 * 3600 for a in done.schedule.of_kind("scan"))
     assert any("dropped" in line for line in done.log)
+
+
+@pytest.mark.parametrize("repair", [True, False])
+@pytest.mark.parametrize(
+    ("now", "freeze_h", "at"),
+    [("2025-01-01T10:00:00", 0.0, "10:30"), ("2025-01-01T08:00:00", 2.0, "08:30")],
+)
+def test_a_forced_desaturation_the_kept_part_meets_is_done(
+    repair: bool, now: str, freeze_h: float, at: str
+) -> None:
+    """Forced at 10:30, inside the kept scan from 09:39, it ends the scan there and is done
+    from 10:30; forced at 08:30, inside the frozen two hours, it is done there too. Before,
+    the repair found the pinned scan infeasible and the plan from scratch began after it,
+    so the desaturation was not done at all."""
+    done = _replan_reference(
+        [f'{{kind="forced_desaturation", time_utc=2025-01-01T{at}:00Z}}'],
+        now,
+        freeze_h,
+        repair=repair,
+        time_limit_s=SHORT_LIMIT_S,
+    )
+    assert done.method == ("repair" if repair else "from scratch"), done.why
+    t = int(at[:2]) * 3600 + int(at[3:]) * 60
+    assert any(a.start_s == t for a in done.schedule.of_kind("desaturation"))
+    assert not any(a.start_s < t < a.end_s for a in done.schedule.of_kind("scan"))
+    assert validate(done.schedule) == []
 
 
 def test_a_safe_mode_inside_a_committed_slew_is_refused() -> None:
@@ -778,18 +873,36 @@ def test_season_replays_outages(bhex, m87_season, tmp_path: Path) -> None:  # ty
     assert not [b for b in held if b.start_utc >= datetime(2025, 1, 2, tzinfo=UTC)]
 
 
-def test_a_season_day_takes_the_desaturation_forced_in_the_last_minute_before_it(bhex) -> None:  # type: ignore[no-untyped-def]
-    """Forced at 23:59:30, a desaturation starts at the next bin: 00:00 the next day, which
-    plans it; the day before does not list it."""
+@pytest.mark.parametrize("at", ["23:59:30", "23:50:00"])
+def test_a_season_day_takes_the_desaturation_the_day_before_has_no_room_for(bhex, at: str) -> None:  # type: ignore[no-untyped-def]
+    """Forced at 23:59:30, a desaturation starts at the next bin: 00:00 the next day. At
+    23:50, its 15 minutes do not fit before midnight: the next day does it at 00:00 and
+    says so. The day before takes neither."""
     from vlbisched.operations.season import plan_day
 
-    e = parse_event('{kind="forced_desaturation", time_utc=2025-01-01T23:59:30Z}', bhex)
+    e = parse_event(f'{{kind="forced_desaturation", time_utc=2025-01-01T{at}Z}}', bhex)
     m87, days = bhex.source("M87"), {}
     for day in (datetime(2025, 1, 1, tzinfo=UTC), datetime(2025, 1, 2, tzinfo=UTC)):
         days[day.day] = plan_day(bhex, m87, day, {}, SHORT_LIMIT_S, events=[e], planner="greedy")[0]
     assert not days[1].event_log
     assert any("desaturation at bin 0" in line for line in days[2].event_log)
     assert days[2].schedules[0].of_kind("desaturation")[0].start_s == 0.0
+    moved = [line for line in days[2].event_log if "no room before midnight" in line]
+    assert len(moved) == (at == "23:50:00")
+
+
+def test_a_season_day_at_bins_that_do_not_divide_a_day_keeps_its_desaturation() -> None:
+    # 7-minute bins: 205 a day, the last from 23:55; forced at 23:52, the day's bin 205
+    # does not exist, so the next day does it at its first bin.
+    from vlbisched.operations.season import _days_events
+
+    sc = load_scenario(BHEX).model_copy(deep=True)
+    sc = sc.model_copy(update={"planner": sc.planner.model_copy(update={"resolution_s": 420.0})})
+    e = parse_event('{kind="forced_desaturation", time_utc=2025-01-01T23:52:00Z}', sc)
+    one, _ = _days_events(sc, [e], datetime(2025, 1, 1, tzinfo=UTC))
+    two, lines = _days_events(sc, [e], datetime(2025, 1, 2, tzinfo=UTC))
+    assert one == () and len(two) == 1 and len(lines) == 1
+    assert two[0].time_utc == datetime(2025, 1, 2, tzinfo=UTC)
 
 
 def test_the_calibrator_clock_is_carried_into_the_rest() -> None:

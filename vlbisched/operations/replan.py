@@ -229,7 +229,7 @@ def replan(
     ]
     # An event over before the freeze point matters still if it stops what is committed.
     inside = [e for e in events if t_now <= h.seconds_since_start(event_end(e)) < t_freeze]
-    stopping = _interrupted(schedule, _kept(schedule, t_freeze, t_freeze), inside, [])[2]
+    stopping = _interrupted(schedule, _kept(schedule, t_freeze, t_freeze), inside, [], t_freeze)[2]
     relevant = sorted([*after, *stopping], key=event_time)
     for e in events:
         if e in inside and e not in relevant:
@@ -243,7 +243,9 @@ def replan(
         t_freeze, math.floor(h.seconds_since_start(event_time(relevant[0])) / res + 1e-6) * res
     )
     original = schedule
-    kept, schedule, _ = _interrupted(schedule, _kept(schedule, t_freeze, first), relevant, log)
+    kept, schedule, _ = _interrupted(
+        schedule, _kept(schedule, t_freeze, first), relevant, log, t_freeze
+    )
     # Replan from the end of what is kept: the time between it and the first event is free
     # to use again, for activities the events displaced.
     t_replan = max([t_freeze, *(a.end_s for a in kept)])
@@ -324,7 +326,11 @@ def _kept_only(
 
 
 def _interrupted(
-    schedule: Schedule, kept: list[Activity], events: list[Any], log: list[str]
+    schedule: Schedule,
+    kept: list[Activity],
+    events: list[Any],
+    log: list[str],
+    t_freeze: float,
 ) -> tuple[list[Activity], Schedule, list[Any]]:
     """The kept activities as the events leave them, the schedule with them, and the events
     that stopped something.
@@ -333,14 +339,30 @@ def _interrupted(
     under way at its start (the bin it starts in), an outage the scan whose data flow
     through that station then. The scan keeps its data up to there, and is dropped when
     that is shorter than the minimum scan; a scan that would begin inside the event is
-    dropped. A slew or desaturation under way cannot be cut (the attitude it would leave is
-    not known): that is refused, naming it."""
+    dropped. A desaturation forced before ``t_freeze`` or inside a kept scan is kept
+    itself, from the next bin, ending the scan there. A slew or desaturation under way
+    cannot be cut (the attitude it would leave is not known): that is refused, naming
+    it."""
     h = schedule.horizon()
     res = schedule.resolution_s
     ops = schedule.scenario.craft(schedule.spacecraft).operations
     stops = []  # (from, to, station or None for everything, event)
+    forced: list[tuple[Activity, Any]] = []  # desaturations kept, and their events
+    d_s = math.ceil(ops.desat_duration_min * 60 / res - 1e-9) * res
     for e in events:
-        if e.kind in ("safe_mode", "blackout") and applies_to(e, schedule.spacecraft):
+        if not applies_to(e, schedule.spacecraft):
+            continue
+        if e.kind == "forced_desaturation":
+            lo = math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9) * res
+            if any(a.kind == "desaturation" and a.start_s <= lo < a.end_s for a in kept):
+                log.append(f"{describe(e)}: a kept desaturation is under way then")
+                continue
+            in_scan = any(a.kind == "scan" and a.start_s <= lo < a.end_s for a in kept)
+            if lo >= 0 and lo + d_s <= h.duration_s and (lo < t_freeze or in_scan):
+                stops.append((lo, lo + d_s, None, e))
+                forced.append((Activity("desaturation", lo, lo + d_s), e))
+            continue
+        if e.kind in ("safe_mode", "blackout"):
             station = None
         elif e.kind == "station_outage":
             station = e.station
@@ -391,6 +413,10 @@ def _interrupted(
         log.append(f"{what} ends at {h.iso(end)}")
         out.append(replace(scan, end_s=end))
         out += [replace(a, end_s=min(a.end_s, end)) for a in inside if a.start_s < end - 1e-3]
+    for a, e in forced:
+        used += [e] if e not in used else []
+        out.append(a)
+        log.append(f"{describe(e)}: kept, {h.iso(a.start_s)} to {h.iso(a.end_s)}")
     if not used:
         return kept, schedule, []
     out.sort(key=lambda a: (a.start_s, KINDS.index(a.kind)))
@@ -914,19 +940,24 @@ def _finish(new: Schedule, events: list[Any]) -> None:
     )
 
 
-def _telescopes_seen(s: Schedule) -> dict[str, np.ndarray]:
-    """Per telescope observing at the plan's frequency: the bins where it sees a source
-    of the plan (before any event)."""
+def _telescopes_seen(s: Schedule) -> dict[tuple[str, str], np.ndarray] | None:
+    """Per (source, telescope observing at the plan's frequency): the bins where the
+    telescope sees the source (before any event); None where the plan's geometry can no
+    longer be computed (its orbit product gone)."""
     craft = s.scenario.craft(s.spacecraft)
     start = parse_iso_utc(s.start_utc)
-    tls = [
-        compute_timeline(s.scenario, s.scenario.source(n), start, s.days, spacecraft=craft)
-        for n in s.sources
-    ]
+    try:
+        tls = [
+            compute_timeline(s.scenario, s.scenario.source(n), start, s.days, spacecraft=craft)
+            for n in s.sources
+        ]
+    except OrbitDataError:
+        return None
     p = build_problem(tls, state=s.state_in)
-    out: dict[str, np.ndarray] = {}
+    out: dict[tuple[str, str], np.ndarray] = {}
     for k, name in enumerate(p.telescopes):
-        out[name] = out.get(name, np.zeros(p.n_bins, bool)) | p.visible[k]
+        key = (p.sources[int(np.asarray(p.row_source)[k])], name)
+        out[key] = out.get(key, np.zeros(p.n_bins, bool)) | p.visible[k]
     return out
 
 
@@ -959,25 +990,32 @@ def diff(old: Schedule, new: Schedule, events: list[Any]) -> list[Change]:
         if any(e.kind == "station_outage" and e.station not in optical for e in events)
         else {}
     )
+    res = old.resolution_s
 
     def touched(e: Any) -> bool:
         """Whether the event met the old plan: one of its spacecraft's; an outage of a
         downlink station only where the old plan linked through it, of a telescope only
-        where the old plan scanned while the telescope saw its source."""
+        in a bin the outage masks where the old plan scanned a source the telescope saw
+        (any scan, where that geometry cannot be computed again)."""
         if not applies_to(e, old.spacecraft):
             return False
         if e.kind != "station_outage":
             return True
         lo, hi = span(e)
+        scans = old.of_kind("scan")
         if e.station in optical:
             links = [a for a in olds if e.station in (a.station, a.from_station)]
             return any(a.start_s < hi and lo < a.end_s for a in links)
-        on = seen.get(e.station)
-        if on is None:
-            return False  # not observing at the plan's frequency
-        mid = (np.arange(on.size) + 0.5) * old.resolution_s
-        during = on & (mid >= lo) & (mid < hi)
-        return any(during[(mid >= a.start_s) & (mid < a.end_s)].any() for a in old.of_kind("scan"))
+        if seen is None:
+            return any(a.start_s < hi and lo < a.end_s for a in scans)
+        # The bins the outage masks (as apply_events does), within each scan.
+        first, last = math.floor(lo / res + 1e-6), math.ceil(hi / res - 1e-6)
+        for a in scans:
+            on = seen.get((a.source or old.sources[0], e.station))
+            a0, a1 = max(first, round(a.start_s / res)), min(last, round(a.end_s / res))
+            if on is not None and on[a0:a1].any():
+                return True
+        return False
 
     causes = [e for e in events if touched(e)]
 

@@ -26,6 +26,7 @@ cluster as a sweep.
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
@@ -45,7 +46,7 @@ from vlbisched.errors import ScenarioError, TimeInputError
 from vlbisched.io import holds_output, write_atomic, write_csv, write_json
 from vlbisched.operations.fingerprint import base_record, check_folder, date_text, scenario_record
 from vlbisched.pipeline import Plan, PlanRequest, plan_horizon
-from vlbisched.planning.events import event_end, event_time
+from vlbisched.planning.events import applies_to, describe, event_end, event_time
 from vlbisched.planning.problem import PlanState
 from vlbisched.progress import Progress
 from vlbisched.scenario import Scenario, Source, Spacecraft
@@ -101,16 +102,7 @@ def plan_day(
     Without ``validate`` the row's verdict is the caller's to fill in (it says valid False,
     0 violations)."""
     day = utc_datetime(day, "day")
-    end = day + timedelta(days=1)
-    res = timedelta(seconds=scenario.planner.resolution_s)
-
-    def todays(e: Any) -> bool:
-        """A span that overlaps the day; a desaturation forced at the next bin's start, in
-        the day (its files list no other day's)."""
-        if e.kind == "forced_desaturation":
-            return day - res < e.time_utc <= end - res
-        return event_time(e) < end and event_end(e) > day
-
+    todays, moved = _days_events(scenario, events or [], day)
     request = PlanRequest(
         scenario=scenario,
         source=source_names(source),
@@ -118,13 +110,48 @@ def plan_day(
         days=1.0,
         spacecraft=(spacecraft.name,) if spacecraft is not None else None,
         states=states,
-        events=tuple(e for e in events or [] if e.kind in DAY_EVENTS and todays(e)),
+        events=todays,
         planner=planner,
         time_limit_s=time_limit_s,
         validate=validate,
     )
     plan = plan_horizon(request, solar_system)
+    plan.event_log[:0] = moved
     return plan, season_row(plan, f"{day:%Y-%m-%d}"), _samples(plan)
+
+
+def _days_events(
+    scenario: Scenario, events: Sequence[Any], day: datetime
+) -> tuple[tuple[Any, ...], list[str]]:
+    """The events a season's ``day`` plans with, and a line per one it moves: each span
+    that overlaps the day; each forced desaturation from the one the day before cannot
+    start in time (its next bin leaves too few bins before midnight, or none) to the last
+    one the day can, those before midnight moved to its first bin."""
+    res = scenario.planner.resolution_s
+    n_bins = math.floor(86400.0 / res + 1e-9)
+    out, lines = [], []
+    for e in events:
+        if e.kind not in DAY_EVENTS:
+            continue
+        if e.kind != "forced_desaturation":
+            if event_time(e) < day + timedelta(days=1) and event_end(e) > day:
+                out.append(e)
+            continue
+        crafts = [c for c in scenario.spacecraft if applies_to(e, c.name)]
+        need = max(
+            (math.ceil(c.operations.desat_duration_min * 60 / res - 1e-9) for c in crafts),
+            default=1,
+        )
+        last = timedelta(seconds=(n_bins - max(1, need)) * res)  # the last start that fits
+        if not day - timedelta(days=1) + last < e.time_utc <= day + last:
+            continue
+        if e.time_utc <= day - timedelta(seconds=res):
+            lines.append(
+                f"{describe(e)}: no room before midnight, done at the next day's first bin"
+            )
+            e = e.model_copy(update={"time_utc": day})
+        out.append(e)
+    return tuple(out), lines
 
 
 def season_row(plan: Plan, date: str) -> SeasonRow:
