@@ -757,6 +757,10 @@ def test_event_names_are_taken_as_the_scenario_spells_them(outage_replan) -> Non
         old.scenario,
     )
     assert safe.spacecraft == "BHEX"
+    weights = parse_event(
+        '{kind="weights", from_utc=2025-01-01T20:00:00Z, weights={alma=2.0}}', old.scenario
+    )
+    assert weights.weights == {"ALMA": 2.0}
     done = replan(old, [e], NOW, 2 * 3600, time_limit_s=SHORT_LIMIT_S)
     assert not any("no effect" in line for line in done.log)
     assert any(c.kind == "link" and "Achaea outage" in c.reason for c in done.changes)

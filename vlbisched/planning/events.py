@@ -155,13 +155,15 @@ def _validate(
             except ScenarioError as exc:
                 raise EventsError(f"{where}.station: {exc}") from None
         if e.kind == "weights":
-            names = {t.name for t in scenario.radio_telescopes}
-            unknown = sorted(set(e.weights) - names)
+            names = {t.name.lower(): t.name for t in scenario.radio_telescopes}
+            unknown = sorted(k for k in e.weights if k.lower() not in names)
             if unknown:
                 raise EventsError(
                     f"{where}.weights: unknown telescope(s) {', '.join(unknown)}"
-                    f"; known: {', '.join(sorted(names))}"
+                    f"; known: {', '.join(sorted(names.values()))}"
                 )
+            spelt = {names[k.lower()]: w for k, w in e.weights.items()}
+            e = events[i] = e.model_copy(update={"weights": spelt})
         if span is not None:
             lo, hi = utc_datetime(span[0], "span start"), utc_datetime(span[1], "span end")
             if event_end(e) < lo or event_time(e) > hi:
