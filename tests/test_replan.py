@@ -4,6 +4,7 @@ against from scratch, the thermal state carried."""
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 from datetime import UTC, datetime
 from pathlib import Path
@@ -478,6 +479,51 @@ def test_a_forced_desaturation_the_kept_part_meets_is_done(
     assert any(a.start_s == t for a in done.schedule.of_kind("desaturation"))
     assert not any(a.start_s < t < a.end_s for a in done.schedule.of_kind("scan"))
     assert validate(done.schedule) == []
+
+
+def _forced(times: list[str], now: str, freeze_h: float):  # type: ignore[no-untyped-def]
+    return _replan_reference(
+        [f'{{kind="forced_desaturation", time_utc=2025-01-01T{t}Z}}' for t in times],
+        f"2025-01-01T{now}:00",
+        freeze_h,
+        time_limit_s=SHORT_LIMIT_S,
+    )
+
+
+@pytest.mark.parametrize(
+    ("times", "now", "freeze_h", "starts", "line"),
+    [
+        # the second falls inside the first: done by it
+        (["10:30:00", "10:35:00"], "10:00", 0.0, [10.5], "done by the desaturation"),
+        # its next bin is the freeze point: the rest does it there
+        (["12:59:30"], "12:00", 1.0, [13.0], "desaturation at bin 780"),
+        # a kept desaturation from 09:13 meets it: that one does it
+        (["09:05:00"], "08:00", 2.0, [9.0 + 13 / 60], "done by the desaturation"),
+        # under the kept slew 09:28 to 09:39: from the slew's end
+        (["09:30:00"], "08:00", 2.0, [9.65], "kept, 2025-01-01T09:39"),
+        # no room before the horizon ends
+        (["23:50:00"], "23:00", 1.0, [], "not done"),
+    ],
+)
+def test_a_forced_desaturation_is_done_once_off_kept_slews(  # type: ignore[no-untyped-def]
+    times, now, freeze_h, starts, line
+) -> None:
+    done = _forced(times, now, freeze_h)
+    assert validate(done.schedule) == []
+    assert any(line in x for x in done.log), done.log
+    got = [a.start_s / 3600 for a in done.schedule.of_kind("desaturation")]
+    assert all(any(abs(g - t) < 1e-6 for g in got) for t in starts), got
+    assert not any(
+        a.start_s < b.end_s and b.start_s < a.end_s
+        for a, b in itertools.combinations(done.schedule.of_kind("desaturation"), 2)
+    )
+
+
+def test_a_forced_desaturation_that_drops_the_scan_between_kept_slews_is_refused() -> None:
+    # At 04:20 it leaves 11 minutes of the 04:09 scan, which is dropped; the kept slews
+    # at 03:58 and 09:28 would then have no scan between them.
+    with pytest.raises(VlbischedError, match="no scan between the kept slews"):
+        _forced(["04:20:00"], "04:00", 6.0)
 
 
 def test_a_safe_mode_inside_a_committed_slew_is_refused() -> None:

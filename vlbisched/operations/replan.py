@@ -22,6 +22,7 @@ the state carried, and the result says which was used and why.
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 import re
 from collections.abc import Iterator
@@ -221,18 +222,24 @@ def replan(
         if not applies_to(e, schedule.spacecraft):
             log.append(f"{describe(e)}: for {e.spacecraft}, not {schedule.spacecraft}")
     events = [e for e in events if applies_to(e, schedule.spacecraft)]
+
+    def until(e: Any) -> float:
+        """When an event stops mattering: a forced desaturation at the bin it starts at."""
+        if e.kind == "forced_desaturation":
+            return math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9) * res
+        return h.seconds_since_start(event_end(e))
+
     # New weights and a new orbit hold from their time on: they matter to any rest.
-    after = [
-        e
-        for e in events
-        if e.kind in ("weights", "new_orbit") or h.seconds_since_start(event_end(e)) >= t_freeze
-    ]
+    after = [e for e in events if e.kind in ("weights", "new_orbit") or until(e) >= t_freeze]
     # An event over before the freeze point matters still if it stops what is committed.
-    inside = [e for e in events if t_now <= h.seconds_since_start(event_end(e)) < t_freeze]
-    stopping = _interrupted(schedule, _kept(schedule, t_freeze, t_freeze), inside, [], t_freeze)[2]
+    inside = [e for e in events if t_now <= until(e) < t_freeze]
+    kept_now = _kept(schedule, t_freeze, t_freeze)
+    _, _, stopping, settled = _interrupted(schedule, kept_now, inside, [], t_freeze)
     relevant = sorted([*after, *stopping], key=event_time)
     for e in events:
-        if e in inside and e not in relevant:
+        if id(e) in settled:
+            log.append(settled[id(e)])
+        elif e in inside and e not in relevant:
             log.append(f"{describe(e)}: inside the frozen part and stops nothing in it")
         elif e not in relevant:
             log.append(f"{describe(e)}: before the freeze point, nothing to do")
@@ -243,9 +250,14 @@ def replan(
         t_freeze, math.floor(h.seconds_since_start(event_time(relevant[0])) / res + 1e-6) * res
     )
     original = schedule
-    kept, schedule, _ = _interrupted(
+    kept, schedule, _, settled = _interrupted(
         schedule, _kept(schedule, t_freeze, first), relevant, log, t_freeze
     )
+    log += settled.values()
+    relevant = [e for e in relevant if id(e) not in settled]
+    if not relevant and schedule is original:
+        log.append("no event is left to plan for: the schedule is unchanged")
+        return Replanned(schedule, [], log, "unchanged")
     # Replan from the end of what is kept: the time between it and the first event is free
     # to use again, for activities the events displaced.
     t_replan = max([t_freeze, *(a.end_s for a in kept)])
@@ -331,34 +343,47 @@ def _interrupted(
     events: list[Any],
     log: list[str],
     t_freeze: float,
-) -> tuple[list[Activity], Schedule, list[Any]]:
-    """The kept activities as the events leave them, the schedule with them, and the events
-    that stopped something.
+) -> tuple[list[Activity], Schedule, list[Any], dict[int, str]]:
+    """The kept activities as the events leave them, the schedule with them, the events
+    that stopped something, and the forced desaturations settled without planning (done by
+    a kept one, or with no room before the horizon ends), by ``id``, each with its log line.
 
     A freeze keeps commands, not what an event stops: a safe mode or blackout ends the scan
     under way at its start (the bin it starts in), an outage the scan whose data flow
     through that station then. The scan keeps its data up to there, and is dropped when
     that is shorter than the minimum scan; a scan that would begin inside the event is
     dropped. A desaturation forced before ``t_freeze`` or inside a kept scan is kept
-    itself, from the next bin, ending the scan there. A slew or desaturation under way
-    cannot be cut (the attitude it would leave is not known): that is refused, naming
-    it."""
+    itself, from the next bin (after a kept slew it meets), ending the scan there. A slew
+    or desaturation under way cannot be cut (the attitude it would leave is not known), nor
+    a scan dropped between two kept slews: that is refused, naming them."""
     h = schedule.horizon()
     res = schedule.resolution_s
     ops = schedule.scenario.craft(schedule.spacecraft).operations
     stops = []  # (from, to, station or None for everything, event)
     forced: list[tuple[Activity, Any]] = []  # desaturations kept, and their events
+    settled: dict[int, str] = {}
     d_s = math.ceil(ops.desat_duration_min * 60 / res - 1e-9) * res
-    for e in events:
+    for e in sorted(events, key=event_time):
         if not applies_to(e, schedule.spacecraft):
             continue
         if e.kind == "forced_desaturation":
             lo = math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9) * res
-            if any(a.kind == "desaturation" and a.start_s <= lo < a.end_s for a in kept):
-                log.append(f"{describe(e)}: a kept desaturation is under way then")
-                continue
-            in_scan = any(a.kind == "scan" and a.start_s <= lo < a.end_s for a in kept)
-            if lo >= 0 and lo + d_s <= h.duration_s and (lo < t_freeze or in_scan):
+            for a in sorted(kept, key=lambda x: x.start_s):
+                if a.kind == "slew" and a.start_s < lo + d_s and lo < a.end_s:
+                    lo = a.end_s  # the wheels are not desaturated while turning
+            done = [
+                a
+                for a in [*kept, *(f for f, _ in forced)]
+                if a.kind == "desaturation" and a.start_s < lo + d_s and lo < a.end_s
+            ]
+            if done:
+                settled[id(e)] = (
+                    f"{describe(e)}: done by the desaturation {h.iso(done[0].start_s)} to "
+                    f"{h.iso(done[0].end_s)}"
+                )
+            elif lo + d_s > h.duration_s:
+                settled[id(e)] = f"{describe(e)}: not done, it does not fit before the horizon ends"
+            elif lo < t_freeze or any(a.kind == "scan" and a.start_s <= lo < a.end_s for a in kept):
                 stops.append((lo, lo + d_s, None, e))
                 forced.append((Activity("desaturation", lo, lo + d_s), e))
             continue
@@ -371,9 +396,11 @@ def _interrupted(
         lo = math.floor(h.seconds_since_start(e.start_utc) / res + 1e-6) * res
         stops.append((lo, h.seconds_since_start(e.end_utc), station, e))
     if not stops:
-        return kept, schedule, []
+        return kept, schedule, [], settled
     for a in kept:
         for lo, hi, station, e in stops:
+            if e.kind == "forced_desaturation":
+                continue  # placed off kept slews and desaturations above
             if station is None and a.kind in ("slew", "desaturation") and a.start_s < hi:
                 if a.end_s > lo + 1e-3:
                     raise ScenarioError(
@@ -418,15 +445,37 @@ def _interrupted(
         out.append(a)
         log.append(f"{describe(e)}: kept, {h.iso(a.start_s)} to {h.iso(a.end_s)}")
     if not used:
-        return kept, schedule, []
+        return kept, schedule, [], settled
     out.sort(key=lambda a: (a.start_s, KINDS.index(a.kind)))
+    # Between two slews there is a scan, a charge or a blackout (as the model has it).
+    between = [a for a in out if a.kind == "scan"] + schedule.of_kind("charge")
+    blocked = [
+        (lo, hi)
+        for lo, hi, station, e in stops
+        if station is None and e.kind != "forced_desaturation"
+    ]
+    blocked += [
+        (h.seconds_since_start(b.start_utc), h.seconds_since_start(b.end_utc))
+        for b in ops.blackouts
+    ]
+    turns = [a for a in out if a.kind == "slew"]
+    for s1, s2 in itertools.pairwise(turns):
+        if not any(s1.end_s - 1e-3 <= a.start_s < s2.start_s for a in between) and not any(
+            lo < s2.start_s and s1.end_s < hi for lo, hi in blocked
+        ):
+            raise ScenarioError(
+                f"{', '.join(describe(e) for e in used)} leaves no scan between the kept "
+                f"slews {h.iso(s1.start_s)} and {h.iso(s2.start_s)} (the one between is "
+                "dropped): replan with a freeze point before the second slew (a shorter "
+                "--freeze)"
+            )
     ids = {id(a) for a in kept}
     cut_schedule = copy.copy(schedule)
     cut_schedule.activities = sorted(
         [a for a in schedule.activities if id(a) not in ids] + out,
         key=lambda a: (a.start_s, KINDS.index(a.kind)),
     )
-    return out, cut_schedule, used
+    return out, cut_schedule, used, settled
 
 
 def _log_part(log: list[str], h: Any, t: float, solver: Any, how: str, whose: str = "") -> None:
