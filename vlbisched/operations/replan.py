@@ -40,7 +40,9 @@ from vlbisched.pipeline import PlanRequest, plan_horizon
 from vlbisched.planning.events import (
     applies_to,
     apply_events,
+    desat_bin,
     describe,
+    event_bins,
     event_end,
     event_time,
     with_events,
@@ -226,7 +228,7 @@ def replan(
     def until(e: Any) -> float:
         """When an event stops mattering: a forced desaturation at the bin it starts at."""
         if e.kind == "forced_desaturation":
-            return math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9) * res
+            return desat_bin(h, res, e) * res
         return h.seconds_since_start(event_end(e))
 
     # New weights and a new orbit hold from their time on: they matter to any rest.
@@ -367,7 +369,7 @@ def _interrupted(
         if not applies_to(e, schedule.spacecraft):
             continue
         if e.kind == "forced_desaturation":
-            lo = math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9) * res
+            lo = desat_bin(h, res, e) * res
             for a in sorted(kept, key=lambda x: x.start_s):
                 if a.kind == "slew" and a.start_s < lo + d_s and lo < a.end_s:
                     lo = a.end_s  # the wheels are not desaturated while turning
@@ -393,7 +395,7 @@ def _interrupted(
             station = e.station
         else:
             continue
-        lo = math.floor(h.seconds_since_start(e.start_utc) / res + 1e-6) * res
+        lo = event_bins(h, res, e.start_utc, e.end_utc)[0] * res
         stops.append((lo, h.seconds_since_start(e.end_utc), station, e))
     if not stops:
         return kept, schedule, [], settled
@@ -940,14 +942,20 @@ def _blackouts(schedule: Schedule, scenario: Any, h: Any) -> list[Activity]:
     return blackout_activities(scenario.craft(schedule.spacecraft).operations.blackouts, h)
 
 
+def _timelines(s: Schedule) -> list[Any]:
+    """The timeline of each of a schedule's sources over its horizon, on its scenario."""
+    start = parse_iso_utc(s.start_utc)
+    craft = s.scenario.craft(s.spacecraft)
+    return [
+        compute_timeline(s.scenario, s.scenario.source(n), start, s.days, spacecraft=craft)
+        for n in s.sources
+    ]
+
+
 def _finish(new: Schedule, events: list[Any]) -> None:
     """Metrics and the battery curve of the merged schedule, over its whole horizon."""
-    start = parse_iso_utc(new.start_utc)
     craft = new.scenario.craft(new.spacecraft)
-    tls = [
-        compute_timeline(new.scenario, new.scenario.source(n), start, new.days, spacecraft=craft)
-        for n in new.sources
-    ]
+    tls = _timelines(new)
     tl = tls[0]
     p, _ = apply_events(build_problem(tls, state=new.state_in), events)
     t = p.bin_start_s + 0.5 * p.resolution_s
@@ -993,16 +1001,10 @@ def _telescopes_seen(s: Schedule) -> dict[tuple[str, str], np.ndarray] | None:
     """Per (source, telescope observing at the plan's frequency): the bins where the
     telescope sees the source (before any event); None where the plan's geometry can no
     longer be computed (its orbit product gone)."""
-    craft = s.scenario.craft(s.spacecraft)
-    start = parse_iso_utc(s.start_utc)
     try:
-        tls = [
-            compute_timeline(s.scenario, s.scenario.source(n), start, s.days, spacecraft=craft)
-            for n in s.sources
-        ]
+        p = build_problem(_timelines(s), state=s.state_in)
     except OrbitDataError:
         return None
-    p = build_problem(tls, state=s.state_in)
     out: dict[tuple[str, str], np.ndarray] = {}
     for k, name in enumerate(p.telescopes):
         key = (p.sources[int(np.asarray(p.row_source)[k])], name)
@@ -1058,7 +1060,7 @@ def diff(old: Schedule, new: Schedule, events: list[Any]) -> list[Change]:
         if seen is None:
             return any(a.start_s < hi and lo < a.end_s for a in scans)
         # The bins the outage masks (as apply_events does), within each scan.
-        first, last = math.floor(lo / res + 1e-6), math.ceil(hi / res - 1e-6)
+        first, last = event_bins(h, res, e.start_utc, e.end_utc)
         for a in scans:
             on = seen.get((a.source or old.sources[0], e.station))
             a0, a1 = max(first, round(a.start_s / res)), min(last, round(a.end_s / res))

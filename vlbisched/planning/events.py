@@ -33,6 +33,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, TypeAdapter, ValidationError
 
+from vlbisched.core.ephemeris import Horizon
 from vlbisched.core.times import TimeLike, utc_datetime
 from vlbisched.errors import EventsError
 from vlbisched.planning.problem import PlanProblem
@@ -51,6 +52,8 @@ from vlbisched.scenario import (
 __all__ = [
     "Event",
     "apply_events",
+    "desat_bin",
+    "event_bins",
     "event_time",
     "load_events",
     "parse_event",
@@ -112,6 +115,18 @@ def event_time(e: Any) -> datetime:
 
 def event_end(e: Any) -> datetime:
     return getattr(e, "end_utc", event_time(e))
+
+
+def event_bins(h: Horizon, res: float, start: datetime, end: datetime) -> tuple[int, int]:
+    """The bins (first, past the last) that a span of the horizon ``h`` touches: every bin
+    it overlaps, unclipped."""
+    lo = math.floor(h.seconds_since_start(start) / res + 1e-6)
+    return lo, max(lo, math.ceil(h.seconds_since_start(end) / res - 1e-6))
+
+
+def desat_bin(h: Horizon, res: float, e: Any) -> int:
+    """The bin a forced desaturation starts at: the next one from its time, unclipped."""
+    return math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9)
 
 
 def describe(e: Any) -> str:
@@ -285,8 +300,8 @@ def apply_events(p: PlanProblem, events: list[Any]) -> tuple[PlanProblem, list[s
     forced = list(p.forced_desat_bins)
 
     def bins(a: datetime, b: datetime) -> slice:
-        lo = max(0, math.floor(h.seconds_since_start(a) / res + 1e-6))
-        hi = min(p.n_bins, math.ceil(h.seconds_since_start(b) / res - 1e-6))
+        lo, hi = event_bins(h, res, a, b)
+        lo, hi = max(0, lo), min(p.n_bins, hi)
         return slice(lo, max(lo, hi))
 
     for e in events:
@@ -315,7 +330,7 @@ def apply_events(p: PlanProblem, events: list[Any]) -> tuple[PlanProblem, list[s
             if span.stop > span.start:
                 log.append(f"{describe(e)}: {span.stop - span.start} bins blocked")
         elif e.kind == "forced_desaturation":
-            b = math.ceil(h.seconds_since_start(e.time_utc) / res - 1e-9)
+            b = desat_bin(h, res, e)
             if 0 <= b <= p.n_bins - p.desat_bins:
                 forced.append(int(b))
                 log.append(f"{describe(e)}: desaturation at bin {b}")
